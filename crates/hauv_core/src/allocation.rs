@@ -1,0 +1,301 @@
+//! Thrust allocation (paper Eqs. 61-70; MODEL.md "Allocation").
+//!
+//! * `Pinv`: the paper's Lagrange-multiplier solution `U = T_W^+ tau`, limits ignored.
+//! * `Clip`: `T_W^+ tau`, then each thruster clipped to its limit (what the paper's hardware
+//!   does). Clipping bends the delivered force away from the command.
+//! * `Exact`: within the limits. `T U = tau` whenever some U within the limits achieves it,
+//!   choosing the least `U^T W U` among those; otherwise the least `|T U - tau|` within the
+//!   limits, ties broken by least `U^T W U`.
+
+use crate::error::{check, finite_slice, HauvError, Result};
+use crate::thrusters::ThrusterLayout;
+use nalgebra::{Matrix3x4, Matrix4, Matrix4x3, Vector3, Vector4};
+use std::str::FromStr;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AllocationMethod {
+    Pinv,
+    Clip,
+    Exact,
+}
+
+impl FromStr for AllocationMethod {
+    type Err = HauvError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "pinv" => Ok(Self::Pinv),
+            "clip" => Ok(Self::Clip),
+            "exact" => Ok(Self::Exact),
+            _ => Err(HauvError::Choice {
+                name: "allocation method",
+                value: s.to_string(),
+                allowed: "\"pinv\", \"clip\", \"exact\"",
+            }),
+        }
+    }
+}
+
+/// What is constant about allocation for one layout and weighting: T, T_W^+, the null
+/// vector of T, the weights and the limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Allocator {
+    t: Matrix3x4<f64>,
+    t_pinv: Matrix4x3<f64>,
+    null: Vector4<f64>,
+    weights: Vector4<f64>,
+    limit: f64,
+}
+
+impl Allocator {
+    /// `weights` is the diagonal of W (default identity); every weight must be > 0.
+    pub fn new(layout: &ThrusterLayout, weights: Option<[f64; 4]>) -> Result<Self> {
+        layout.validate()?;
+        let w = weights.unwrap_or([1.0; 4]);
+        finite_slice("weights", &w)?;
+        for v in w {
+            check("weights", v, |x| x > 0.0, "every weight must be finite and > 0")?;
+        }
+        let weights = Vector4::from(w);
+        let t = layout.matrix();
+        let w_inv = Matrix4::from_diagonal(&weights.map(|x| 1.0 / x));
+        // Eq. 69: T_W^+ = W^-1 T^T (T W^-1 T^T)^-1; rank 3 was checked by validate().
+        let gram = (t * w_inv * t.transpose())
+            .try_inverse()
+            .ok_or(HauvError::Layout { rank: 2 })?;
+        let t_pinv = w_inv * t.transpose() * gram;
+        Ok(Self {
+            t,
+            t_pinv,
+            null: ThrusterLayout::null_vector(&t),
+            weights,
+            limit: layout.limit,
+        })
+    }
+
+    #[inline]
+    pub fn matrix(&self) -> &Matrix3x4<f64> {
+        &self.t
+    }
+
+    #[inline]
+    pub fn pseudo_inverse(&self) -> &Matrix4x3<f64> {
+        &self.t_pinv
+    }
+
+    #[inline]
+    pub fn limit(&self) -> f64 {
+        self.limit
+    }
+
+    /// Thruster forces for the commanded body force `tau`.
+    #[inline]
+    pub fn allocate(&self, tau: &Vector3<f64>, method: AllocationMethod) -> Vector4<f64> {
+        let u = self.t_pinv * tau;
+        match method {
+            AllocationMethod::Pinv => u,
+            AllocationMethod::Clip => u.map(|x| x.clamp(-self.limit, self.limit)),
+            AllocationMethod::Exact => self.exact(tau, u),
+        }
+    }
+
+    /// `U^T W U`, the allocation cost of Eq. 62.
+    pub fn cost(&self, u: &Vector4<f64>) -> f64 {
+        u.component_mul(u).dot(&self.weights)
+    }
+
+    fn exact(&self, tau: &Vector3<f64>, u0: Vector4<f64>) -> Vector4<f64> {
+        if let Some(u) = self.on_null_line(&u0, false) {
+            return u;
+        }
+        // No U within the limits achieves tau. The achievable set T [-L, L]^4 is convex, so
+        // the closest achievable force p is unique; among the U that give p, take the
+        // cheapest exactly as in the feasible case.
+        let p = self.t * self.closest_within_limits(tau);
+        let u0 = self.t_pinv * p;
+        self.on_null_line(&u0, true).unwrap_or(u0)
+    }
+
+    /// Every U with `T U = T u0` is `u0 + t n`. `U^T W U` along that line is least at t = 0
+    /// (u0 = T_W^+ tau is W-orthogonal to the null space), so the cheapest U within the
+    /// limits is at the t of the feasible interval closest to 0.
+    /// With `force`, an interval empty only by rounding is closed at its midpoint.
+    #[inline]
+    fn on_null_line(&self, u0: &Vector4<f64>, force: bool) -> Option<Vector4<f64>> {
+        let l = self.limit;
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for i in 0..4 {
+            let n = self.null[i];
+            if n == 0.0 {
+                if u0[i].abs() > l {
+                    return None;
+                }
+                continue;
+            }
+            let (a, b) = ((-l - u0[i]) / n, (l - u0[i]) / n);
+            lo = lo.max(a.min(b));
+            hi = hi.min(a.max(b));
+        }
+        let t = if lo <= hi {
+            0f64.clamp(lo, hi)
+        } else if force {
+            0.5 * (lo + hi)
+        } else {
+            return None;
+        };
+        // The clamp only removes rounding at an active limit; it never moves U further.
+        Some((u0 + self.null * t).map(|x| x.clamp(-l, l)))
+    }
+
+    /// A minimiser of `|T U - tau|` over the box |U_i| <= L, by enumerating which thrusters
+    /// sit at +L, at -L or strictly inside (3^4 - 1 patterns). For each pattern the free
+    /// thrusters solve an unconstrained least-squares problem; the minimiser is one of the
+    /// patterns whose solution stays inside the box (KKT). Written by hand because four
+    /// variables make enumeration exact, allocation-free and fast enough for the few
+    /// saturated steps, where a general QP crate would allocate on every call.
+    fn closest_within_limits(&self, tau: &Vector3<f64>) -> Vector4<f64> {
+        let l = self.limit;
+        let gram = self.t.transpose() * self.t;
+        let mut best = Vector4::zeros();
+        let mut best_r = f64::INFINITY;
+        for code in 0..81u32 {
+            // Digit i of `code` in base 3: 0 free, 1 at +L, 2 at -L.
+            let mut digits = [0u32; 4];
+            let mut c = code;
+            for d in digits.iter_mut() {
+                *d = c % 3;
+                c /= 3;
+            }
+            if digits == [0; 4] {
+                continue; // all free: the feasible case, already excluded
+            }
+            let mut fixed = Vector4::zeros();
+            let mut free = Vector4::zeros();
+            for i in 0..4 {
+                match digits[i] {
+                    0 => free[i] = 1.0,
+                    1 => fixed[i] = l,
+                    _ => fixed[i] = -l,
+                }
+            }
+            let b = tau - self.t * fixed;
+            // Normal equations restricted to the free set; the identity on fixed
+            // coordinates keeps the 4x4 system positive definite.
+            let d = Matrix4::from_diagonal(&free);
+            let a = d * gram * d + Matrix4::from_diagonal(&free.map(|f| 1.0 - f));
+            let rhs = d * self.t.transpose() * b;
+            let Some(chol) = a.cholesky() else { continue };
+            let x = chol.solve(&rhs);
+            if (0..4).any(|i| free[i] == 1.0 && x[i].abs() > l * (1.0 + 1e-12)) {
+                continue;
+            }
+            let u = fixed + x.component_mul(&free);
+            let r = (self.t * u - tau).norm_squared();
+            if r < best_r {
+                best_r = r;
+                best = u;
+            }
+        }
+        best.map(|x| x.clamp(-l, l))
+    }
+}
+
+/// Validates a commanded force before allocation (the Python-facing entry point).
+pub fn check_force(tau: &[f64]) -> Result<Vector3<f64>> {
+    if tau.len() != 3 {
+        return Err(HauvError::Shape {
+            name: "tau",
+            expected: "(3,)",
+            got: format!("({},)", tau.len()),
+        });
+    }
+    finite_slice("tau", tau)?;
+    Ok(Vector3::new(tau[0], tau[1], tau[2]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use proptest::prelude::*;
+
+    fn paper() -> Allocator {
+        Allocator::new(&ThrusterLayout::paper(), None).unwrap()
+    }
+
+    #[test]
+    fn pseudo_inverse_is_a_right_inverse() {
+        for w in [None, Some([1.0, 2.0, 0.5, 3.0])] {
+            let a = Allocator::new(&ThrusterLayout::paper(), w).unwrap();
+            assert_relative_eq!(a.matrix() * a.pseudo_inverse(), nalgebra::Matrix3::identity(), epsilon = 1e-12);
+        }
+    }
+
+    #[test]
+    fn weighted_pinv_is_least_cost_by_lagrange_condition() {
+        // Eq. 66: W U = T^T lambda, i.e. W U lies in the row space of T, so it is orthogonal
+        // to the null vector.
+        let w = [1.0, 2.0, 0.5, 3.0];
+        let a = Allocator::new(&ThrusterLayout::paper(), Some(w)).unwrap();
+        let u = a.allocate(&Vector3::new(30.0, -20.0, 5.0), AllocationMethod::Pinv);
+        let wu = u.component_mul(&Vector4::from(w));
+        assert!(wu.sum().abs() < 1e-10);
+    }
+
+    #[test]
+    fn exact_keeps_force_where_clip_bends_it() {
+        // pinv gives zero-sum thrusts. (120, -40, -40, -40) exceeds the limit on thruster 1,
+        // yet the same force comes from (100, -60, -60, -60), one step along the null space.
+        let a = paper();
+        let tau = a.matrix() * Vector4::new(120.0, -40.0, -40.0, -40.0);
+        let u_clip = a.allocate(&tau, AllocationMethod::Clip);
+        let u_exact = a.allocate(&tau, AllocationMethod::Exact);
+        let u_pinv = a.allocate(&tau, AllocationMethod::Pinv);
+        assert!(u_pinv.amax() > 100.0, "the case must saturate pinv: {u_pinv}");
+        assert!(u_exact.amax() <= 100.0);
+        assert_relative_eq!(a.matrix() * u_exact, tau, epsilon = 1e-9);
+        assert_relative_eq!(u_exact, Vector4::new(100.0, -60.0, -60.0, -60.0), epsilon = 1e-9);
+        assert!((a.matrix() * u_clip - tau).norm() > 1.0);
+    }
+
+    #[test]
+    fn unreachable_force_is_projected() {
+        // Beyond the achievable set in pure surge: the best is every thruster at its limit
+        // pushing forward, 4 L cos(theta) of surge.
+        let a = paper();
+        let u = a.allocate(&Vector3::new(1000.0, 0.0, 0.0), AllocationMethod::Exact);
+        assert_relative_eq!(u, Vector4::new(100.0, 100.0, -100.0, -100.0), epsilon = 1e-9);
+    }
+
+    proptest! {
+        #[test]
+        fn exact_equals_pinv_inside_the_limits(x in -150.0..150.0f64, y in -100.0..100.0f64, n in -40.0..40.0f64) {
+            let a = paper();
+            let tau = Vector3::new(x, y, n);
+            let u = a.allocate(&tau, AllocationMethod::Pinv);
+            prop_assume!(u.amax() <= 100.0);
+            prop_assert_eq!(a.allocate(&tau, AllocationMethod::Exact), u);
+        }
+
+        #[test]
+        fn exact_never_exceeds_limits_and_is_optimal(x in -600.0..600.0f64, y in -400.0..400.0f64, n in -200.0..200.0f64,
+                                                      probe in proptest::array::uniform4(-100.0..100.0f64)) {
+            let a = paper();
+            let tau = Vector3::new(x, y, n);
+            let u = a.allocate(&tau, AllocationMethod::Exact);
+            prop_assert!(u.amax() <= 100.0);
+            // No U within the limits comes closer to tau (a random probe and the clip answer).
+            let r = (a.matrix() * u - tau).norm();
+            let probe = Vector4::from(probe);
+            prop_assert!(r <= (a.matrix() * probe - tau).norm() + 1e-9);
+            let clip = a.allocate(&tau, AllocationMethod::Clip);
+            prop_assert!(r <= (a.matrix() * clip - tau).norm() + 1e-9);
+            // Among the U giving the same force, none along the null line is cheaper.
+            for t in [-1.0, -0.01, 0.01, 1.0] {
+                let v = u + Vector4::repeat(t);
+                if v.amax() <= 100.0 {
+                    prop_assert!(a.cost(&u) <= a.cost(&v) + 1e-9);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,66 @@
+//! The PD baseline (paper Sec. IV-B; MODEL.md "PD baseline").
+
+use super::{tracking_error, Controller};
+use crate::error::{check, Result};
+use crate::kinematics::rotation;
+use nalgebra::{Vector2, Vector3, Vector6};
+
+/// `tau = R^T (Kp e + Kd e_dot)` with diagonal gains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pd {
+    pub kp: Vector3<f64>,
+    pub kd: Vector3<f64>,
+}
+
+impl Default for Pd {
+    /// MODEL.md defaults: Kp = diag(100, 100, 50), Kd = diag(200, 200, 50).
+    fn default() -> Self {
+        Self {
+            kp: Vector3::new(100.0, 100.0, 50.0),
+            kd: Vector3::new(200.0, 200.0, 50.0),
+        }
+    }
+}
+
+impl Pd {
+    pub fn new(kp: [f64; 3], kd: [f64; 3]) -> Result<Self> {
+        for v in kp {
+            check("kp", v, |x| x > 0.0, "every gain must be finite and > 0")?;
+        }
+        for v in kd {
+            check("kd", v, |x| x >= 0.0, "every gain must be finite and >= 0")?;
+        }
+        Ok(Self {
+            kp: kp.into(),
+            kd: kd.into(),
+        })
+    }
+}
+
+impl Controller for Pd {
+    #[inline]
+    fn force(&self, state: &Vector6<f64>, target: &Vector3<f64>, _vc: &Vector2<f64>) -> Vector3<f64> {
+        let (e, e_dot) = tracking_error(state, target);
+        rotation(state[2]).transpose() * (self.kp.component_mul(&e) + self.kd.component_mul(&e_dot))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn pd_at_rest_is_a_spring_in_the_body_frame() {
+        // At heading 90 deg, an earth-frame error of +1 m in x is -1 m along body y.
+        let pd = Pd::default();
+        let s = Vector6::new(-1.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0);
+        let tau = pd.force(&s, &Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2), &Vector2::zeros());
+        assert_relative_eq!(tau, Vector3::new(0.0, -100.0, 0.0), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn rejects_non_positive_kp() {
+        assert!(Pd::new([0.0, 1.0, 1.0], [1.0; 3]).unwrap_err().to_string().starts_with("kp"));
+    }
+}

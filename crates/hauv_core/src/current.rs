@@ -1,0 +1,228 @@
+//! Bounded first-order Gauss-Markov ocean current (paper Eqs. 21-25; MODEL.md "Ocean current").
+
+use crate::error::{check, finite, positive, HauvError, Result};
+use nalgebra::Vector2;
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// `x_dot = -mu (x - mean) + w`, w white noise of intensity sigma, clamped to [lo, hi].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaussMarkov {
+    pub mean: f64,
+    pub mu: f64,
+    pub sigma: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+impl GaussMarkov {
+    pub fn validate(&self, name: &'static str) -> Result<()> {
+        finite(name, self.mean)?;
+        positive("mu", self.mu)?;
+        check("sigma", self.sigma, |s| s >= 0.0, "must be finite and >= 0")?;
+        finite("lo", self.lo)?;
+        finite("hi", self.hi)?;
+        if !(self.lo <= self.mean && self.mean <= self.hi) {
+            return Err(HauvError::Parameter {
+                name: "bounds",
+                value: format!("[{}, {}] around mean {}", self.lo, self.hi, self.mean),
+                allowed: "lo <= mean <= hi",
+            });
+        }
+        Ok(())
+    }
+
+    /// The exact discretisation over a step dt (MODEL.md):
+    /// `x_{k+1} = mean + e^{-mu dt}(x_k - mean) + sigma sqrt((1 - e^{-2 mu dt}) / (2 mu)) n_k`.
+    pub fn discretise(&self, dt: f64) -> DiscreteGaussMarkov {
+        let decay = (-self.mu * dt).exp();
+        let gain = self.sigma * ((1.0 - decay * decay) / (2.0 * self.mu)).sqrt();
+        DiscreteGaussMarkov {
+            mean: self.mean,
+            decay,
+            gain,
+            lo: self.lo,
+            hi: self.hi,
+        }
+    }
+
+    /// Stationary variance of the unclamped process, `sigma^2 / (2 mu)`.
+    pub fn stationary_variance(&self) -> f64 {
+        self.sigma * self.sigma / (2.0 * self.mu)
+    }
+}
+
+/// A Gauss-Markov process discretised for one step length.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DiscreteGaussMarkov {
+    mean: f64,
+    decay: f64,
+    gain: f64,
+    lo: f64,
+    hi: f64,
+}
+
+impl DiscreteGaussMarkov {
+    #[inline]
+    pub fn next<R: Rng + ?Sized>(&self, x: f64, rng: &mut R) -> f64 {
+        if self.gain == 0.0 {
+            // A constant current draws nothing: sigma = 0 is the deterministic case.
+            return self.mean + self.decay * (x - self.mean);
+        }
+        let n: f64 = StandardNormal.sample(rng);
+        (self.mean + self.decay * (x - self.mean) + self.gain * n).clamp(self.lo, self.hi)
+    }
+}
+
+/// The ocean current: speed V and direction psi_c (radians), each Gauss-Markov.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurrentModel {
+    pub speed: GaussMarkov,
+    pub direction: GaussMarkov,
+}
+
+impl CurrentModel {
+    /// MODEL.md defaults around a mean speed (m/s) and direction (rad): mu 0.05 1/s,
+    /// sigma 0.02 m/s/sqrt(s) and 2 deg/sqrt(s), bounds mean +-20 % and mean +-10 deg.
+    pub fn gauss_markov(speed: f64, direction: f64) -> Self {
+        Self {
+            speed: GaussMarkov {
+                mean: speed,
+                mu: 0.05,
+                sigma: 0.02,
+                lo: 0.8 * speed,
+                hi: 1.2 * speed,
+            },
+            direction: GaussMarkov {
+                mean: direction,
+                mu: 0.05,
+                sigma: 2f64.to_radians(),
+                lo: direction - 10f64.to_radians(),
+                hi: direction + 10f64.to_radians(),
+            },
+        }
+    }
+
+    /// A constant current: the same processes with sigma 0, starting at their means.
+    pub fn constant(speed: f64, direction: f64) -> Self {
+        let mut c = Self::gauss_markov(speed, direction);
+        c.speed.sigma = 0.0;
+        c.direction.sigma = 0.0;
+        c
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        check("speed", self.speed.mean, |v| v >= 0.0, "current speed must be finite and >= 0")?;
+        self.speed.validate("speed")?;
+        check("speed lo", self.speed.lo, |v| v >= 0.0, "the lower speed bound must be >= 0")?;
+        self.direction.validate("direction")
+    }
+
+    /// The per-run state, starting at the means (MODEL.md: each process starts at its mean).
+    pub fn start(&self, dt: f64) -> CurrentState {
+        CurrentState {
+            speed: self.speed.mean,
+            direction: self.direction.mean,
+            speed_step: self.speed.discretise(dt),
+            direction_step: self.direction.discretise(dt),
+        }
+    }
+}
+
+/// The current as one run sees it, advanced once per integration step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurrentState {
+    pub speed: f64,
+    pub direction: f64,
+    speed_step: DiscreteGaussMarkov,
+    direction_step: DiscreteGaussMarkov,
+}
+
+impl CurrentState {
+    /// Earth-fixed velocity `[V cos psi_c, V sin psi_c]` (paper Eqs. 24-25).
+    #[inline]
+    pub fn velocity_ef(&self) -> Vector2<f64> {
+        let (s, c) = self.direction.sin_cos();
+        Vector2::new(self.speed * c, self.speed * s)
+    }
+
+    #[inline]
+    pub fn advance<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+        self.speed = self.speed_step.next(self.speed, rng);
+        self.direction = self.direction_step.next(self.direction, rng);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn stays_in_bounds() {
+        let mut c = CurrentModel::gauss_markov(0.5, 1.0);
+        c.speed.sigma = 0.5; // loud enough to hit the bounds often
+        c.direction.sigma = 0.5;
+        let mut st = c.start(0.01);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (mut hit_lo, mut hit_hi) = (false, false);
+        for _ in 0..200_000 {
+            st.advance(&mut rng);
+            assert!(st.speed >= 0.4 && st.speed <= 0.6);
+            assert!((st.direction - 1.0).abs() <= 10f64.to_radians() + 1e-15);
+            hit_lo |= st.speed == 0.4;
+            hit_hi |= st.speed == 0.6;
+        }
+        assert!(hit_lo && hit_hi, "the test must exercise the clamp");
+    }
+
+    #[test]
+    fn stationary_variance_matches_closed_form() {
+        // Bounds far away so that clamping does not matter: sample variance over a long
+        // run (many correlation times 1/mu) against sigma^2 / (2 mu).
+        let gm = GaussMarkov {
+            mean: 1.0,
+            mu: 0.5,
+            sigma: 0.2,
+            lo: -1e9,
+            hi: 1e9,
+        };
+        let step = gm.discretise(0.1);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut x = gm.mean;
+        let n = 2_000_000;
+        let (mut sum, mut sum2) = (0.0, 0.0);
+        for _ in 0..n {
+            x = step.next(x, &mut rng);
+            sum += x;
+            sum2 += x * x;
+        }
+        let mean = sum / n as f64;
+        let var = sum2 / n as f64 - mean * mean;
+        let expect = gm.stationary_variance(); // 0.04
+        // 200 s / 2 s correlation time ~ 100 000 independent samples: ~0.5 % standard error.
+        assert!((var / expect - 1.0).abs() < 0.03, "var {var} vs {expect}");
+        assert!((mean - 1.0).abs() < 0.01);
+    }
+
+    #[test]
+    fn constant_current_is_constant_and_draws_nothing() {
+        let c = CurrentModel::constant(0.5, 0.3);
+        let mut st = c.start(0.01);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut untouched = rng.clone();
+        for _ in 0..100 {
+            st.advance(&mut rng);
+        }
+        assert_eq!(st.speed, 0.5);
+        assert_eq!(st.direction, 0.3);
+        assert_eq!(rng.next_u64(), untouched.next_u64());
+    }
+
+    #[test]
+    fn rejects_negative_speed() {
+        let c = CurrentModel::constant(-0.1, 0.0);
+        assert!(c.validate().unwrap_err().to_string().contains("speed"));
+    }
+}

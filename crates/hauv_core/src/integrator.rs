@@ -1,0 +1,42 @@
+//! Fixed-step fourth-order Runge-Kutta (MODEL.md: "the plant is integrated with fixed-step RK4").
+//!
+//! Written here rather than taken from a crate: the controller, allocation and current are
+//! held over the step (zero-order hold), so the step is one closure call pattern on
+//! stack-allocated vectors, with no allocation and no adaptive machinery to bypass.
+
+use nalgebra::Vector6;
+
+/// One RK4 step of `x_dot = f(x)` of length `dt`.
+#[inline]
+pub fn rk4_step<F>(x: &Vector6<f64>, dt: f64, f: &F) -> Vector6<f64>
+where
+    F: Fn(&Vector6<f64>) -> Vector6<f64>,
+{
+    let h = 0.5 * dt;
+    let k1 = f(x);
+    let k2 = f(&(x + k1 * h));
+    let k3 = f(&(x + k2 * h));
+    let k4 = f(&(x + k3 * dt));
+    x + (k1 + (k2 + k3) * 2.0 + k4) * (dt / 6.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fourth_order_on_linear_system() {
+        // x_dot = -x: the RK4 error after a fixed time shrinks 16-fold when dt halves.
+        let f = |x: &Vector6<f64>| -x;
+        let err = |dt: f64| {
+            let n = (1.0 / dt).round() as usize;
+            let mut x = Vector6::repeat(1.0);
+            for _ in 0..n {
+                x = rk4_step(&x, dt, &f);
+            }
+            (x[0] - (-1.0f64).exp()).abs()
+        };
+        let ratio = err(0.1) / err(0.05);
+        assert!((ratio - 16.0).abs() < 1.0, "ratio {ratio}");
+    }
+}

@@ -1,0 +1,181 @@
+//! Vehicle parameters (paper Tables 1 and 2, SNAME names; MODEL.md "Parameters").
+
+use crate::error::{finite, positive, HauvError, Result};
+
+/// Rigid-body and hydrodynamic parameters of the 3-DOF horizontal-plane model.
+///
+/// Field names follow MODEL.md. Hydrodynamic derivatives keep the SNAME sign
+/// convention: added mass and damping derivatives are normally negative.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleParams {
+    pub m: f64,
+    pub izz: f64,
+    pub x_g: f64,
+    pub y_g: f64,
+    pub x_udot: f64,
+    pub y_vdot: f64,
+    pub y_rdot: f64,
+    pub n_vdot: f64,
+    pub n_rdot: f64,
+    pub x_u: f64,
+    pub y_v: f64,
+    pub n_r: f64,
+    pub x_uu: f64,
+    pub y_vv: f64,
+    pub n_rr: f64,
+}
+
+/// Number of parameters perturbed by the model uncertainty (all but x_g, y_g).
+pub const N_FACTORS: usize = 13;
+
+/// The order in which uncertainty factors are drawn and reported (MODEL.md "Model uncertainty").
+pub const FACTOR_NAMES: [&str; N_FACTORS] = [
+    "m", "izz", "x_udot", "y_vdot", "y_rdot", "n_vdot", "n_rdot", "x_u", "y_v", "n_r", "x_uu",
+    "y_vv", "n_rr",
+];
+
+/// Every field, in declaration order (the order the bindings exchange them in).
+pub const PARAM_NAMES: [&str; 15] = [
+    "m", "izz", "x_g", "y_g", "x_udot", "y_vdot", "y_rdot", "n_vdot", "n_rdot", "x_u", "y_v",
+    "n_r", "x_uu", "y_vv", "n_rr",
+];
+
+impl Default for VehicleParams {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl VehicleParams {
+    /// The paper's vehicle (Tables 1 and 2; MODEL.md readings 1 and 2).
+    pub const fn paper() -> Self {
+        Self {
+            m: 80.0,
+            izz: 23.2,
+            x_g: 0.0,
+            y_g: 0.0,
+            x_udot: -29.0,
+            y_vdot: -30.0,
+            y_rdot: 1.93,
+            n_vdot: 1.93,
+            n_rdot: -3.3,
+            x_u: -72.0,
+            y_v: -77.0,
+            n_r: -30.0,
+            x_uu: -227.18,
+            y_vv: -405.41,
+            n_rr: -12.937,
+        }
+    }
+
+    pub fn to_array(&self) -> [f64; 15] {
+        [
+            self.m, self.izz, self.x_g, self.y_g, self.x_udot, self.y_vdot, self.y_rdot,
+            self.n_vdot, self.n_rdot, self.x_u, self.y_v, self.n_r, self.x_uu, self.y_vv,
+            self.n_rr,
+        ]
+    }
+
+    /// Builds from the 15 values in `PARAM_NAMES` order and validates them.
+    pub fn from_array(a: &[f64]) -> Result<Self> {
+        let a: [f64; 15] = a.try_into().map_err(|_| HauvError::Shape {
+            name: "params",
+            expected: "(15,)",
+            got: format!("({},)", a.len()),
+        })?;
+        let p = Self {
+            m: a[0],
+            izz: a[1],
+            x_g: a[2],
+            y_g: a[3],
+            x_udot: a[4],
+            y_vdot: a[5],
+            y_rdot: a[6],
+            n_vdot: a[7],
+            n_rdot: a[8],
+            x_u: a[9],
+            y_v: a[10],
+            n_r: a[11],
+            x_uu: a[12],
+            y_vv: a[13],
+            n_rr: a[14],
+        };
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// Finite values and positive mass and inertia. Positive definiteness of M is
+    /// checked by `Vehicle::new`, which builds M.
+    pub fn validate(&self) -> Result<()> {
+        positive("m", self.m)?;
+        positive("izz", self.izz)?;
+        for (name, v) in PARAM_NAMES.iter().zip(self.to_array()) {
+            finite(name, v)?;
+        }
+        Ok(())
+    }
+
+    /// The perturbed "true" plant: each of the 13 uncertain parameters scaled by its
+    /// factor, in `FACTOR_NAMES` order (paper Sec. IV-A).
+    pub fn scaled(&self, f: &[f64; N_FACTORS]) -> Self {
+        Self {
+            m: self.m * f[0],
+            izz: self.izz * f[1],
+            x_g: self.x_g,
+            y_g: self.y_g,
+            x_udot: self.x_udot * f[2],
+            y_vdot: self.y_vdot * f[3],
+            y_rdot: self.y_rdot * f[4],
+            n_vdot: self.n_vdot * f[5],
+            n_rdot: self.n_rdot * f[6],
+            x_u: self.x_u * f[7],
+            y_v: self.y_v * f[8],
+            n_r: self.n_r * f[9],
+            x_uu: self.x_uu * f[10],
+            y_vv: self.y_vv * f[11],
+            n_rr: self.n_rr * f[12],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn array_round_trip_and_names_agree() {
+        let p = VehicleParams::paper();
+        assert_eq!(VehicleParams::from_array(&p.to_array()), Ok(p));
+        assert_eq!(PARAM_NAMES.len(), p.to_array().len());
+        // Every factor name is a parameter name, and x_g, y_g are the only ones left out.
+        let left: Vec<_> = PARAM_NAMES
+            .iter()
+            .filter(|n| !FACTOR_NAMES.contains(n))
+            .collect();
+        assert_eq!(left, [&"x_g", &"y_g"]);
+    }
+
+    #[test]
+    fn scaled_multiplies_each_named_field() {
+        let p = VehicleParams::paper();
+        for (i, name) in FACTOR_NAMES.iter().enumerate() {
+            let mut f = [1.0; N_FACTORS];
+            f[i] = 2.0;
+            let q = p.scaled(&f).to_array();
+            for (j, pname) in PARAM_NAMES.iter().enumerate() {
+                let expect = if pname == name { 2.0 } else { 1.0 } * p.to_array()[j];
+                assert_eq!(q[j], expect, "factor {name} on {pname}");
+            }
+        }
+    }
+
+    #[test]
+    fn invalid_values_name_the_parameter() {
+        let mut p = VehicleParams::paper();
+        p.m = -1.0;
+        assert!(p.validate().unwrap_err().to_string().starts_with("m = -1"));
+        let mut p = VehicleParams::paper();
+        p.n_rr = f64::NAN;
+        assert!(p.validate().unwrap_err().to_string().starts_with("n_rr"));
+    }
+}

@@ -1,0 +1,108 @@
+//! A station-keeping scenario: what is fixed before any random draw (MODEL.md "Scenarios").
+
+use crate::current::CurrentModel;
+use crate::error::{check, finite_slice, positive, HauvError, Result};
+use crate::params::VehicleParams;
+use crate::thrusters::ThrusterLayout;
+use nalgebra::Vector3;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scenario {
+    /// Length of the run, s.
+    pub duration: f64,
+    /// Integration (and control) step, s.
+    pub dt: f64,
+    /// Initial `[x, y, psi]` (m, m, rad); the vehicle starts at rest.
+    pub start: Vector3<f64>,
+    /// Station to hold, `[x_d, y_d, psi_d]` (m, m, rad).
+    pub target: Vector3<f64>,
+    pub current: CurrentModel,
+    /// Half-width u of the uniform model-error factors [1 - u, 1 + u].
+    pub uncertainty: f64,
+    /// The nominal vehicle (the controller's model; the plant is this scaled by the draw).
+    pub vehicle: VehicleParams,
+    pub thrusters: ThrusterLayout,
+}
+
+impl Scenario {
+    /// The paper's simulation (Figs. 5-8): hold (0, 0), heading 0 -> 90 deg, 0.5 m/s at
+    /// 60 deg Gauss-Markov current, +-35 % uncertainty. 60 s at dt = 0.01 s.
+    pub fn paper_simulation() -> Self {
+        Self {
+            duration: 60.0,
+            dt: 0.01,
+            start: Vector3::zeros(),
+            target: Vector3::new(0.0, 0.0, 90f64.to_radians()),
+            current: CurrentModel::gauss_markov(0.5, 60f64.to_radians()),
+            uncertainty: 0.35,
+            vehicle: VehicleParams::paper(),
+            thrusters: ThrusterLayout::paper(),
+        }
+    }
+
+    /// The paper's experiment (Fig. 10): heading 0 -> 120 deg for 90 s, 1 knot (0.514 m/s)
+    /// at 90 deg. (That the SMC runs without current feed-forward belongs to the controller.)
+    pub fn paper_experiment() -> Self {
+        Self {
+            duration: 90.0,
+            target: Vector3::new(0.0, 0.0, 120f64.to_radians()),
+            current: CurrentModel::gauss_markov(0.514, 90f64.to_radians()),
+            ..Self::paper_simulation()
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        positive("duration", self.duration)?;
+        positive("dt", self.dt)?;
+        if self.dt > self.duration {
+            return Err(HauvError::Parameter {
+                name: "dt",
+                value: self.dt.to_string(),
+                allowed: "must be <= duration",
+            });
+        }
+        if self.steps() > MAX_STEPS {
+            return Err(HauvError::Parameter {
+                name: "dt",
+                value: self.dt.to_string(),
+                allowed: "duration / dt must be at most 1e9 steps",
+            });
+        }
+        finite_slice("start", self.start.as_slice())?;
+        finite_slice("target", self.target.as_slice())?;
+        check("uncertainty", self.uncertainty, |u| (0.0..1.0).contains(&u), "must be in [0, 1)")?;
+        self.current.validate()?;
+        self.vehicle.validate()?;
+        self.thrusters.validate()
+    }
+
+    /// Number of integration steps, `round(duration / dt)`.
+    pub fn steps(&self) -> usize {
+        (self.duration / self.dt).round().max(1.0) as usize
+    }
+}
+
+/// A bound that keeps a typo in dt from asking for an endless run.
+const MAX_STEPS: usize = 1_000_000_000;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_scenarios_are_valid() {
+        Scenario::paper_simulation().validate().unwrap();
+        Scenario::paper_experiment().validate().unwrap();
+        assert_eq!(Scenario::paper_simulation().steps(), 6000);
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let base = Scenario::paper_simulation();
+        let err = |s: Scenario| s.validate().unwrap_err().to_string();
+        assert!(err(Scenario { dt: 0.0, ..base }).starts_with("dt"));
+        assert!(err(Scenario { dt: 100.0, ..base }).contains("<= duration"));
+        assert!(err(Scenario { duration: -1.0, ..base }).starts_with("duration"));
+        assert!(err(Scenario { uncertainty: 1.0, ..base }).starts_with("uncertainty"));
+    }
+}

@@ -1,0 +1,56 @@
+//! Reproducible randomness. Every run's numbers come from one 64-bit run seed; the
+//! Monte Carlo derives run seeds from (sweep seed, run index) alone, so results do not
+//! depend on threads, chunking or machine.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// Stream of a run's generator that draws the 13 uncertainty factors.
+const FACTOR_STREAM: u64 = 0;
+/// Stream that drives the ocean current's noise.
+const CURRENT_STREAM: u64 = 1;
+
+/// SplitMix64's finaliser: a bijective mix of 64 bits (Steele, Lea and Flood 2014).
+/// Written here because it is four lines and the seed derivation must never change
+/// with a dependency's version.
+#[inline]
+pub fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of run `index` in a sweep seeded with `seed`.
+#[inline]
+pub fn run_seed(seed: u64, index: u64) -> u64 {
+    splitmix64(splitmix64(seed) ^ splitmix64(index.wrapping_add(0xD1B5_4A32_D192_ED03)))
+}
+
+/// The generators of one run: independent ChaCha8 streams of the same key, so that the
+/// factors do not depend on how many current samples a run draws and vice versa.
+pub fn run_generators(seed: u64) -> (ChaCha8Rng, ChaCha8Rng) {
+    let mut factors = ChaCha8Rng::seed_from_u64(seed);
+    factors.set_stream(FACTOR_STREAM);
+    let mut current = ChaCha8Rng::seed_from_u64(seed);
+    current.set_stream(CURRENT_STREAM);
+    (factors, current)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    #[test]
+    fn run_seeds_are_distinct_and_streams_independent() {
+        let mut seen = std::collections::HashSet::new();
+        for s in 0..4 {
+            for i in 0..10_000 {
+                assert!(seen.insert(run_seed(s, i)));
+            }
+        }
+        let (mut a, mut b) = run_generators(5);
+        assert_ne!(a.next_u64(), b.next_u64());
+    }
+}
