@@ -5,6 +5,8 @@
 //! and PD control, and the closed-loop runner. Pure Rust; the Python bindings live in
 //! `hauv_py`. Equations follow `MODEL.md`, which fixes one reading of the paper.
 
+#![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used))]
+
 pub mod allocation;
 pub mod control;
 pub mod current;
@@ -29,3 +31,4 @@ pub use params::{VehicleParams, FACTOR_NAMES, N_FACTORS};
 pub use scenario::Scenario;
 pub use simulation::{ClosedLoop, Observer, RunSummary, Trajectory};
 pub use thrusters::ThrusterLayout;
+pub use nalgebra;

@@ -31,7 +31,9 @@ pub fn tracking_error(state: &Vector6<f64>, target: &Vector3<f64>) -> (Vector3<f
 }
 
 /// One of the laws this crate ships, chosen at run time and dispatched once per run so the
-/// step loop is monomorphised.
+/// step loop is monomorphised. The SMC variant carries its nominal model and is larger;
+/// specs are built once per run, so the size difference costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ControllerSpec {
     SlidingMode(SlidingMode),

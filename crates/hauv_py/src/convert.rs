@@ -1,0 +1,39 @@
+//! Fixed-size vectors from Python sequences, with errors that name the argument.
+
+use crate::errors::to_py;
+use hauv_core::nalgebra::Vector3;
+use hauv_core::HauvError;
+use pyo3::PyResult;
+
+/// Exactly N finite values.
+pub fn fixed<const N: usize>(name: &'static str, v: &[f64]) -> PyResult<[f64; N]> {
+    let arr: [f64; N] = v.try_into().map_err(|_| {
+        to_py(HauvError::Shape {
+            name,
+            expected: shape_of(N),
+            got: format!("({},)", v.len()),
+        })
+    })?;
+    if let Some(bad) = arr.iter().find(|x| !x.is_finite()) {
+        return Err(to_py(HauvError::Parameter {
+            name,
+            value: bad.to_string(),
+            allowed: "every component must be finite",
+        }));
+    }
+    Ok(arr)
+}
+
+fn shape_of(n: usize) -> &'static str {
+    match n {
+        2 => "(2,)",
+        3 => "(3,)",
+        4 => "(4,)",
+        6 => "(6,)",
+        _ => "(n,)",
+    }
+}
+
+pub fn vector3(name: &'static str, v: &[f64]) -> PyResult<Vector3<f64>> {
+    Ok(fixed::<3>(name, v)?.into())
+}

@@ -1,0 +1,38 @@
+"""hauv: station keeping of a hovering over-actuated AUV in the horizontal plane.
+
+Sliding-mode and PD control, weighted pseudo-inverse and saturation-aware thrust
+allocation, a bounded Gauss-Markov ocean current and +-35 % model uncertainty, on a Rust
+core. Equations and defaults follow MODEL.md's reading of the paper.
+"""
+
+from ._hauv import ChoiceError, HauvError, ModelError, ParameterError, ShapeError
+from .control import PD, SlidingMode
+from .current import Current
+from .scenario import Scenario
+from .simulation import METRIC_NAMES, Run, simulate
+from .thrusters import ALLOCATION_METHODS, ThrusterLayout, allocate
+from .vehicle import FACTOR_NAMES, PARAM_NAMES, Vehicle, VehicleParams
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ALLOCATION_METHODS",
+    "ChoiceError",
+    "Current",
+    "FACTOR_NAMES",
+    "HauvError",
+    "METRIC_NAMES",
+    "ModelError",
+    "PARAM_NAMES",
+    "PD",
+    "ParameterError",
+    "Run",
+    "Scenario",
+    "ShapeError",
+    "SlidingMode",
+    "ThrusterLayout",
+    "Vehicle",
+    "VehicleParams",
+    "allocate",
+    "simulate",
+]

@@ -1,0 +1,45 @@
+"""Argument checks shared by the public classes: shapes and finiteness at the boundary,
+with messages that name the argument. Range checks live in the Rust core."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from . import _hauv
+
+HauvError = _hauv.HauvError
+ParameterError = _hauv.ParameterError
+ShapeError = _hauv.ShapeError
+
+
+def vector(name: str, value: Any, n: int) -> np.ndarray:
+    """`value` as a float array of shape (n,), or a ShapeError/ParameterError naming `name`."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"{name} must be {n} numbers, got {value!r}") from exc
+    if arr.shape != (n,):
+        raise ShapeError(f"{name} must have shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name} = {arr.tolist()} is invalid: every component must be finite")
+    return arr
+
+
+def triple(name: str, value: Any) -> tuple[float, float, float]:
+    """A per-axis gain: a scalar applies to every axis."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.repeat(arr, 3)
+    a = vector(name, arr, 3)
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+def seed(value: Any) -> int:
+    if isinstance(value, (bool, float)) or not isinstance(value, (int, np.integer)):
+        raise ParameterError(f"seed = {value!r} is invalid: must be an integer in [0, 2**64)")
+    v = int(value)
+    if not 0 <= v < 2**64:
+        raise ParameterError(f"seed = {v} is invalid: must be an integer in [0, 2**64)")
+    return v

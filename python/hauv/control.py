@@ -1,0 +1,94 @@
+"""Station-keeping control laws: the paper's sliding-mode controller and the PD baseline.
+
+Each can run in the package's simulator (`hauv.simulate`) or in a caller's own loop via
+`force(...)`, which evaluates the law on the controller's nominal model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from . import _hauv
+from ._validate import triple, vector
+from .vehicle import VehicleParams
+
+
+class _Law:
+    """What both laws share: validation on construction and evaluation in a caller's loop."""
+
+    def _spec(self) -> dict:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _validate(self) -> None:
+        _hauv.ControlLaw(self._spec(), VehicleParams().to_list())
+
+    def bind(self, vehicle: Optional[VehicleParams] = None) -> "_hauv.ControlLaw":
+        """The law bound to a nominal model (default: the paper's vehicle)."""
+        return _hauv.ControlLaw(self._spec(), (vehicle or VehicleParams()).to_list())
+
+    def force(self, state, target=(0.0, 0.0, 0.0), current=(0.0, 0.0), vehicle: Optional[VehicleParams] = None) -> np.ndarray:
+        """Commanded body force tau = [X, Y, N] for state [x, y, psi, u, v, r] (psi in rad),
+        target (x m, y m, heading deg) and the measured earth-frame current (vx, vy) m/s."""
+        t = vector("target", target, 3)
+        return self.bind(vehicle).force(
+            vector("state", state, 6).tolist(),
+            [t[0], t[1], math.radians(t[2])],
+            vector("current", current, 2).tolist(),
+        )
+
+
+@dataclass(frozen=True)
+class SlidingMode(_Law):
+    """Sliding-mode station keeping with a boundary layer (paper Eq. 46, body-frame form):
+
+    tau = M^ nu_ref_dot + C_RB^(nu) nu_ref + C_A^(nu_r^) nu_ref_r + D^(nu_r^) nu_ref_r + R^T beta sat(s / phi),
+    s = e_dot + Lambda e. With `current_feedforward=False` the controller assumes still water.
+    """
+
+    lam: tuple = (7.0, 7.0, 10.0)
+    beta: tuple = (0.5, 0.5, 0.5)
+    phi: tuple = (0.1, 0.1, 0.1)
+    current_feedforward: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("lam", "beta", "phi"):
+            object.__setattr__(self, name, triple(name, getattr(self, name)))
+        object.__setattr__(self, "current_feedforward", bool(self.current_feedforward))
+        self._validate()
+
+    def _spec(self) -> dict:
+        return {
+            "kind": "smc",
+            "lam": list(self.lam),
+            "beta": list(self.beta),
+            "phi": list(self.phi),
+            "current_feedforward": self.current_feedforward,
+        }
+
+    def lyapunov(self, state, target=(0.0, 0.0, 0.0), vehicle: Optional[VehicleParams] = None) -> float:
+        """V = 1/2 s^T M_E s of the stability proof (paper Eq. 48) on the nominal model."""
+        t = vector("target", target, 3)
+        return self.bind(vehicle).lyapunov(vector("state", state, 6).tolist(), [t[0], t[1], math.radians(t[2])])
+
+
+@dataclass(frozen=True)
+class PD(_Law):
+    """The PD baseline: tau = R^T (Kp e + Kd e_dot)."""
+
+    kp: tuple = (100.0, 100.0, 50.0)
+    kd: tuple = (200.0, 200.0, 50.0)
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kd"):
+            object.__setattr__(self, name, triple(name, getattr(self, name)))
+        self._validate()
+
+    def _spec(self) -> dict:
+        return {"kind": "pd", "kp": list(self.kp), "kd": list(self.kd)}
+
+
+Controller = _Law

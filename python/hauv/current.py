@@ -1,0 +1,71 @@
+"""Ocean current: speed and direction as bounded first-order Gauss-Markov processes
+(paper Eqs. 21-25; defaults from MODEL.md)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+import numpy as np
+
+from . import _hauv
+
+
+@dataclass(frozen=True)
+class Current:
+    """`x_dot = -mu (x - mean) + w`, clamped to its bounds, for speed (m/s) and direction (deg).
+
+    Bounds default to mean +-20 % (speed) and mean +-10 deg (direction). Both processes
+    start at their means. A sigma of 0 gives a constant current.
+    """
+
+    speed: float = 0.5
+    direction_deg: float = 60.0
+    speed_mu: float = 0.05
+    speed_sigma: float = 0.02
+    speed_bounds: Optional[Tuple[float, float]] = None
+    direction_mu: float = 0.05
+    direction_sigma_deg: float = 2.0
+    direction_bounds_deg: Optional[Tuple[float, float]] = None
+
+    def __post_init__(self) -> None:
+        for name in ("speed", "direction_deg", "speed_mu", "speed_sigma", "direction_mu", "direction_sigma_deg"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+        if self.speed_bounds is None:
+            object.__setattr__(self, "speed_bounds", (0.8 * self.speed, 1.2 * self.speed))
+        if self.direction_bounds_deg is None:
+            d = self.direction_deg
+            object.__setattr__(self, "direction_bounds_deg", (d - 10.0, d + 10.0))
+        for name in ("speed_bounds", "direction_bounds_deg"):
+            b = tuple(float(x) for x in getattr(self, name))
+            if len(b) != 2:
+                raise _hauv.ShapeError(f"{name} must be (lo, hi), got {b}")
+            object.__setattr__(self, name, b)
+        _hauv.check_current(self._spec())
+
+    @classmethod
+    def constant(cls, speed: float = 0.5, direction_deg: float = 60.0) -> "Current":
+        return cls(speed=speed, direction_deg=direction_deg, speed_sigma=0.0, direction_sigma_deg=0.0)
+
+    @classmethod
+    def gauss_markov(cls, speed: float = 0.5, direction_deg: float = 60.0, **kwargs) -> "Current":
+        """A Gauss-Markov current; keyword arguments are the other fields of Current."""
+        return cls(speed=speed, direction_deg=direction_deg, **kwargs)
+
+    @property
+    def is_constant(self) -> bool:
+        return self.speed_sigma == 0.0 and self.direction_sigma_deg == 0.0
+
+    def mean_velocity(self) -> np.ndarray:
+        """Earth-frame (vx, vy) of the mean current, m/s."""
+        a = math.radians(self.direction_deg)
+        return np.array([self.speed * math.cos(a), self.speed * math.sin(a)])
+
+    def _spec(self) -> dict:
+        r = math.radians
+        lo, hi = self.direction_bounds_deg
+        return {
+            "speed": (self.speed, self.speed_mu, self.speed_sigma, *self.speed_bounds),
+            "direction": (r(self.direction_deg), self.direction_mu, r(self.direction_sigma_deg), r(lo), r(hi)),
+        }

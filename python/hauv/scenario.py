@@ -1,0 +1,72 @@
+"""Station-keeping scenarios (MODEL.md "Scenarios"). Every default is the paper simulation's."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from . import _hauv
+from ._validate import vector
+from .current import Current
+from .thrusters import ThrusterLayout
+from .vehicle import VehicleParams
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What a run is: duration and step (s), start and target as (x m, y m, heading deg),
+    the current, the model uncertainty u (plant parameters scaled by factors uniform on
+    [1 - u, 1 + u]), the nominal vehicle and the thrusters. The vehicle starts at rest."""
+
+    duration: float = 60.0
+    dt: float = 0.01
+    start: tuple = (0.0, 0.0, 0.0)
+    target: tuple = (0.0, 0.0, 90.0)
+    current: Current = field(default_factory=Current.gauss_markov)
+    uncertainty: float = 0.35
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    thrusters: ThrusterLayout = field(default_factory=ThrusterLayout)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", tuple(vector("start", self.start, 3).tolist()))
+        object.__setattr__(self, "target", tuple(vector("target", self.target, 3).tolist()))
+        for name, kind in (("current", Current), ("vehicle", VehicleParams), ("thrusters", ThrusterLayout)):
+            if not isinstance(getattr(self, name), kind):
+                raise TypeError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
+        for name in ("duration", "dt", "uncertainty"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+        _hauv.check_scenario(self._spec())
+
+    @classmethod
+    def paper_simulation(cls) -> "Scenario":
+        """Figs. 5-8: hold (0, 0), heading 0 -> 90 deg, 0.5 m/s at 60 deg, +-35 %."""
+        return cls()
+
+    @classmethod
+    def paper_experiment(cls) -> "Scenario":
+        """Fig. 10: heading 0 -> 120 deg for 90 s, 1 knot (0.514 m/s) at 90 deg, +-35 %.
+        The paper's SMC ran here without current feed-forward (the current was not measured)."""
+        return cls(duration=90.0, target=(0.0, 0.0, 120.0), current=Current.gauss_markov(0.514, 90.0))
+
+    @property
+    def steps(self) -> int:
+        return max(1, round(self.duration / self.dt))
+
+    def replace(self, **changes) -> "Scenario":
+        """A copy with some fields changed (and validated again)."""
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+    def _spec(self) -> dict:
+        deg = math.radians
+        return {
+            "duration": self.duration,
+            "dt": self.dt,
+            "start": [self.start[0], self.start[1], deg(self.start[2])],
+            "target": [self.target[0], self.target[1], deg(self.target[2])],
+            "current": self.current._spec(),
+            "uncertainty": self.uncertainty,
+            "vehicle": self.vehicle.to_list(),
+            "thrusters": self.thrusters._core(),
+        }

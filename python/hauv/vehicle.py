@@ -1,0 +1,84 @@
+"""The vehicle: parameters (paper Tables 1-2, MODEL.md names) and its plant."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _hauv
+from ._validate import vector
+
+PARAM_NAMES: tuple[str, ...] = tuple(_hauv.PARAM_NAMES)
+FACTOR_NAMES: tuple[str, ...] = tuple(_hauv.FACTOR_NAMES)
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Rigid-body and hydrodynamic parameters; the defaults are the paper's vehicle.
+
+    SNAME signs: added-mass and damping derivatives are negative for a normal hull.
+    Construction validates (finite values, m and izz > 0, M positive definite).
+    """
+
+    m: float = 80.0  # kg
+    izz: float = 23.2  # kg m^2
+    x_g: float = 0.0  # m
+    y_g: float = 0.0  # m
+    x_udot: float = -29.0  # kg
+    y_vdot: float = -30.0  # kg
+    y_rdot: float = 1.93  # kg m
+    n_vdot: float = 1.93  # kg m
+    n_rdot: float = -3.3  # kg m^2
+    x_u: float = -72.0  # kg/s
+    y_v: float = -77.0  # kg/s
+    n_r: float = -30.0  # kg m^2/s
+    x_uu: float = -227.18  # kg/m
+    y_vv: float = -405.41  # kg/m
+    n_rr: float = -12.937  # kg m^2
+
+    def __post_init__(self) -> None:
+        for name in PARAM_NAMES:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise _hauv.ParameterError(f"{name} = {value!r} is invalid: must be a real number")
+            object.__setattr__(self, name, float(value))
+        _hauv.Plant(self.to_list())  # raises with the parameter's name
+
+    def to_list(self) -> list[float]:
+        return [getattr(self, n) for n in PARAM_NAMES]
+
+    def scaled(self, factors) -> "VehicleParams":
+        """The parameters with each uncertain one multiplied by its factor (FACTOR_NAMES order)."""
+        f = vector("factors", factors, len(FACTOR_NAMES))
+        return dataclasses.replace(self, **{n: getattr(self, n) * k for n, k in zip(FACTOR_NAMES, f)})
+
+
+class Vehicle:
+    """The 3-DOF plant: `M nu_dot = tau - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r`."""
+
+    def __init__(self, params: VehicleParams | None = None) -> None:
+        self.params = VehicleParams() if params is None else params
+        if not isinstance(self.params, VehicleParams):
+            raise TypeError(f"params must be a VehicleParams, got {type(self.params).__name__}")
+        self._plant = _hauv.Plant(self.params.to_list())
+
+    def __repr__(self) -> str:
+        return f"Vehicle({self.params!r})"
+
+    def __reduce__(self):
+        return (Vehicle, (self.params,))
+
+    def mass_matrix(self) -> np.ndarray:
+        """M = M_RB + M_A, shape (3, 3)."""
+        return self._plant.mass_matrix()
+
+    def derivative(self, state, tau, current=(0.0, 0.0)) -> np.ndarray:
+        """d/dt of the state [x, y, psi, u, v, r] (m, rad, m/s, rad/s) under the body-frame
+        force tau = [X, Y, N] (N, N, N m) and the earth-frame current (vx, vy) in m/s."""
+        return self._plant.derivative(
+            vector("state", state, 6).tolist(),
+            vector("tau", tau, 3).tolist(),
+            vector("current", current, 2).tolist(),
+        )
