@@ -1,0 +1,75 @@
+"""Every invalid value raises a ValueError naming the parameter and what is allowed."""
+
+import math
+
+import numpy as np
+import pytest
+
+import hauv
+
+nan, inf = math.nan, math.inf
+
+
+@pytest.mark.parametrize(
+    "make, name",
+    [
+        (lambda: hauv.VehicleParams(m=0.0), "m"),
+        (lambda: hauv.VehicleParams(m=nan), "m"),
+        (lambda: hauv.VehicleParams(izz=-1.0), "izz"),
+        (lambda: hauv.VehicleParams(x_uu=inf), "x_uu"),
+        (lambda: hauv.VehicleParams(x_udot=500.0), "positive definite"),
+        (lambda: hauv.Scenario(dt=0.0), "dt"),
+        (lambda: hauv.Scenario(dt=-0.01), "dt"),
+        (lambda: hauv.Scenario(dt=100.0), "dt"),
+        (lambda: hauv.Scenario(duration=0.0), "duration"),
+        (lambda: hauv.Scenario(uncertainty=1.0), "uncertainty"),
+        (lambda: hauv.Scenario(uncertainty=-0.1), "uncertainty"),
+        (lambda: hauv.Scenario(start=(0, 0)), "start"),
+        (lambda: hauv.Scenario(target=(0, nan, 0)), "target"),
+        (lambda: hauv.Current.constant(speed=-0.5), "speed"),
+        (lambda: hauv.Current.gauss_markov(speed_mu=0.0), "mu"),
+        (lambda: hauv.Current.gauss_markov(speed_sigma=-1.0), "sigma"),
+        (lambda: hauv.ThrusterLayout(limit=0.0), "limit"),
+        (lambda: hauv.ThrusterLayout(limit=-5.0), "limit"),
+        (lambda: hauv.ThrusterLayout(theta_deg=0.0), "rank"),
+        (lambda: hauv.ThrusterLayout(theta_deg=90.0), "rank"),
+        (lambda: hauv.ThrusterLayout(d_f=0.0, d_s=0.0), "rank"),
+        (lambda: hauv.allocate([1.0, 2.0]), "tau"),
+        (lambda: hauv.allocate([1.0, nan, 0.0]), "tau"),
+        (lambda: hauv.allocate([1.0, 2.0, 3.0], weights=[1, 1, 0, 1]), "weights"),
+        (lambda: hauv.allocate([1.0, 2.0, 3.0], weights=[1, 1, 1]), "weights"),
+        (lambda: hauv.allocate([1.0, 2.0, 3.0], method="lsq"), "method"),
+        (lambda: hauv.SlidingMode(lam=(7, 0, 10)), "lam"),
+        (lambda: hauv.SlidingMode(lam=(7, -1, 10)), "lam"),
+        (lambda: hauv.SlidingMode(phi=0.0), "phi"),
+        (lambda: hauv.SlidingMode(beta=(-1, 0, 0)), "beta"),
+        (lambda: hauv.PD(kp=(0, 1, 1)), "kp"),
+        (lambda: hauv.Vehicle().derivative(np.zeros(5), np.zeros(3)), "state"),
+        (lambda: hauv.Vehicle().derivative(np.full(6, nan), np.zeros(3)), "state"),
+        (lambda: hauv.Vehicle().derivative(np.zeros(6), [inf, 0, 0]), "tau"),
+        (lambda: hauv.Vehicle().derivative(np.zeros((2, 3)), np.zeros(3)), "state"),
+        (lambda: hauv.simulate(allocation="best"), "allocation"),
+        (lambda: hauv.simulate(seed=-1), "seed"),
+        (lambda: hauv.simulate(seed=1.5), "seed"),
+    ],
+)
+def test_bad_input_raises_value_error_naming_it(make, name):
+    with pytest.raises(ValueError, match=name) as info:
+        make()
+    assert isinstance(info.value, hauv.HauvError)
+
+
+def test_misspelled_keywords_raise():
+    with pytest.raises(TypeError):
+        hauv.VehicleParams(mass=80.0)
+    with pytest.raises(TypeError):
+        hauv.Scenario(durration=10.0)
+    with pytest.raises(TypeError):
+        hauv.SlidingMode(lambda_=(1, 1, 1))
+
+
+def test_messages_say_what_is_allowed():
+    with pytest.raises(hauv.ParameterError, match=r"\[0, 1\)"):
+        hauv.Scenario(uncertainty=2.0)
+    with pytest.raises(hauv.ParameterError, match="> 0"):
+        hauv.Scenario(dt=0.0)
