@@ -8,6 +8,7 @@ core. Equations and defaults follow MODEL.md's reading of the paper.
 from ._hauv import ChoiceError, HauvError, ModelError, ParameterError, ShapeError
 from .control import PD, SlidingMode
 from .current import Current
+from .montecarlo import Comparison, MonteCarloResult, compare, monte_carlo, run_seed
 from .scenario import Scenario
 from .simulation import METRIC_NAMES, Run, simulate
 from .thrusters import ALLOCATION_METHODS, ThrusterLayout, allocate
@@ -18,11 +19,13 @@ __version__ = "0.1.0"
 __all__ = [
     "ALLOCATION_METHODS",
     "ChoiceError",
+    "Comparison",
     "Current",
     "FACTOR_NAMES",
     "HauvError",
     "METRIC_NAMES",
     "ModelError",
+    "MonteCarloResult",
     "PARAM_NAMES",
     "PD",
     "ParameterError",
@@ -34,5 +37,8 @@ __all__ = [
     "Vehicle",
     "VehicleParams",
     "allocate",
+    "compare",
+    "monte_carlo",
+    "run_seed",
     "simulate",
 ]

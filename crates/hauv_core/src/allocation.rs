@@ -42,6 +42,10 @@ pub struct Allocator {
     t: Matrix3x4<f64>,
     t_pinv: Matrix4x3<f64>,
     null: Vector4<f64>,
+    /// Componentwise 1 / null (infinite where null is 0): multiplications on the hot path.
+    null_inv: Vector4<f64>,
+    /// `T^T T`, for the least-squares fallback.
+    gram: Matrix4<f64>,
     weights: Vector4<f64>,
     limit: f64,
 }
@@ -63,10 +67,13 @@ impl Allocator {
             .try_inverse()
             .ok_or(HauvError::Layout { rank: 2 })?;
         let t_pinv = w_inv * t.transpose() * gram;
+        let null = ThrusterLayout::null_vector(&t);
         Ok(Self {
             t,
             t_pinv,
-            null: ThrusterLayout::null_vector(&t),
+            null,
+            null_inv: null.map(|n| 1.0 / n),
+            gram: t.transpose() * t,
             weights,
             limit: layout.limit,
         })
@@ -124,14 +131,15 @@ impl Allocator {
         let l = self.limit;
         let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
         for i in 0..4 {
-            let n = self.null[i];
-            if n == 0.0 {
+            let inv = self.null_inv[i];
+            if !inv.is_finite() {
+                // This thruster does not move along the null line.
                 if u0[i].abs() > l {
                     return None;
                 }
                 continue;
             }
-            let (a, b) = ((-l - u0[i]) / n, (l - u0[i]) / n);
+            let (a, b) = ((-l - u0[i]) * inv, (l - u0[i]) * inv);
             lo = lo.max(a.min(b));
             hi = hi.min(a.max(b));
         }
@@ -146,53 +154,65 @@ impl Allocator {
         Some((u0 + self.null * t).map(|x| x.clamp(-l, l)))
     }
 
-    /// A minimiser of `|T U - tau|` over the box |U_i| <= L, by enumerating which thrusters
-    /// sit at +L, at -L or strictly inside (3^4 - 1 patterns). For each pattern the free
-    /// thrusters solve an unconstrained least-squares problem; the minimiser is one of the
-    /// patterns whose solution stays inside the box (KKT). Written by hand because four
-    /// variables make enumeration exact, allocation-free and fast enough for the few
-    /// saturated steps, where a general QP crate would allocate on every call.
+    /// A minimiser of `|T U - tau|` over the box |U_i| <= L when no U in the box gives tau.
+    /// The minimiser then lies on the boundary of the zonotope T [-L, L]^4, whose faces are
+    /// parallelograms spanned by two columns: at most two thrusters are strictly inside
+    /// the limits, the others at +-L. So the patterns are enumerated: for each choice of at
+    /// most two free thrusters and signs for the rest, the free ones solve an
+    /// unconstrained least-squares problem (1x1 or 2x2 normal equations); the best
+    /// in-box candidate wins (KKT). Written by hand because with four thrusters this is
+    /// exact, allocation-free and cheap (72 tiny solves, only on saturated steps), where a
+    /// general QP crate would allocate and iterate.
     fn closest_within_limits(&self, tau: &Vector3<f64>) -> Vector4<f64> {
         let l = self.limit;
-        let gram = self.t.transpose() * self.t;
+        let g = self.gram;
+        let t_tau = self.t.transpose() * tau;
+        let inside = |x: f64| x.abs() <= l * (1.0 + 1e-12);
         let mut best = Vector4::zeros();
         let mut best_r = f64::INFINITY;
-        for code in 0..81u32 {
-            // Digit i of `code` in base 3: 0 free, 1 at +L, 2 at -L.
-            let mut digits = [0u32; 4];
-            let mut c = code;
-            for d in digits.iter_mut() {
-                *d = c % 3;
-                c /= 3;
-            }
-            if digits == [0; 4] {
-                continue; // all free: the feasible case, already excluded
-            }
-            let mut fixed = Vector4::zeros();
-            let mut free = Vector4::zeros();
-            for i in 0..4 {
-                match digits[i] {
-                    0 => free[i] = 1.0,
-                    1 => fixed[i] = l,
-                    _ => fixed[i] = -l,
-                }
-            }
-            let b = tau - self.t * fixed;
-            // Normal equations restricted to the free set; the identity on fixed
-            // coordinates keeps the 4x4 system positive definite.
-            let d = Matrix4::from_diagonal(&free);
-            let a = d * gram * d + Matrix4::from_diagonal(&free.map(|f| 1.0 - f));
-            let rhs = d * self.t.transpose() * b;
-            let Some(chol) = a.cholesky() else { continue };
-            let x = chol.solve(&rhs);
-            if (0..4).any(|i| free[i] == 1.0 && x[i].abs() > l * (1.0 + 1e-12)) {
+        for free in 0u8..16 {
+            let k = free.count_ones();
+            if k > 2 {
                 continue;
             }
-            let u = fixed + x.component_mul(&free);
-            let r = (self.t * u - tau).norm_squared();
-            if r < best_r {
-                best_r = r;
-                best = u;
+            for signs in 0u8..(1 << (4 - k)) {
+                // Thrusters outside `free` sit at +L or -L by the successive bits of `signs`.
+                let mut u = Vector4::zeros();
+                let mut bit = 0;
+                for i in (0..4).filter(|i| free & (1 << i) == 0) {
+                    u[i] = if signs & (1 << bit) == 0 { l } else { -l };
+                    bit += 1;
+                }
+                // Normal equations of the free thrusters: G_FF x = (T^T tau - G u_fixed)_F.
+                let rhs = t_tau - g * u;
+                let ok = match k {
+                    0 => true,
+                    1 => {
+                        let j = free.trailing_zeros() as usize;
+                        u[j] = rhs[j] / g[(j, j)];
+                        inside(u[j])
+                    }
+                    _ => {
+                        let i = free.trailing_zeros() as usize;
+                        let j = 7 - (free.leading_zeros() as usize);
+                        let det = g[(i, i)] * g[(j, j)] - g[(i, j)] * g[(j, i)];
+                        if det.abs() <= 1e-12 * g[(i, i)] * g[(j, j)] {
+                            false // parallel columns span no face
+                        } else {
+                            u[i] = (rhs[i] * g[(j, j)] - g[(i, j)] * rhs[j]) / det;
+                            u[j] = (g[(i, i)] * rhs[j] - g[(j, i)] * rhs[i]) / det;
+                            inside(u[i]) && inside(u[j])
+                        }
+                    }
+                };
+                if !ok {
+                    continue;
+                }
+                let r = (self.t * u - tau).norm_squared();
+                if r < best_r {
+                    best_r = r;
+                    best = u;
+                }
             }
         }
         best.map(|x| x.clamp(-l, l))

@@ -2,7 +2,7 @@
 //! (paper Eqs. 5-7 and 28-32; MODEL.md "Dynamics with ocean current").
 
 use crate::error::{HauvError, Result};
-use crate::kinematics::{current_in_body, rotation};
+use crate::kinematics::{current_in_body_sc, rotation_sc};
 use crate::params::VehicleParams;
 use nalgebra::{Matrix3, SymmetricEigen, Vector2, Vector3, Vector6};
 
@@ -96,10 +96,10 @@ impl Vehicle {
         tau: &Vector3<f64>,
         vc_ef: &Vector2<f64>,
     ) -> Vector6<f64> {
-        let psi = state[2];
+        let (s, c) = state[2].sin_cos();
         let nu = Vector3::new(state[3], state[4], state[5]);
-        let nu_r = nu - current_in_body(psi, vc_ef);
-        let eta_dot = rotation(psi) * nu;
+        let nu_r = nu - current_in_body_sc(s, c, vc_ef);
+        let eta_dot = rotation_sc(s, c) * nu;
         let nu_dot = self.mass_inv * (tau - self.resisting_force(&nu, &nu_r));
         Vector6::new(eta_dot.x, eta_dot.y, eta_dot.z, nu_dot.x, nu_dot.y, nu_dot.z)
     }
@@ -129,6 +129,7 @@ pub fn mass_matrix(p: &VehicleParams) -> Matrix3<f64> {
 mod tests {
     use super::*;
     use crate::integrator::rk4_step;
+    use crate::kinematics::current_in_body;
     use approx::assert_relative_eq;
     use proptest::prelude::*;
 

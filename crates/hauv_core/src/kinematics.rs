@@ -7,6 +7,12 @@ use std::f64::consts::PI;
 #[inline]
 pub fn rotation(psi: f64) -> Matrix3<f64> {
     let (s, c) = psi.sin_cos();
+    rotation_sc(s, c)
+}
+
+/// `R(psi)` from `(sin psi, cos psi)`: the hot path takes one `sin_cos` per evaluation.
+#[inline]
+pub fn rotation_sc(s: f64, c: f64) -> Matrix3<f64> {
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 
@@ -33,6 +39,12 @@ pub fn wrap_angle(a: f64) -> f64 {
 #[inline]
 pub fn current_in_body(psi: f64, vc_ef: &Vector2<f64>) -> Vector3<f64> {
     let (s, c) = psi.sin_cos();
+    current_in_body_sc(s, c, vc_ef)
+}
+
+/// `current_in_body` from `(sin psi, cos psi)`.
+#[inline]
+pub fn current_in_body_sc(s: f64, c: f64, vc_ef: &Vector2<f64>) -> Vector3<f64> {
     Vector3::new(c * vc_ef.x + s * vc_ef.y, -s * vc_ef.x + c * vc_ef.y, 0.0)
 }
 

@@ -15,6 +15,7 @@ pub mod error;
 pub mod integrator;
 pub mod kinematics;
 pub mod metrics;
+pub mod montecarlo;
 pub mod params;
 pub mod scenario;
 pub mod seeds;

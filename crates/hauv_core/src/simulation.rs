@@ -97,6 +97,23 @@ impl ClosedLoop {
         }
     }
 
+    /// One closed-loop step from state `x` under the held current `vc`: the commanded
+    /// force, the thrusters' forces and the state one `dt` later.
+    #[inline]
+    pub fn step<C: Controller>(
+        &self,
+        ctrl: &C,
+        plant: &Vehicle,
+        x: &Vector6<f64>,
+        vc: &Vector2<f64>,
+    ) -> (Vector3<f64>, Vector4<f64>, Vector6<f64>) {
+        let tau = ctrl.force(x, &self.scenario.target, vc);
+        let thrust = self.allocator.allocate(&tau, self.method);
+        let delivered = self.allocator.matrix() * thrust;
+        let next = rk4_step(x, self.scenario.dt, &|s: &Vector6<f64>| plant.derivative(s, &delivered, vc));
+        (tau, thrust, next)
+    }
+
     fn run_with<C: Controller, O: Observer>(&self, ctrl: &C, seed: u64, obs: &mut O) -> RunSummary {
         let sc = &self.scenario;
         let (mut factor_rng, mut current_rng) = run_generators(seed);
@@ -121,10 +138,7 @@ impl ClosedLoop {
         obs.start(&x);
         for k in 0..n {
             let vc = current.velocity_ef();
-            let tau = ctrl.force(&x, &sc.target, &vc);
-            let thrust = self.allocator.allocate(&tau, self.method);
-            let delivered = self.allocator.matrix() * thrust;
-            let next = rk4_step(&x, dt, &|s: &Vector6<f64>| plant.derivative(s, &delivered, &vc));
+            let (tau, thrust, next) = self.step(ctrl, &plant, &x, &vc);
             let t = (k + 1) as f64 * dt;
             acc.step(&tau, &thrust);
             obs.step(&StepRecord {

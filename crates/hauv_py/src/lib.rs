@@ -154,6 +154,73 @@ fn simulate<'py>(py: Python<'py>, spec: &Bound<'py, PyDict>, seed: u64) -> PyRes
     Ok(out)
 }
 
+/// Runs `start .. start + count` of a Monte Carlo sweep of `spec` seeded with `seed` on
+/// `threads` threads (0: every core), in chunks between which Ctrl-C is checked and
+/// `progress(runs_done)` is called. `keep_every > 0` also returns every keep_every-th state
+/// of each run as a (count, samples, 6) array.
+#[pyfunction]
+#[pyo3(signature = (spec, seed, start, count, threads=0, keep_every=0, progress=None))]
+#[allow(clippy::too_many_arguments)]
+fn monte_carlo<'py>(
+    py: Python<'py>,
+    spec: &Bound<'py, PyDict>,
+    seed: u64,
+    start: u64,
+    count: usize,
+    threads: usize,
+    keep_every: usize,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use hauv_core::montecarlo::{run_seeds, sweep, sweep_decimated};
+    let cl: ClosedLoop = spec::closed_loop(spec)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+    let seeds = run_seeds(seed, start, count);
+    let steps = cl.scenario.steps();
+    // About two million vehicle-steps per thread per chunk: a fraction of a second, so
+    // Ctrl-C and the progress bar answer quickly, yet long enough to amortise the hand-off.
+    let per_chunk = (pool.current_num_threads() * (2_000_000 / steps).max(1)).min(4096);
+    let samples = if keep_every > 0 { steps / keep_every + 1 } else { 0 };
+    let mut summaries = Vec::with_capacity(count);
+    let mut kept: Vec<f64> = Vec::with_capacity(count * samples * 6);
+    for chunk in seeds.chunks(per_chunk) {
+        if keep_every > 0 {
+            let out = py.detach(|| pool.install(|| sweep_decimated(&cl, chunk, keep_every)));
+            for (s, states) in out {
+                summaries.push(s);
+                kept.extend_from_slice(&states);
+            }
+        } else {
+            summaries.extend(py.detach(|| pool.install(|| sweep(&cl, chunk))));
+        }
+        py.check_signals()?;
+        if let Some(cb) = &progress {
+            cb.call1((summaries.len(),))?;
+        }
+    }
+    let out = PyDict::new(py);
+    let metrics = Array2::from_shape_fn((count, METRIC_NAMES.len()), |(i, j)| summaries[i].metrics.to_array()[j]);
+    let factors = Array2::from_shape_fn((count, hauv_core::N_FACTORS), |(i, j)| summaries[i].factors[j]);
+    out.set_item("metrics", metrics.into_pyarray(py))?;
+    out.set_item("factors", factors.into_pyarray(py))?;
+    out.set_item("diverged", Array1::from_iter(summaries.iter().map(|s| s.diverged)).into_pyarray(py))?;
+    out.set_item("run_seeds", Array1::from_vec(seeds).into_pyarray(py))?;
+    if keep_every > 0 {
+        let states = numpy::ndarray::Array3::from_shape_vec((count, samples, 6), kept)
+            .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
+        out.set_item("states", states.into_pyarray(py))?;
+    }
+    Ok(out)
+}
+
+/// The run seed of run `index` of a sweep seeded with `seed`.
+#[pyfunction]
+fn run_seed(seed: u64, index: u64) -> u64 {
+    hauv_core::seeds::run_seed(seed, index)
+}
+
 /// Validates the scenario part of a run spec (raises the error a run would raise).
 #[pyfunction]
 fn check_scenario(spec: &Bound<'_, PyDict>) -> PyResult<()> {
@@ -174,6 +241,8 @@ fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(allocate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(check_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(monte_carlo, m)?)?;
+    m.add_function(wrap_pyfunction!(run_seed, m)?)?;
     m.add_function(wrap_pyfunction!(check_current, m)?)?;
     m.add("FACTOR_NAMES", hauv_core::FACTOR_NAMES.to_vec())?;
     m.add("METRIC_NAMES", METRIC_NAMES.to_vec())?;

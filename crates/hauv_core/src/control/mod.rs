@@ -8,7 +8,7 @@ pub use pd::Pd;
 pub use smc::SlidingMode;
 
 use crate::kinematics::{rotation, wrap_angle};
-use nalgebra::{Vector2, Vector3, Vector6};
+use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
 
 /// A control law: the commanded body-frame force `tau` for a state, a constant target
 /// `eta_d = [x_d, y_d, psi_d]` and the measured earth-fixed current.
@@ -18,16 +18,18 @@ pub trait Controller {
 }
 
 /// Tracking error for a constant target (paper Eqs. 37-38): `e = eta_d - eta` with the
-/// heading wrapped, and `e_dot = -R(psi) nu` since `eta_d_dot = 0`.
+/// heading wrapped, and `e_dot = -R(psi) nu` since `eta_d_dot = 0`. Also returns
+/// `R(psi)`, which every law needs again.
 #[inline]
-pub fn tracking_error(state: &Vector6<f64>, target: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+pub fn tracking_error(state: &Vector6<f64>, target: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>, Matrix3<f64>) {
     let e = Vector3::new(
         target.x - state[0],
         target.y - state[1],
         wrap_angle(target.z - state[2]),
     );
     let nu = Vector3::new(state[3], state[4], state[5]);
-    (e, -(rotation(state[2]) * nu))
+    let rot = rotation(state[2]);
+    (e, -(rot * nu), rot)
 }
 
 /// One of the laws this crate ships, chosen at run time and dispatched once per run so the

@@ -2,7 +2,6 @@
 
 use super::{tracking_error, Controller};
 use crate::error::{check, Result};
-use crate::kinematics::rotation;
 use nalgebra::{Vector2, Vector3, Vector6};
 
 /// `tau = R^T (Kp e + Kd e_dot)` with diagonal gains.
@@ -40,8 +39,8 @@ impl Pd {
 impl Controller for Pd {
     #[inline]
     fn force(&self, state: &Vector6<f64>, target: &Vector3<f64>, _vc: &Vector2<f64>) -> Vector3<f64> {
-        let (e, e_dot) = tracking_error(state, target);
-        rotation(state[2]).transpose() * (self.kp.component_mul(&e) + self.kd.component_mul(&e_dot))
+        let (e, e_dot, rot) = tracking_error(state, target);
+        rot.transpose() * (self.kp.component_mul(&e) + self.kd.component_mul(&e_dot))
     }
 }
 

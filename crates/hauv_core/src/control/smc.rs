@@ -4,8 +4,8 @@
 use super::{tracking_error, Controller};
 use crate::dynamics::Vehicle;
 use crate::error::{check, Result};
-use crate::kinematics::{current_in_body, rotation, skew_yaw};
-use nalgebra::{Vector2, Vector3, Vector6};
+use crate::kinematics::skew_yaw;
+use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlidingMode {
@@ -27,6 +27,8 @@ pub struct SlidingMode {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlidingState {
     pub s: Vector3<f64>,
+    /// `R(psi)^T`.
+    pub rt: Matrix3<f64>,
     pub nu_ref: Vector3<f64>,
     pub nu_ref_dot: Vector3<f64>,
 }
@@ -66,13 +68,14 @@ impl SlidingMode {
     /// `eta_r_dot = Lambda e`, `eta_r_ddot = Lambda e_dot` for a constant target.
     #[inline]
     pub fn sliding_state(&self, state: &Vector6<f64>, target: &Vector3<f64>) -> SlidingState {
-        let (e, e_dot) = tracking_error(state, target);
-        let rt = rotation(state[2]).transpose();
+        let (e, e_dot, rot) = tracking_error(state, target);
+        let rt = rot.transpose();
         let eta_r_dot = self.lam.component_mul(&e);
         let nu_ref = rt * eta_r_dot;
         let nu_ref_dot = rt * self.lam.component_mul(&e_dot) - skew_yaw(state[5]) * nu_ref;
         SlidingState {
             s: e_dot + eta_r_dot,
+            rt,
             nu_ref,
             nu_ref_dot,
         }
@@ -93,10 +96,9 @@ impl Controller for SlidingMode {
     #[inline]
     fn force(&self, state: &Vector6<f64>, target: &Vector3<f64>, vc_ef: &Vector2<f64>) -> Vector3<f64> {
         let ss = self.sliding_state(state, target);
-        let psi = state[2];
         let nu = Vector3::new(state[3], state[4], state[5]);
         let nu_c = if self.current_feedforward {
-            current_in_body(psi, vc_ef)
+            ss.rt * Vector3::new(vc_ef.x, vc_ef.y, 0.0)
         } else {
             Vector3::zeros()
         };
@@ -107,13 +109,14 @@ impl Controller for SlidingMode {
         m.mass() * ss.nu_ref_dot
             + m.coriolis_rigid_body(&nu) * ss.nu_ref
             + (m.coriolis_added_mass(&nu_r) + m.damping(&nu_r)) * nu_ref_r
-            + rotation(psi).transpose() * self.beta.component_mul(&sat)
+            + ss.rt * self.beta.component_mul(&sat)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinematics::current_in_body;
     use crate::params::VehicleParams;
     use proptest::prelude::*;
 

@@ -1,0 +1,218 @@
+"""Monte Carlo robustness studies: thousands of runs of one scenario under independent
+uncertainty and current draws, in Rust on every core or on a Dask cluster.
+
+Run i of a sweep seeded with `seed` has run seed `run_seeds[i]`, derived from (seed, i)
+alone: `hauv.simulate(scenario, seed=run_seeds[i])` reproduces it exactly, and results are
+bit-identical for any thread count, chunking, scheduler or machine.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Mapping, Optional
+
+import numpy as np
+
+from . import _hauv
+from ._validate import ParameterError
+from ._validate import seed as check_seed
+from .control import Controller, SlidingMode
+from .scenario import Scenario
+from .simulation import METRIC_NAMES, run_spec
+from .vehicle import FACTOR_NAMES
+
+PERCENTILES = (5, 50, 95)
+
+
+def _count(name: str, value, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
+        raise ParameterError(f"{name} = {value!r} is invalid: must be an integer >= {minimum}")
+    return int(value)
+
+
+def _sweep_chunk(spec: dict, seed: int, start: int, count: int, threads: int, keep_every: int) -> dict:
+    """One chunk of a sweep; runs wherever it is called (locally or on a Dask worker)."""
+    return _hauv.monte_carlo(spec, seed, start, count, threads, keep_every)
+
+
+@dataclass
+class MonteCarloResult:
+    """Per-run metrics (dict of (runs,) arrays, plus "diverged"), the run seeds (uint64), the
+    plant's uncertainty factors (runs, 13) in FACTOR_NAMES order, and kept states
+    (runs, samples, 6) when `keep_every` was given."""
+
+    metrics: dict
+    run_seeds: np.ndarray
+    factors: np.ndarray
+    scenario: Scenario
+    controller: Controller
+    allocation: str
+    seed: int
+    states: Optional[np.ndarray] = None
+    keep_every: Optional[int] = None
+    elapsed_s: float = math.nan
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def runs(self) -> int:
+        return len(self.run_seeds)
+
+    @property
+    def failure_rate(self) -> float:
+        return float(np.mean(self.metrics["diverged"])) if self.runs else math.nan
+
+    def summary(self) -> dict:
+        """Percentiles (5, 50, 95) and max of each metric over the runs that did not diverge,
+        and the failure (divergence) rate."""
+        ok = ~self.metrics["diverged"]
+        out: dict = {"runs": self.runs, "failure_rate": self.failure_rate}
+        for name in METRIC_NAMES:
+            v = self.metrics[name][ok]
+            row = {f"p{p}": (float(np.percentile(v, p)) if v.size else math.nan) for p in PERCENTILES}
+            row["max"] = float(v.max()) if v.size else math.nan
+            out[name] = row
+        return out
+
+    def to_pandas(self):
+        """One row per run: its seed, metrics, divergence flag and uncertainty factors."""
+        import pandas as pd
+
+        cols = {"run_seed": self.run_seeds}
+        cols.update({name: self.metrics[name] for name in (*METRIC_NAMES, "diverged")})
+        cols.update({f"factor_{n}": self.factors[:, i] for i, n in enumerate(FACTOR_NAMES)})
+        return pd.DataFrame(cols, index=pd.RangeIndex(self.runs, name="run"))
+
+    def plot(self, **kwargs):
+        """ECDFs of position and heading error, and position error against each factor."""
+        from .plotting import plot_montecarlo
+
+        return plot_montecarlo({type(self.controller).__name__: self}, **kwargs)
+
+
+def monte_carlo(
+    scenario: Optional[Scenario] = None,
+    runs: int = 1000,
+    controller: Optional[Controller] = None,
+    allocation: str = "exact",
+    seed: int = 0,
+    threads: Optional[int] = None,
+    client=None,
+    progress: bool = True,
+    keep_every: Optional[int] = None,
+    weights=None,
+    chunk_size: Optional[int] = None,
+) -> MonteCarloResult:
+    """Run `runs` closed-loop simulations of `scenario`, each with its own uncertainty draw
+    and current realisation, and reduce each to its metrics while it runs.
+
+    threads: rayon threads (None: every core). client: a dask.distributed.Client; the runs
+    are split into chunks of `chunk_size` that run on the workers, with identical results.
+    keep_every: also keep every N-th state of each run. A run that diverges is marked
+    `diverged` with NaN metrics; the sweep goes on. Ctrl-C stops it within a second.
+    """
+    scenario = Scenario() if scenario is None else scenario
+    controller = SlidingMode() if controller is None else controller
+    spec = run_spec(scenario, controller, allocation, weights)
+    runs = _count("runs", runs, 1)
+    seed = check_seed(seed)
+    n_threads = 0 if threads is None else _count("threads", threads, 1)
+    every = 0 if keep_every is None else _count("keep_every", keep_every, 1)
+    t0 = time.perf_counter()
+    bar = _progress_bar(runs, progress, type(controller).__name__)
+    try:
+        if client is None:
+            out = _hauv.monte_carlo(spec, seed, 0, runs, n_threads, every, bar.update_to if bar else None)
+        else:
+            out = _on_dask(client, spec, seed, runs, n_threads, every, chunk_size, bar)
+    finally:
+        if bar:
+            bar.close()
+    metrics = {name: out["metrics"][:, i] for i, name in enumerate(METRIC_NAMES)}
+    metrics["diverged"] = out["diverged"]
+    return MonteCarloResult(
+        metrics=metrics,
+        run_seeds=out["run_seeds"],
+        factors=out["factors"],
+        scenario=scenario,
+        controller=controller,
+        allocation=allocation,
+        seed=seed,
+        states=out.get("states"),
+        keep_every=keep_every,
+        elapsed_s=time.perf_counter() - t0,
+    )
+
+
+def _on_dask(client, spec, seed, runs, threads, every, chunk_size, bar) -> dict:
+    from dask.distributed import as_completed
+
+    if chunk_size is None:
+        workers = max(1, len(client.scheduler_info().get("workers", {})))
+        chunk_size = math.ceil(runs / (4 * workers))
+    chunk_size = _count("chunk_size", chunk_size, 1)
+    starts = list(range(0, runs, chunk_size))
+    counts = [min(chunk_size, runs - s) for s in starts]
+    futures = client.map(_sweep_chunk, [spec] * len(starts), [seed] * len(starts), starts, counts,
+                         [threads] * len(starts), [every] * len(starts), pure=False)
+    index = {f.key: i for i, f in enumerate(futures)}
+    parts: list = [None] * len(futures)
+    done = 0
+    for fut in as_completed(futures):
+        parts[index[fut.key]] = fut.result()
+        done += counts[index[fut.key]]
+        if bar:
+            bar.update_to(done)
+    return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+
+
+def _progress_bar(total: int, enabled: bool, label: str):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    class _Bar(tqdm):
+        def update_to(self, done: int) -> None:
+            self.update(done - self.n)
+
+    return _Bar(total=total, unit="run", desc=f"monte carlo {label}", smoothing=0.1)
+
+
+class Comparison(dict):
+    """Controller name -> MonteCarloResult, every controller on the same draws run by run."""
+
+    def summary(self) -> dict:
+        return {name: res.summary() for name, res in self.items()}
+
+    def to_pandas(self):
+        """Long format: one row per (controller, run)."""
+        import pandas as pd
+
+        return pd.concat({name: res.to_pandas() for name, res in self.items()}, names=["controller"])
+
+    def plot(self, **kwargs):
+        from .plotting import plot_montecarlo
+
+        return plot_montecarlo(dict(self), **kwargs)
+
+
+def compare(
+    scenario: Optional[Scenario],
+    controllers: Mapping[str, Controller],
+    runs: int = 1000,
+    seed: int = 0,
+    **kwargs,
+) -> Comparison:
+    """Monte Carlo of several controllers on the same plants and currents: run i of every
+    controller has the same run seed, hence the same uncertainty factors and current."""
+    if not controllers:
+        raise ParameterError("controllers must name at least one controller")
+    return Comparison(
+        (name, monte_carlo(scenario, runs=runs, controller=c, seed=seed, **kwargs)) for name, c in controllers.items()
+    )
+
+
+def run_seed(seed: int, index: int) -> int:
+    """The run seed of run `index` of a sweep seeded with `seed`."""
+    return _hauv.run_seed(check_seed(seed), _count("index", index, 0))
