@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension `hauv._hauv` (the public API is the `hauv` package)."""
 
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -39,3 +39,13 @@ def allocate(
 def simulate(spec: dict[str, Any], seed: int) -> dict[str, Any]: ...
 def check_scenario(spec: dict[str, Any]) -> None: ...
 def check_current(spec: dict[str, Any]) -> None: ...
+def monte_carlo(
+    spec: dict[str, Any],
+    seed: int,
+    start: int,
+    count: int,
+    threads: int = 0,
+    keep_every: int = 0,
+    progress: Optional[Callable[[int], Any]] = None,
+) -> dict[str, Any]: ...
+def run_seed(seed: int, index: int) -> int: ...
