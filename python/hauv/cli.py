@@ -1,0 +1,281 @@
+"""The `hauv` command line: reproduce the paper's results, or simulate one run.
+
+Subcommands are registered in `add_subcommands`; the scenario and controller options are
+shared through `add_scenario_options`, `scenario_from_args` and `controller_from_args`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+from typing import Optional, Sequence
+
+from . import HauvError, __version__
+from .control import PD, SlidingMode
+from .current import Current
+from .scenario import Scenario
+from .simulation import METRIC_NAMES, simulate
+from .thrusters import ALLOCATION_METHODS, ThrusterLayout
+from .vehicle import VehicleParams
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python < 3.11 only
+    import tomli as tomllib
+
+
+class ConfigError(ValueError):
+    """A scenario file that cannot be read as a Scenario (unknown key, wrong type)."""
+
+
+BASE_SCENARIOS = {"simulation": Scenario.paper_simulation, "experiment": Scenario.paper_experiment}
+
+# Tables of a scenario file and the dataclass each one builds.
+_TABLES = {"current": Current, "vehicle": VehicleParams, "thrusters": ThrusterLayout}
+_TOP_KEYS = ("duration", "dt", "start", "target", "uncertainty")
+# The current's bounds follow its mean unless given, so a new mean must not inherit old bounds.
+_DERIVED_CURRENT_FIELDS = ("speed_bounds", "direction_bounds_deg")
+
+
+# --- shared options ---------------------------------------------------------------------
+
+
+def add_scenario_options(parser: argparse.ArgumentParser) -> None:
+    """Options that describe a run: the scenario, the controller and the allocation.
+    Applied in this order: --scenario, then --config, then the individual options."""
+    g = parser.add_argument_group("scenario", "What to simulate. Positions in m, headings in deg (0 = north, 90 = east).")
+    g.add_argument("--scenario", choices=sorted(BASE_SCENARIOS), default="simulation",
+                   help="base scenario: 'simulation' = paper Figs. 5-8 (60 s, heading 0 -> 90 deg, 0.5 m/s "
+                        "current at 60 deg); 'experiment' = paper Fig. 10 (90 s, 0 -> 120 deg, 0.514 m/s at 90 deg). "
+                        "Default: %(default)s")
+    g.add_argument("--config", metavar="FILE.toml", type=Path,
+                   help="TOML file overriding the base scenario; top-level keys: duration, dt, start, target, "
+                        "uncertainty; tables [current], [vehicle], [thrusters] with the fields of hauv.Current, "
+                        "hauv.VehicleParams, hauv.ThrusterLayout")
+    g.add_argument("--duration", type=float, metavar="S", help="length of the run, s")
+    g.add_argument("--dt", type=float, metavar="S", help="integration and control step, s (paper: 0.01)")
+    g.add_argument("--uncertainty", type=float, metavar="U",
+                   help="model uncertainty: each plant parameter scaled by a random factor in [1-U, 1+U] "
+                        "(paper: 0.35; 0 = exact model)")
+    g.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "HEADING_DEG"),
+                   help="initial position (m north, m east) and heading (deg); the vehicle starts at rest")
+    g.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "HEADING_DEG"),
+                   help="position (m, m) and heading (deg) to hold")
+    g.add_argument("--current-speed", type=float, metavar="M_PER_S", help="mean current speed, m/s")
+    g.add_argument("--current-direction-deg", type=float, metavar="DEG",
+                   help="mean direction the current flows towards, deg from north")
+    g.add_argument("--constant-current", action="store_true",
+                   help="hold the current at its mean (no Gauss-Markov variation)")
+
+    g = parser.add_argument_group("controller", "How the vehicle is controlled. Gains are per axis (surge, sway, yaw).")
+    g.add_argument("--controller", choices=("smc", "pd"), default="smc",
+                   help="'smc' = the paper's sliding-mode controller, 'pd' = its PD baseline. Default: %(default)s")
+    g.add_argument("--no-feedforward", action="store_true",
+                   help="SMC: do not use the measured current (as in the paper's experiment)")
+    g.add_argument("--lam", type=float, nargs=3, metavar=("A", "B", "C"),
+                   help="SMC sliding-surface slopes Lambda, 1/s (paper: 7 7 10)")
+    g.add_argument("--beta", type=float, nargs=3, metavar=("A", "B", "C"),
+                   help="SMC robust gains beta, N, N, N m (paper: 0.5 0.5 0.5)")
+    g.add_argument("--phi", type=float, nargs=3, metavar=("A", "B", "C"),
+                   help="SMC boundary-layer widths on the sliding variable s = e_dot + Lambda e, m/s, m/s, rad/s "
+                        "(default 0.1 0.1 0.1)")
+    g.add_argument("--kp", type=float, nargs=3, metavar=("A", "B", "C"),
+                   help="PD proportional gains, N/m, N/m, N m/rad (default 100 100 50)")
+    g.add_argument("--kd", type=float, nargs=3, metavar=("A", "B", "C"),
+                   help="PD derivative gains, N s/m, N s/m, N m s/rad (default 200 200 50)")
+    g.add_argument("--allocation", choices=ALLOCATION_METHODS, default="exact",
+                   help="thrust allocation: 'pinv' = pseudo-inverse ignoring limits, 'clip' = pseudo-inverse "
+                        "then each thruster clipped to its limit, 'exact' = saturation-aware (delivers the "
+                        "commanded force whenever the thrusters can). Default: %(default)s")
+
+
+def add_seed_option(parser) -> None:
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the random model-uncertainty draw and current; the same seed gives the "
+                             "same run (default 0)")
+
+
+def _check_keys(table: dict, allowed, where: str, path: Path) -> None:
+    unknown = [k for k in table if k not in allowed]
+    if unknown:
+        raise ConfigError(f"{path}: unknown key {unknown[0]!r} in {where}; allowed: {', '.join(allowed)}")
+
+
+def _build(kind, kwargs: dict, where: str):
+    """kind(**kwargs), with a plain TypeError/ValueError (a string for a number in a TOML
+    file, say) turned into a ConfigError saying where; hauv's own errors name the field."""
+    try:
+        return kind(**kwargs)
+    except HauvError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"invalid value in {where}: {exc}") from exc
+
+
+def _fields(kind) -> tuple:
+    return tuple(f.name for f in dataclasses.fields(kind))
+
+
+def load_config(path: Path) -> dict:
+    """A scenario file as a dict whose keys are all known (ConfigError naming any other)."""
+    with open(path, "rb") as f:
+        try:
+            data = tomllib.load(f)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    _check_keys(data, _TOP_KEYS + tuple(_TABLES), "the top level", path)
+    for table, kind in _TABLES.items():
+        if table in data:
+            if not isinstance(data[table], dict):
+                raise ConfigError(f"{path}: {table!r} must be a table ([{table}]), got {data[table]!r}")
+            _check_keys(data[table], _fields(kind), f"[{table}]", path)
+    return data
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The Scenario the options describe: base, then --config, then individual options."""
+    base = BASE_SCENARIOS[args.scenario]()
+    config = load_config(args.config) if args.config else {}
+    source = f"{args.config} or the options" if args.config else "the options"
+    changes = {k: config[k] for k in _TOP_KEYS if k in config}
+    for table in ("vehicle", "thrusters"):
+        if table in config:
+            fields = {**dataclasses.asdict(getattr(base, table)), **config[table]}
+            changes[table] = _build(_TABLES[table], fields, f"[{table}] of {args.config}")
+    current = {k: v for k, v in dataclasses.asdict(base.current).items() if k not in _DERIVED_CURRENT_FIELDS}
+    current.update(config.get("current", {}))
+    for option, field in (("current_speed", "speed"), ("current_direction_deg", "direction_deg")):
+        if getattr(args, option) is not None:
+            current[field] = getattr(args, option)
+    if args.constant_current:
+        current.update(speed_sigma=0.0, direction_sigma_deg=0.0)
+    changes["current"] = _build(Current, current, f"the current ({source})")
+    for name in _TOP_KEYS:
+        if getattr(args, name) is not None:
+            changes[name] = getattr(args, name)
+    return _build(base.replace, changes, f"the scenario ({source})")
+
+
+def controller_from_args(args: argparse.Namespace):
+    """The SlidingMode or PD the options describe (unset gains keep their defaults)."""
+    def given(*names):
+        return {n: getattr(args, n) for n in names if getattr(args, n) is not None}
+
+    if args.controller == "pd":
+        return PD(**given("kp", "kd"))
+    return SlidingMode(current_feedforward=not args.no_feedforward, **given("lam", "beta", "phi"))
+
+
+def format_metrics(metrics: dict) -> str:
+    width = max(map(len, METRIC_NAMES))
+    return "\n".join(f"  {name.ljust(width)}  {metrics[name]:.6g}" for name in METRIC_NAMES)
+
+
+# --- subcommands ------------------------------------------------------------------------
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .paper import format_table
+    from .reproduce import FIGURES, reproduce
+
+    start = time.perf_counter()
+    metrics = reproduce(args.out, seed=args.seed, progress=not args.no_progress)
+    print(f"Paper (Section IV) vs hauv, seed {args.seed}:\n")
+    print(format_table(metrics["paper_comparison"]))
+    out = Path(args.out)
+    print(f"\nwrote to {out.resolve()}/ in {time.perf_counter() - start:.1f} s:")
+    for name in FIGURES + ("metrics.json",):
+        print(f"  {name}")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    scenario, controller = scenario_from_args(args), controller_from_args(args)
+    run = simulate(scenario, controller, allocation=args.allocation, seed=args.seed)
+    print(f"{type(controller).__name__}, allocation {args.allocation!r}, seed {args.seed}, "
+          f"{scenario.steps} steps of {scenario.dt:g} s{' (DIVERGED)' if run.diverged else ''}:")
+    print(format_metrics(run.metrics))
+    if args.out is None:
+        return 0
+    from .plotting import plot_run, save
+    from .reproduce import write_json
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = out / f"run.{args.format}"
+    df = run.to_pandas()
+    if args.format == "csv":
+        df.to_csv(table)
+    else:
+        df.to_parquet(table)
+    controller_spec = {"kind": type(controller).__name__, **dataclasses.asdict(controller)}
+    write_json(out / "metrics.json", {
+        "metrics": run.metrics, "diverged": run.diverged, "seed": run.seed, "allocation": run.allocation,
+        "controller": controller_spec, "scenario": dataclasses.asdict(scenario),
+    })
+    save(plot_run(run), out / "run.png")
+    print(f"wrote {table}, {out / 'metrics.json'}, {out / 'run.png'}")
+    return 0
+
+
+def _add_reproduce(sub) -> None:
+    p = sub.add_parser(
+        "reproduce", help="rerun the paper's Section IV and compare with what it reports",
+        description="Run the paper's four cases (simulation with SMC; experiment with SMC, with PD, and with "
+                    "SMC and clip allocation), write figures like the paper's Figs. 5-8, 10 and 11 and "
+                    "metrics.json, and print a table of what the paper reports next to hauv's numbers.")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for the figures and metrics.json")
+    add_seed_option(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar or timing on stderr")
+    p.set_defaults(func=cmd_reproduce)
+
+
+def _add_simulate(sub) -> None:
+    p = sub.add_parser(
+        "simulate", help="simulate one station-keeping run and print its metrics",
+        description="Simulate one closed-loop run and print its metrics (position errors in m, heading error "
+                    "in deg over the second half of the run, thrust in N). With --out, also write the time "
+                    "series, metrics.json and a figure.")
+    add_scenario_options(p)
+    g = p.add_argument_group("run and output")
+    add_seed_option(g)
+    g.add_argument("--out", metavar="DIR", help="directory for run.csv/run.parquet, metrics.json and run.png")
+    g.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                   help="format of the time series (one row per sample; default %(default)s)")
+    p.set_defaults(func=cmd_simulate)
+
+
+def add_subcommands(sub) -> None:
+    """Register every subcommand; a new one (e.g. montecarlo) adds its `_add_...` here."""
+    _add_reproduce(sub)
+    _add_simulate(sub)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hauv",
+        description="Station keeping of a hovering AUV under ocean current and model uncertainty "
+                    "(sliding-mode vs PD control, saturation-aware thrust allocation). "
+                    "Run 'hauv COMMAND --help' for a command's options.",
+    )
+    parser.add_argument("--version", action="version", version=f"hauv {__version__}")
+    add_subcommands(parser.add_subparsers(dest="command", metavar="COMMAND", required=True))
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of the `hauv` script; returns the exit code (2 on bad input)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    # Bad input, not bugs: hauv's errors name the bad value; anything else keeps its traceback.
+    except (HauvError, ConfigError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

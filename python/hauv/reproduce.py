@@ -1,0 +1,118 @@
+"""Reproduce the paper's Section IV: the four runs behind Figs. 5-8, 10 and 11, their
+figures, their metrics and the comparison with what the paper reports."""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, NamedTuple
+
+from tqdm import tqdm
+
+from . import paper, plotting
+from .control import PD, Controller, SlidingMode
+from .scenario import Scenario
+from .simulation import Run, simulate
+
+
+class PaperRun(NamedTuple):
+    group: str
+    name: str
+    label: str
+    scenario: Callable[[], Scenario]
+    controller: Callable[[], Controller]
+    allocation: str
+
+
+# The paper's SMC ran its experiment without measuring the current, hence no feed-forward;
+# Fig. 11 repeats that experiment with per-thruster clipping instead of saturation-aware allocation.
+PAPER_RUNS: tuple[PaperRun, ...] = (
+    PaperRun("simulation", "smc", "simulation, SMC", Scenario.paper_simulation, SlidingMode, "exact"),
+    PaperRun("experiment", "smc", "experiment, SMC", Scenario.paper_experiment,
+             lambda: SlidingMode(current_feedforward=False), "exact"),
+    PaperRun("experiment", "pd", "experiment, PD", Scenario.paper_experiment, PD, "exact"),
+    PaperRun("experiment", "smc_clip", "experiment, SMC, clip allocation", Scenario.paper_experiment,
+             lambda: SlidingMode(current_feedforward=False), "clip"),
+)
+
+FIGURES = ("fig05_current.png", "fig06_trajectory.png", "fig07_states.png", "fig08_forces.png",
+           "fig10_experiment_smc_vs_pd.png", "fig11_clip_vs_exact.png")
+
+
+def json_safe(obj: Any) -> Any:
+    """obj with NaN and infinities as None and numpy scalars/arrays as Python values, so
+    that the JSON is standard (a diverged run's metrics are NaN)."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if hasattr(obj, "tolist"):  # numpy scalar or array
+        return json_safe(obj.tolist())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_json(path, obj: Any) -> None:
+    Path(path).write_text(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+
+
+def _figure_makers(runs: dict[tuple[str, str], Run]) -> list[tuple[str, Callable]]:
+    """(file name, function drawing it) for every figure, in FIGURES order."""
+    sim, smc = runs["simulation", "smc"], runs["experiment", "smc"]
+    title = f"Simulation, SMC (seed {sim.seed})"
+    makers = [(name, functools.partial(plotting.plot_run, sim, panels=(group,), title=title))
+              for name, group in zip(FIGURES[:4], plotting.PANEL_GROUPS)]
+    comparisons = (
+        ({"SMC": smc, "PD": runs["experiment", "pd"]},
+         "Experiment scenario (cf. Fig. 10): SMC without current feed-forward vs PD"),
+        ({"saturation-aware allocation (exact)": smc, "per-thruster clipping (clip)": runs["experiment", "smc_clip"]},
+         "Experiment scenario (cf. Fig. 11): SMC with exact vs clip allocation"),
+    )
+    makers += [(name, functools.partial(plotting.plot_comparison, group_runs, title=t))
+               for name, (group_runs, t) in zip(FIGURES[4:], comparisons)]
+    return makers
+
+
+def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
+    """Run the paper's four cases with one seed (the uncertainty draw and current), write
+    the figures and metrics.json to out_dir, and return the nested metrics:
+    {"simulation": {"smc": {...}}, "experiment": {"smc", "pd", "smc_clip"}, "seed",
+    "paper_comparison": rows of hauv.paper.compare}. NaN metrics become None."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    # The runs take milliseconds and the figures seconds, so the bar counts both.
+    with tqdm(total=len(PAPER_RUNS) + len(FIGURES), desc="reproduce", unit="step",
+              disable=not progress, file=sys.stderr) as bar:
+        runs: dict[tuple[str, str], Run] = {}
+        for case in PAPER_RUNS:
+            bar.set_postfix_str(case.label)
+            runs[case.group, case.name] = simulate(case.scenario(), case.controller(), allocation=case.allocation,
+                                                   seed=seed)
+            bar.update()
+        simulated = time.perf_counter()
+        for name, make in _figure_makers(runs):
+            bar.set_postfix_str(name)
+            plotting.save(make(), out / name)
+            bar.update()
+
+    metrics: dict = {}
+    for (group, name), run in runs.items():
+        metrics.setdefault(group, {})[name] = run.metrics
+    metrics["seed"] = seed
+    metrics = json_safe(metrics)
+    metrics["paper_comparison"] = json_safe(paper.compare(metrics))
+    write_json(out / "metrics.json", metrics)
+    if progress:
+        done = time.perf_counter()
+        print(f"{len(runs)} runs in {simulated - start:.2f} s, {len(FIGURES)} figures in {done - simulated:.1f} s",
+              file=sys.stderr)
+    return metrics
+
+
+__all__ = ["reproduce", "PAPER_RUNS", "FIGURES", "json_safe", "write_json"]

@@ -1,0 +1,176 @@
+"""The `hauv` command line, run in-process: reproduce, simulate, scenario files and errors."""
+
+import contextlib
+import io
+import json
+
+import matplotlib.image as mpimg
+import numpy as np
+import pandas as pd
+import pytest
+
+import hauv
+from hauv.cli import main
+from hauv.reproduce import FIGURES
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def reproduction(tmp_path_factory):
+    """One `hauv reproduce` for the whole module (it takes seconds): (out dir, stdout)."""
+    out, printed = tmp_path_factory.mktemp("repro"), io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["reproduce", "--out", str(out), "--no-progress"]) == 0
+    return out, printed.getvalue()
+
+
+@pytest.fixture(scope="module")
+def reproduced(reproduction):
+    return reproduction[0]
+
+
+def _strict_json(path):
+    """Load JSON, failing on NaN/Infinity (not standard JSON)."""
+    def reject(token):
+        raise ValueError(f"non-standard JSON constant {token} in {path}")
+
+    return json.loads(path.read_text(), parse_constant=reject)
+
+
+def test_reproduce_writes_every_file(reproduced):
+    for name in FIGURES + ("metrics.json",):
+        assert (reproduced / name).is_file(), name
+
+
+@pytest.mark.parametrize("name", FIGURES)
+def test_reproduce_figures_are_real_images(reproduced, name):
+    path = reproduced / name
+    assert path.read_bytes()[:8] == PNG_SIGNATURE
+    assert path.stat().st_size > 10_000
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and img.shape[2] in (3, 4) and min(img.shape[:2]) > 300
+    rgb = img[..., :3]
+    assert np.ptp(rgb, axis=(0, 1)).max() > 0.5, "the image is one flat colour"
+    ink = np.mean(rgb.min(axis=2) < 0.9)  # fraction of pixels that are not (near) white
+    assert 0.01 < ink < 0.9
+
+
+def test_reproduce_metrics(reproduced):
+    m = _strict_json(reproduced / "metrics.json")
+    assert m["seed"] == 0
+    for group, name in (("simulation", "smc"), ("experiment", "smc"), ("experiment", "pd"), ("experiment", "smc_clip")):
+        assert set(hauv.METRIC_NAMES) <= set(m[group][name]), (group, name)
+    assert m["simulation"]["smc"]["max_position_error_m"] < 0.1
+    rows = m["paper_comparison"]
+    assert rows and all({"quantity", "paper", "hauv", "agrees", "note"} <= set(r) for r in rows)
+    assert all(isinstance(r["agrees"], bool) for r in rows)
+
+
+def test_reproduce_prints_the_comparison(reproduction):
+    out_dir, printed = reproduction
+    assert "agrees" in printed and "hauv differs from the paper on" in printed
+    assert str(out_dir.resolve()) in printed
+
+
+@pytest.mark.parametrize("fmt, read", [("csv", pd.read_csv), ("parquet", pd.read_parquet)])
+def test_simulate_writes_the_run(tmp_path, capsys, fmt, read):
+    code = main(["simulate", "--duration", "2", "--format", fmt, "--out", str(tmp_path), "--seed", "3"])
+    assert code == 0
+    steps = hauv.Scenario(duration=2.0).steps
+    df = read(tmp_path / f"run.{fmt}")
+    assert len(df) == steps + 1
+    assert "x_m" in df.columns and "thrust_4_n" in df.columns
+    meta = _strict_json(tmp_path / "metrics.json")
+    assert set(hauv.METRIC_NAMES) <= set(meta["metrics"]) and meta["seed"] == 3
+    assert (tmp_path / "run.png").read_bytes()[:8] == PNG_SIGNATURE
+    assert "max_position_error_m" in capsys.readouterr().out
+
+
+def test_simulate_options_change_the_run(capsys):
+    """Gains, controller and current options reach the simulation (different metrics)."""
+    def metrics(*extra):
+        assert main(["simulate", "--duration", "5", *extra]) == 0
+        return capsys.readouterr().out
+
+    base = metrics()
+    assert metrics("--controller", "pd", "--kp", "50", "50", "20") != base
+    assert metrics("--lam", "3", "3", "5", "--no-feedforward") != base
+    assert metrics("--constant-current", "--current-speed", "0.3", "--current-direction-deg", "120") != base
+
+
+def test_toml_config_is_honoured(tmp_path):
+    cfg = tmp_path / "scenario.toml"
+    cfg.write_text(
+        "duration = 5\ntarget = [0.5, 0.0, 45.0]\n"
+        "[current]\nspeed = 0.3\ndirection_deg = 10.0\n"
+        "[thrusters]\nlimit = 80.0\n"
+    )
+    out = tmp_path / "out"
+    assert main(["simulate", "--config", str(cfg), "--out", str(out)]) == 0
+    assert len(pd.read_csv(out / "run.csv")) == 501
+    scenario = _strict_json(out / "metrics.json")["scenario"]
+    assert scenario["target"] == [0.5, 0.0, 45.0]
+    assert scenario["current"]["speed"] == 0.3
+    assert scenario["current"]["speed_bounds"] == pytest.approx([0.24, 0.36])  # follow the new mean
+    assert scenario["thrusters"]["limit"] == 80.0
+
+
+def test_options_override_the_config(tmp_path):
+    cfg = tmp_path / "scenario.toml"
+    cfg.write_text("duration = 5\n")
+    out = tmp_path / "out"
+    assert main(["simulate", "--config", str(cfg), "--duration", "1", "--out", str(out)]) == 0
+    assert len(pd.read_csv(out / "run.csv")) == 101
+
+
+@pytest.mark.parametrize("text, key", [
+    ("duration = 5\nwobble = 1\n", "wobble"),
+    ("[current]\nspeeed = 0.4\n", "speeed"),
+    ("[vehicle]\nmass = 80\n", "mass"),
+])
+def test_unknown_toml_key_is_an_error(tmp_path, capsys, text, key):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    assert main(["simulate", "--config", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and key in err and "Traceback" not in err
+
+
+def test_bad_toml_value_is_an_error(tmp_path, capsys):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('[current]\nspeed = "fast"\n')
+    assert main(["simulate", "--config", str(cfg)]) == 2
+    assert "current" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, word", [
+    (["--dt", "-1"], "dt"),
+    (["--duration", "0"], "duration"),
+    (["--uncertainty", "2"], "uncertainty"),
+    (["--seed", "-1"], "seed"),
+    (["--lam", "-1", "1", "1"], "lam"),
+])
+def test_bad_value_is_an_error(capsys, args, word):
+    assert main(["simulate", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and word in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["simulate", "--help"], ["reproduce", "--help"]])
+def test_help_exits_zero(capsys, argv):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 0
+    assert "usage: hauv" in capsys.readouterr().out
+
+
+def test_paper_comparison_without_values():
+    """A missing or diverged run (null metrics) never counts as agreeing with the paper."""
+    from hauv.paper import CLAIMS, compare, format_table
+
+    diverged = dict.fromkeys(hauv.METRIC_NAMES)
+    rows = compare({"simulation": {"smc": diverged}, "experiment": {}})
+    assert len(rows) == len(CLAIMS) and not any(r["agrees"] for r in rows)
+    assert all("missing or diverged" in r["note"] for r in rows)
+    assert f"on {len(CLAIMS)} of {len(CLAIMS)} claims" in format_table(rows)
