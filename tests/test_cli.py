@@ -112,7 +112,7 @@ def test_toml_config_is_honoured(tmp_path):
     scenario = _strict_json(out / "metrics.json")["scenario"]
     assert scenario["target"] == [0.5, 0.0, 45.0]
     assert scenario["current"]["speed"] == 0.3
-    assert scenario["current"]["speed_bounds"] == pytest.approx([0.24, 0.36])  # follow the new mean
+    assert hauv.Current(**scenario["current"]).speed_range == pytest.approx((0.24, 0.36))  # follow the new mean
     assert scenario["thrusters"]["limit"] == 80.0
 
 

@@ -128,3 +128,13 @@ def test_divergent_run_warns_and_reports():
         run = hauv.simulate(sc, hauv.SlidingMode(lam=(50, 50, 50)), allocation="pinv")
     assert run.diverged
     assert all(math.isnan(v) for v in run.metrics.values())
+
+
+def test_current_bounds_follow_a_changed_mean():
+    import dataclasses
+
+    cur = dataclasses.replace(hauv.Current.gauss_markov(0.5, 60.0), speed=0.3, direction_deg=10.0)
+    assert cur.speed_range == pytest.approx((0.24, 0.36))
+    assert cur.direction_range_deg == pytest.approx((0.0, 20.0))
+    fixed = hauv.Current(speed=0.5, speed_bounds=(0.45, 0.7))
+    assert fixed.speed_range == (0.45, 0.7)

@@ -16,8 +16,9 @@ from . import _hauv
 class Current:
     """`x_dot = -mu (x - mean) + w`, clamped to its bounds, for speed (m/s) and direction (deg).
 
-    Bounds default to mean +-20 % (speed) and mean +-10 deg (direction). Both processes
-    start at their means. A sigma of 0 gives a constant current.
+    Bounds left as None follow the mean: mean +-20 % (speed) and mean +-10 deg (direction),
+    so `dataclasses.replace(current, speed=...)` moves them too. Both processes start at
+    their means. A sigma of 0 gives a constant current.
     """
 
     speed: float = 0.5
@@ -32,12 +33,9 @@ class Current:
     def __post_init__(self) -> None:
         for name in ("speed", "direction_deg", "speed_mu", "speed_sigma", "direction_mu", "direction_sigma_deg"):
             object.__setattr__(self, name, float(getattr(self, name)))
-        if self.speed_bounds is None:
-            object.__setattr__(self, "speed_bounds", (0.8 * self.speed, 1.2 * self.speed))
-        if self.direction_bounds_deg is None:
-            d = self.direction_deg
-            object.__setattr__(self, "direction_bounds_deg", (d - 10.0, d + 10.0))
         for name in ("speed_bounds", "direction_bounds_deg"):
+            if getattr(self, name) is None:
+                continue
             b = tuple(float(x) for x in getattr(self, name))
             if len(b) != 2:
                 raise _hauv.ShapeError(f"{name} must be (lo, hi), got {b}")
@@ -54,6 +52,18 @@ class Current:
         return cls(speed=speed, direction_deg=direction_deg, **kwargs)
 
     @property
+    def speed_range(self) -> Tuple[float, float]:
+        """The bounds the speed is clamped to, m/s."""
+        return self.speed_bounds if self.speed_bounds is not None else (0.8 * self.speed, 1.2 * self.speed)
+
+    @property
+    def direction_range_deg(self) -> Tuple[float, float]:
+        """The bounds the direction is clamped to, deg."""
+        if self.direction_bounds_deg is not None:
+            return self.direction_bounds_deg
+        return (self.direction_deg - 10.0, self.direction_deg + 10.0)
+
+    @property
     def is_constant(self) -> bool:
         return self.speed_sigma == 0.0 and self.direction_sigma_deg == 0.0
 
@@ -64,8 +74,8 @@ class Current:
 
     def _spec(self) -> dict:
         r = math.radians
-        lo, hi = self.direction_bounds_deg
+        lo, hi = self.direction_range_deg
         return {
-            "speed": (self.speed, self.speed_mu, self.speed_sigma, *self.speed_bounds),
+            "speed": (self.speed, self.speed_mu, self.speed_sigma, *self.speed_range),
             "direction": (r(self.direction_deg), self.direction_mu, r(self.direction_sigma_deg), r(lo), r(hi)),
         }
