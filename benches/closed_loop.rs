@@ -32,7 +32,8 @@ fn closed_loop(c: &mut Criterion) {
     // A state near station, heading settling: the common case of a run.
     let x = Vector6::new(0.02, 0.03, 1.5, 0.01, -0.02, 0.05);
     let vc = Vector2::new(0.25, 0.43);
-    c.bench_function("closed_loop_step", |b| b.iter(|| cl.step(&smc, &plant, black_box(&x), black_box(&vc))));
+    let nominal = cl.nominal;
+    c.bench_function("closed_loop_step", |b| b.iter(|| cl.step(&smc, nominal.plant(), plant.plant(), black_box(&x), black_box(&vc))));
     let mut group = c.benchmark_group("run");
     group.sample_size(20);
     group.bench_function("paper_simulation_6000_steps", |b| b.iter(|| cl.run(black_box(7), &mut ())));

@@ -8,7 +8,9 @@
 //!   limits, ties broken by least `U^T W U`.
 
 use crate::error::{check, finite_slice, HauvError, Result};
+use crate::lanes::Real;
 use crate::thrusters::ThrusterLayout;
+use simba::simd::SimdBool;
 use nalgebra::{Matrix3x4, Matrix4, Matrix4x3, Vector3, Vector4};
 use std::str::FromStr;
 
@@ -94,14 +96,32 @@ impl Allocator {
         self.limit
     }
 
-    /// Thruster forces for the commanded body force `tau`.
+    /// Thruster forces for the commanded body force `tau` (one vehicle, or one per lane).
     #[inline]
-    pub fn allocate(&self, tau: &Vector3<f64>, method: AllocationMethod) -> Vector4<f64> {
-        let u = self.t_pinv * tau;
+    pub fn allocate<T: Real>(&self, tau: &Vector3<T>, method: AllocationMethod) -> Vector4<T> {
+        let u = self.t_pinv.map(T::splat) * tau;
+        let l = T::splat(self.limit);
         match method {
             AllocationMethod::Pinv => u,
-            AllocationMethod::Clip => u.map(|x| x.clamp(-self.limit, self.limit)),
-            AllocationMethod::Exact => self.exact(tau, u),
+            AllocationMethod::Clip => u.map(|x| x.simd_clamp(-l, l)),
+            AllocationMethod::Exact => {
+                let (mut u, feasible) = self.on_null_line(&u);
+                let mask = feasible.bitmask();
+                if !feasible.all() {
+                    // Lanes that no U within the limits can serve, one by one: rare (saturated
+                    // steps only) and branchy, so scalar.
+                    for lane in 0..T::LANES {
+                        if mask & (1 << lane) == 0 {
+                            let tau_i = tau.map(|x| x.extract(lane));
+                            let u_i = self.closest_cheapest(&tau_i);
+                            for k in 0..4 {
+                                u[k].replace(lane, u_i[k]);
+                            }
+                        }
+                    }
+                }
+                u
+            }
         }
     }
 
@@ -110,48 +130,41 @@ impl Allocator {
         u.component_mul(u).dot(&self.weights)
     }
 
-    fn exact(&self, tau: &Vector3<f64>, u0: Vector4<f64>) -> Vector4<f64> {
-        if let Some(u) = self.on_null_line(&u0, false) {
-            return u;
-        }
-        // No U within the limits achieves tau. The achievable set T [-L, L]^4 is convex, so
-        // the closest achievable force p is unique; among the U that give p, take the
-        // cheapest exactly as in the feasible case.
+    /// No U within the limits achieves tau. The achievable set T [-L, L]^4 is convex, so
+    /// the closest achievable force p is unique; among the U that give p, take the cheapest
+    /// exactly as in the feasible case.
+    fn closest_cheapest(&self, tau: &Vector3<f64>) -> Vector4<f64> {
         let p = self.t * self.closest_within_limits(tau);
-        let u0 = self.t_pinv * p;
-        self.on_null_line(&u0, true).unwrap_or(u0)
+        self.on_null_line(&(self.t_pinv * p)).0
     }
 
     /// Every U with `T U = T u0` is `u0 + t n`. `U^T W U` along that line is least at t = 0
     /// (u0 = T_W^+ tau is W-orthogonal to the null space), so the cheapest U within the
-    /// limits is at the t of the feasible interval closest to 0.
-    /// With `force`, an interval empty only by rounding is closed at its midpoint.
+    /// limits is at the t of the feasible interval closest to 0. Returns that U and whether
+    /// the interval was non-empty; where it was empty (by rounding only, when u0 comes from
+    /// an achievable force) the interval's midpoint stands in.
     #[inline]
-    fn on_null_line(&self, u0: &Vector4<f64>, force: bool) -> Option<Vector4<f64>> {
-        let l = self.limit;
-        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    fn on_null_line<T: Real>(&self, u0: &Vector4<T>) -> (Vector4<T>, T::SimdBool) {
+        let l = T::splat(self.limit);
+        let (mut lo, mut hi) = (T::splat(f64::NEG_INFINITY), T::splat(f64::INFINITY));
+        let mut feasible = T::zero().simd_le(T::zero()); // true in every lane
         for i in 0..4 {
             let inv = self.null_inv[i];
             if !inv.is_finite() {
                 // This thruster does not move along the null line.
-                if u0[i].abs() > l {
-                    return None;
-                }
+                feasible = feasible & u0[i].simd_abs().simd_le(l);
                 continue;
             }
+            let inv = T::splat(inv);
             let (a, b) = ((-l - u0[i]) * inv, (l - u0[i]) * inv);
-            lo = lo.max(a.min(b));
-            hi = hi.min(a.max(b));
+            lo = lo.simd_max(a.simd_min(b));
+            hi = hi.simd_min(a.simd_max(b));
         }
-        let t = if lo <= hi {
-            0f64.clamp(lo, hi)
-        } else if force {
-            0.5 * (lo + hi)
-        } else {
-            return None;
-        };
+        feasible = feasible & lo.simd_le(hi);
+        let t = T::zero().simd_max(lo).simd_min(hi).select(feasible, (lo + hi) * T::splat(0.5));
         // The clamp only removes rounding at an active limit; it never moves U further.
-        Some((u0 + self.null * t).map(|x| x.clamp(-l, l)))
+        let null = self.null.map(T::splat);
+        ((u0 + null * t).map(|x| x.simd_clamp(-l, l)), feasible)
     }
 
     /// A minimiser of `|T U - tau|` over the box |U_i| <= L when no U in the box gives tau.

@@ -3,6 +3,7 @@
 
 use crate::error::{HauvError, Result};
 use crate::kinematics::{current_in_body_sc, rotation_sc};
+use crate::lanes::{gather, sin_cos, Real};
 use crate::params::VehicleParams;
 use nalgebra::{Matrix3, SymmetricEigen, Vector2, Vector3, Vector6};
 
@@ -12,6 +13,88 @@ pub struct Vehicle {
     pub params: VehicleParams,
     mass: Matrix3<f64>,
     mass_inv: Matrix3<f64>,
+    plant: Plant<f64>,
+}
+
+/// The plant's equations over a lane type T (one vehicle, or one per SIMD lane): the
+/// parameters the hot path needs, with M and M^-1 precomputed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plant<T> {
+    m: T,
+    x_g: T,
+    y_g: T,
+    x_udot: T,
+    y_vdot: T,
+    x_u: T,
+    y_v: T,
+    n_r: T,
+    x_uu: T,
+    y_vv: T,
+    n_rr: T,
+    pub mass: Matrix3<T>,
+    pub mass_inv: Matrix3<T>,
+}
+
+impl<T: Real> Plant<T> {
+    /// Lane i from `vehicles[i % vehicles.len()]` (one vehicle is broadcast to every lane).
+    pub fn gather(vehicles: &[&Vehicle]) -> Self {
+        let n = vehicles.len();
+        let f = |get: &dyn Fn(&Plant<f64>) -> f64| {
+            if n == 1 {
+                T::splat(get(&vehicles[0].plant))
+            } else {
+                gather::<T>(|i| get(&vehicles[i % n].plant))
+            }
+        };
+        Self {
+            m: f(&|p| p.m),
+            x_g: f(&|p| p.x_g),
+            y_g: f(&|p| p.y_g),
+            x_udot: f(&|p| p.x_udot),
+            y_vdot: f(&|p| p.y_vdot),
+            x_u: f(&|p| p.x_u),
+            y_v: f(&|p| p.y_v),
+            n_r: f(&|p| p.n_r),
+            x_uu: f(&|p| p.x_uu),
+            y_vv: f(&|p| p.y_vv),
+            n_rr: f(&|p| p.n_rr),
+            mass: Matrix3::from_fn(|r, c| f(&|p| p.mass[(r, c)])),
+            mass_inv: Matrix3::from_fn(|r, c| f(&|p| p.mass_inv[(r, c)])),
+        }
+    }
+
+    /// `C_RB(nu) w` (paper Eq. 6, first matrix), written out: the matrix is mostly zeros.
+    #[inline]
+    pub fn coriolis_rigid_body_times(&self, nu: &Vector3<T>, w: &Vector3<T>) -> Vector3<T> {
+        let a = self.m * (self.x_g * nu.z + nu.y);
+        let b = self.m * (self.y_g * nu.z - nu.x);
+        Vector3::new(-a * w.z, -b * w.z, a * w.x + b * w.y)
+    }
+
+    /// `(C_A(nu_r) + D(nu_r)) w` (paper Eqs. 6-7 at the relative velocity; MODEL.md reading 1).
+    #[inline]
+    pub fn added_mass_and_damping_times(&self, nu_r: &Vector3<T>, w: &Vector3<T>) -> Vector3<T> {
+        let a = self.y_vdot * nu_r.y;
+        let b = -self.x_udot * nu_r.x;
+        let du = -self.x_u - self.x_uu * nu_r.x.simd_abs();
+        let dv = -self.y_v - self.y_vv * nu_r.y.simd_abs();
+        let dr = -self.n_r - self.n_rr * nu_r.z.simd_abs();
+        Vector3::new(a * w.z + du * w.x, b * w.z + dv * w.y, -a * w.x - b * w.y + dr * w.z)
+    }
+
+    /// Time derivative of the state `[x, y, psi, u, v, r]` under the delivered body force
+    /// `tau` and the earth-fixed current `vc_ef = [vx, vy]` (paper Eq. 32):
+    /// `eta_dot = R(psi) nu`, `M nu_dot = tau - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r`.
+    #[inline]
+    pub fn derivative(&self, state: &Vector6<T>, tau: &Vector3<T>, vc_ef: &Vector2<T>) -> Vector6<T> {
+        let (s, c) = sin_cos(state[2]);
+        let nu = Vector3::new(state[3], state[4], state[5]);
+        let nu_r = nu - current_in_body_sc(s, c, vc_ef);
+        let eta_dot = rotation_sc(s, c) * nu;
+        let resisting = self.coriolis_rigid_body_times(&nu, &nu) + self.added_mass_and_damping_times(&nu_r, &nu_r);
+        let nu_dot = self.mass_inv * (tau - resisting);
+        Vector6::new(eta_dot.x, eta_dot.y, eta_dot.z, nu_dot.x, nu_dot.y, nu_dot.z)
+    }
 }
 
 impl Vehicle {
@@ -28,10 +111,27 @@ impl Vehicle {
         let mass_inv = mass
             .try_inverse()
             .ok_or(HauvError::MassMatrix { min_eigenvalue })?;
+        let p = &params;
+        let plant = Plant {
+            m: p.m,
+            x_g: p.x_g,
+            y_g: p.y_g,
+            x_udot: p.x_udot,
+            y_vdot: p.y_vdot,
+            x_u: p.x_u,
+            y_v: p.y_v,
+            n_r: p.n_r,
+            x_uu: p.x_uu,
+            y_vv: p.y_vv,
+            n_rr: p.n_rr,
+            mass,
+            mass_inv,
+        };
         Ok(Self {
             params,
             mass,
             mass_inv,
+            plant,
         })
     }
 
@@ -79,29 +179,16 @@ impl Vehicle {
         ))
     }
 
-    /// Hydrodynamic and Coriolis forces `C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r`.
+    /// The plant's equations on f64.
     #[inline]
-    pub fn resisting_force(&self, nu: &Vector3<f64>, nu_r: &Vector3<f64>) -> Vector3<f64> {
-        self.coriolis_rigid_body(nu) * nu
-            + (self.coriolis_added_mass(nu_r) + self.damping(nu_r)) * nu_r
+    pub fn plant(&self) -> &Plant<f64> {
+        &self.plant
     }
 
-    /// Time derivative of the state `[x, y, psi, u, v, r]` under the delivered body force
-    /// `tau` and the earth-fixed current `vc_ef = [vx, vy]` (paper Eq. 32):
-    /// `eta_dot = R(psi) nu`, `M nu_dot = tau - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r`.
+    /// Time derivative of the state (see [`Plant::derivative`]).
     #[inline]
-    pub fn derivative(
-        &self,
-        state: &Vector6<f64>,
-        tau: &Vector3<f64>,
-        vc_ef: &Vector2<f64>,
-    ) -> Vector6<f64> {
-        let (s, c) = state[2].sin_cos();
-        let nu = Vector3::new(state[3], state[4], state[5]);
-        let nu_r = nu - current_in_body_sc(s, c, vc_ef);
-        let eta_dot = rotation_sc(s, c) * nu;
-        let nu_dot = self.mass_inv * (tau - self.resisting_force(&nu, &nu_r));
-        Vector6::new(eta_dot.x, eta_dot.y, eta_dot.z, nu_dot.x, nu_dot.y, nu_dot.z)
+    pub fn derivative(&self, state: &Vector6<f64>, tau: &Vector3<f64>, vc_ef: &Vector2<f64>) -> Vector6<f64> {
+        self.plant.derivative(state, tau, vc_ef)
     }
 
     /// Kinetic energy `1/2 nu^T M nu` (with the symmetric part of M).
@@ -132,6 +219,13 @@ mod tests {
     use crate::kinematics::current_in_body;
     use approx::assert_relative_eq;
     use proptest::prelude::*;
+
+    fn offset_cg() -> Vehicle {
+        let mut p = VehicleParams::paper();
+        p.x_g = 0.05;
+        p.y_g = -0.03;
+        Vehicle::new(p).unwrap()
+    }
 
     fn no_damping() -> Vehicle {
         let mut p = VehicleParams::paper();
@@ -197,6 +291,19 @@ mod tests {
     }
 
     proptest! {
+        /// The written-out products equal the matrices of Eqs. 6-7.
+        #[test]
+        fn component_forms_equal_the_matrices(u in -2.0..2.0f64, v in -2.0..2.0f64, r in -2.0..2.0f64,
+                                              a in -2.0..2.0f64, b in -2.0..2.0f64, c in -2.0..2.0f64) {
+            let veh = offset_cg();
+            let nu = Vector3::new(u, v, r);
+            let w = Vector3::new(a, b, c);
+            let p = veh.plant();
+            prop_assert!((p.coriolis_rigid_body_times(&nu, &w) - veh.coriolis_rigid_body(&nu) * w).norm() < 1e-12);
+            let m = veh.coriolis_added_mass(&nu) + veh.damping(&nu);
+            prop_assert!((p.added_mass_and_damping_times(&nu, &w) - m * w).norm() < 1e-12);
+        }
+
         /// Coriolis does no work: C_RB(nu) and C_A(nu_r) are skew-symmetric.
         #[test]
         fn coriolis_is_skew(u in -2.0..2.0f64, v in -2.0..2.0f64, r in -2.0..2.0f64) {

@@ -4,20 +4,21 @@
 //! held over the step (zero-order hold), so the step is one closure call pattern on
 //! stack-allocated vectors, with no allocation and no adaptive machinery to bypass.
 
+use crate::lanes::Real;
 use nalgebra::Vector6;
 
-/// One RK4 step of `x_dot = f(x)` of length `dt`.
+/// One RK4 step of `x_dot = f(x)` of length `dt` (one vehicle, or one per lane).
 #[inline]
-pub fn rk4_step<F>(x: &Vector6<f64>, dt: f64, f: &F) -> Vector6<f64>
+pub fn rk4_step<T: Real, F>(x: &Vector6<T>, dt: f64, f: &F) -> Vector6<T>
 where
-    F: Fn(&Vector6<f64>) -> Vector6<f64>,
+    F: Fn(&Vector6<T>) -> Vector6<T>,
 {
-    let h = 0.5 * dt;
+    let (h, dt6, dtt, two) = (T::splat(0.5 * dt), T::splat(dt / 6.0), T::splat(dt), T::splat(2.0));
     let k1 = f(x);
     let k2 = f(&(x + k1 * h));
     let k3 = f(&(x + k2 * h));
-    let k4 = f(&(x + k3 * dt));
-    x + (k1 + (k2 + k3) * 2.0 + k4) * (dt / 6.0)
+    let k4 = f(&(x + k3 * dtt));
+    x + (k1 + (k2 + k3) * two + k4) * dt6
 }
 
 #[cfg(test)]

@@ -1,57 +1,60 @@
 //! Frames and angles (MODEL.md "State and frames", paper Eqs. 1-3).
 
+use crate::lanes::{round, sin_cos, splat, Real};
 use nalgebra::{Matrix3, Vector2, Vector3};
 use std::f64::consts::PI;
 
 /// `R(psi)`: body-fixed to earth-fixed rotation in the horizontal plane (paper Eq. 2).
 #[inline]
-pub fn rotation(psi: f64) -> Matrix3<f64> {
-    let (s, c) = psi.sin_cos();
+pub fn rotation<T: Real>(psi: T) -> Matrix3<T> {
+    let (s, c) = sin_cos(psi);
     rotation_sc(s, c)
 }
 
 /// `R(psi)` from `(sin psi, cos psi)`: the hot path takes one `sin_cos` per evaluation.
 #[inline]
-pub fn rotation_sc(s: f64, c: f64) -> Matrix3<f64> {
-    Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+pub fn rotation_sc<T: Real>(s: T, c: T) -> Matrix3<T> {
+    let (o, l) = (T::zero(), T::one());
+    Matrix3::new(c, -s, o, s, c, o, o, o, l)
 }
 
 /// `S(r)`: the skew matrix with `d/dt R(psi) = R(psi) S(r)`.
 #[inline]
-pub fn skew_yaw(r: f64) -> Matrix3<f64> {
-    Matrix3::new(0.0, -r, 0.0, r, 0.0, 0.0, 0.0, 0.0, 0.0)
+pub fn skew_yaw<T: Real>(r: T) -> Matrix3<T> {
+    let o = T::zero();
+    Matrix3::new(o, -r, o, r, o, o, o, o, o)
 }
 
 /// An angle wrapped to [-pi, pi) (MODEL.md: heading errors are wrapped).
 #[inline]
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    // rem_euclid can round up to exactly 2 pi for tiny negative inputs.
-    if w >= PI {
-        w - 2.0 * PI
-    } else {
-        w
-    }
+pub fn wrap_angle<T: Real>(a: T) -> T {
+    let two_pi = splat::<T>(2.0 * PI);
+    let w = a - two_pi * round(a / two_pi);
+    // w is in [-pi, pi] up to rounding; fold the upper end (and any hair outside) back.
+    let wrapped = w.select(w.simd_lt(splat(PI)), w - two_pi);
+    wrapped.select(wrapped.simd_ge(splat(-PI)), wrapped + two_pi)
 }
 
 /// Earth-fixed current `[vx, vy]` expressed in the body frame as `nu_c = R^T [vx, vy, 0]`
 /// (paper Eqs. 26-27).
 #[inline]
-pub fn current_in_body(psi: f64, vc_ef: &Vector2<f64>) -> Vector3<f64> {
-    let (s, c) = psi.sin_cos();
+pub fn current_in_body<T: Real>(psi: T, vc_ef: &Vector2<T>) -> Vector3<T> {
+    let (s, c) = sin_cos(psi);
     current_in_body_sc(s, c, vc_ef)
 }
 
 /// `current_in_body` from `(sin psi, cos psi)`.
 #[inline]
-pub fn current_in_body_sc(s: f64, c: f64, vc_ef: &Vector2<f64>) -> Vector3<f64> {
-    Vector3::new(c * vc_ef.x + s * vc_ef.y, -s * vc_ef.x + c * vc_ef.y, 0.0)
+pub fn current_in_body_sc<T: Real>(s: T, c: T, vc_ef: &Vector2<T>) -> Vector3<T> {
+    Vector3::new(c * vc_ef.x + s * vc_ef.y, -s * vc_ef.x + c * vc_ef.y, T::zero())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lanes::{gather, Pack};
     use approx::assert_relative_eq;
+    use simba::simd::SimdValue;
 
     #[test]
     fn rotation_is_orthonormal_and_derivative_matches_skew() {
@@ -71,7 +74,19 @@ mod tests {
             assert_relative_eq!(wrap_angle(a), 0.3, epsilon = 1e-12);
         }
         assert_eq!(wrap_angle(PI), -PI);
-        assert!(wrap_angle(-1e-18) < PI);
+        for a in [-1e-18, PI - 1e-16, -PI, 3.0 * PI, -3.0 * PI, 1e6] {
+            let w = wrap_angle(a);
+            assert!((-PI..PI).contains(&w), "{a} -> {w}");
+        }
+    }
+
+    #[test]
+    fn wrap_angle_lanes_match_scalars() {
+        let xs = [0.3, -2.9, 7.5, -1e3];
+        let w = wrap_angle(gather::<Pack>(|i| xs[i]));
+        for (i, &x) in xs.iter().enumerate() {
+            assert_eq!(w.extract(i).to_bits(), wrap_angle(x).to_bits());
+        }
     }
 
     #[test]

@@ -14,6 +14,7 @@ pub mod dynamics;
 pub mod error;
 pub mod integrator;
 pub mod kinematics;
+pub mod lanes;
 pub mod metrics;
 pub mod montecarlo;
 pub mod params;

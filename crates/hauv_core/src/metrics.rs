@@ -113,7 +113,10 @@ impl MetricsAccumulator {
     /// One state sample at time t (the initial state and the state after every step).
     #[inline]
     pub fn sample(&mut self, t: f64, state: &Vector6<f64>) {
-        let d = (state[0] - self.target.x).hypot(state[1] - self.target.y);
+        let (dx, dy) = (state[0] - self.target.x, state[1] - self.target.y);
+        // sqrt of the sum of squares rather than hypot: no overflow is possible here and
+        // libm's hypot costs several times more.
+        let d = (dx * dx + dy * dy).sqrt();
         self.samples += 1;
         self.max_pos = self.max_pos.max(d);
         self.sum_pos2 += d * d;

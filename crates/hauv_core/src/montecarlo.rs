@@ -3,6 +3,7 @@
 //! seed, so a sweep is bit-identical for any thread count, chunking or machine, and run i
 //! is reproduced by a single run with seed `run_seed(seed, i)`.
 
+use crate::lanes::LANES;
 use crate::seeds::run_seed;
 use crate::simulation::{ClosedLoop, Observer, RunSummary, StepRecord};
 use nalgebra::Vector6;
@@ -13,9 +14,13 @@ pub fn run_seeds(seed: u64, start: u64, count: usize) -> Vec<u64> {
     (0..count as u64).map(|i| run_seed(seed, start + i)).collect()
 }
 
-/// Runs every seed in the current rayon pool, keeping only the per-run summary.
+/// Runs every seed in the current rayon pool, `LANES` runs side by side per task,
+/// keeping only the per-run summary.
 pub fn sweep(cl: &ClosedLoop, seeds: &[u64]) -> Vec<RunSummary> {
-    seeds.par_iter().map(|&s| cl.run(s, &mut ())).collect()
+    seeds
+        .par_chunks(LANES)
+        .flat_map_iter(|group| cl.run_lanes(group, &mut [(); LANES][..group.len()]))
+        .collect()
 }
 
 /// Runs every seed in the current rayon pool, keeping every `every`-th state of each run
@@ -25,12 +30,14 @@ pub fn sweep_decimated(cl: &ClosedLoop, seeds: &[u64], every: usize) -> Vec<(Run
     let every = every.max(1);
     let samples = cl.scenario.steps() / every + 1;
     seeds
-        .par_iter()
-        .map(|&s| {
-            let mut obs = Decimated::new(every, samples);
-            let summary = cl.run(s, &mut obs);
-            obs.states.resize(6 * samples, f64::NAN);
-            (summary, obs.states)
+        .par_chunks(LANES)
+        .flat_map_iter(|group| {
+            let mut obs: Vec<Decimated> = group.iter().map(|_| Decimated::new(every, samples)).collect();
+            let summaries = cl.run_lanes(group, &mut obs);
+            summaries.into_iter().zip(obs).map(move |(summary, mut o)| {
+                o.states.resize(6 * samples, f64::NAN);
+                (summary, o.states)
+            })
         })
         .collect()
 }

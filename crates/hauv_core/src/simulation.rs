@@ -10,7 +10,10 @@ use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::params::N_FACTORS;
 use crate::scenario::Scenario;
 use crate::seeds::run_generators;
-use nalgebra::{Vector2, Vector3, Vector4, Vector6};
+use crate::dynamics::Plant;
+use crate::lanes::{gather, sin_cos, Pack, Real, LANES};
+use nalgebra::{SVector, Vector2, Vector3, Vector4, Vector6};
+use simba::simd::SimdValue;
 use rand::Rng;
 use rand_distr::{Distribution, StandardUniform};
 
@@ -22,6 +25,8 @@ const MAX_SPEED: f64 = 100.0;
 #[derive(Debug, Clone, Copy)]
 pub struct ClosedLoop {
     pub scenario: Scenario,
+    /// The nominal vehicle (the controller's model).
+    pub nominal: Vehicle,
     pub controller: ControllerSpec,
     pub allocator: Allocator,
     pub method: AllocationMethod,
@@ -77,6 +82,7 @@ impl ClosedLoop {
         scenario.validate()?;
         let allocator = Allocator::new(&scenario.thrusters, weights)?;
         Ok(Self {
+            nominal: Vehicle::new(scenario.vehicle)?,
             scenario,
             controller,
             allocator,
@@ -84,83 +90,143 @@ impl ClosedLoop {
         })
     }
 
-    /// The true plant of the run seeded with `seed`.
+    /// The true plant for a draw of uncertainty factors.
     pub fn plant(&self, factors: &[f64; N_FACTORS]) -> Result<Vehicle> {
         Vehicle::new(self.scenario.vehicle.scaled(factors))
     }
 
     /// Runs the closed loop for the run seed `seed`, feeding every step to `obs`.
     pub fn run<O: Observer>(&self, seed: u64, obs: &mut O) -> RunSummary {
+        self.run_lanes(&[seed], std::slice::from_mut(obs))[0]
+    }
+
+    /// Runs up to `LANES` seeds side by side in SIMD lanes, `obs[i]` watching seed i.
+    /// Each run's numbers are those of `run(seeds[i])`: lanes never interact.
+    pub fn run_lanes<O: Observer>(&self, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
+        assert!(!seeds.is_empty() && seeds.len() <= LANES && obs.len() == seeds.len());
         match self.controller {
-            ControllerSpec::SlidingMode(c) => self.run_with(&c, seed, obs),
-            ControllerSpec::Pd(c) => self.run_with(&c, seed, obs),
+            ControllerSpec::SlidingMode(c) => self.run_with(&c, seeds, obs),
+            ControllerSpec::Pd(c) => self.run_with(&c, seeds, obs),
         }
     }
 
     /// One closed-loop step from state `x` under the held current `vc`: the commanded
     /// force, the thrusters' forces and the state one `dt` later.
     #[inline]
-    pub fn step<C: Controller>(
+    pub fn step<C: Controller, T: Real>(
         &self,
         ctrl: &C,
-        plant: &Vehicle,
-        x: &Vector6<f64>,
-        vc: &Vector2<f64>,
-    ) -> (Vector3<f64>, Vector4<f64>, Vector6<f64>) {
-        let tau = ctrl.force(x, &self.scenario.target, vc);
+        nominal: &Plant<T>,
+        plant: &Plant<T>,
+        x: &Vector6<T>,
+        vc: &Vector2<T>,
+    ) -> (Vector3<T>, Vector4<T>, Vector6<T>) {
+        let tau = ctrl.force(nominal, x, &self.scenario.target.map(T::splat), vc);
         let thrust = self.allocator.allocate(&tau, self.method);
-        let delivered = self.allocator.matrix() * thrust;
-        let next = rk4_step(x, self.scenario.dt, &|s: &Vector6<f64>| plant.derivative(s, &delivered, vc));
+        let delivered = self.allocator.matrix().map(T::splat) * thrust;
+        let next = rk4_step(x, self.scenario.dt, &|s: &Vector6<T>| plant.derivative(s, &delivered, vc));
         (tau, thrust, next)
     }
 
-    fn run_with<C: Controller, O: Observer>(&self, ctrl: &C, seed: u64, obs: &mut O) -> RunSummary {
+    fn run_with<C: Controller, O: Observer>(&self, ctrl: &C, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
         let sc = &self.scenario;
-        let (mut factor_rng, mut current_rng) = run_generators(seed);
-        let factors = draw_factors(sc.uncertainty, &mut factor_rng);
-        let diverged = |steps| RunSummary {
-            metrics: Metrics::nan(),
-            factors,
-            diverged: true,
-            steps,
-        };
-        // A draw whose mass matrix is not positive definite cannot be simulated.
-        let Ok(plant) = self.plant(&factors) else {
-            return diverged(0);
-        };
+        let runs = seeds.len();
+        // Spare lanes repeat the first seed: they cost nothing extra and never saturate
+        // more than a real lane does.
+        let lane_seed = |i: usize| seeds[if i < runs { i } else { 0 }];
+        let mut factor_rng: [_; LANES] = std::array::from_fn(|i| run_generators(lane_seed(i)));
+        let factors: [[f64; N_FACTORS]; LANES] =
+            std::array::from_fn(|i| draw_factors(sc.uncertainty, &mut factor_rng[i].0));
+        let plants: [Result<Vehicle>; LANES] = std::array::from_fn(|i| self.plant(&factors[i]));
         let n = sc.steps();
         let dt = sc.dt;
-        let limit = self.allocator.limit();
-        let mut acc = MetricsAccumulator::new(sc.target, 0.5 * n as f64 * dt, limit, dt);
-        let mut current = sc.current.start(dt);
-        let mut x = Vector6::new(sc.start.x, sc.start.y, sc.start.z, 0.0, 0.0, 0.0);
-        acc.sample(0.0, &x);
-        obs.start(&x);
-        for k in 0..n {
-            let vc = current.velocity_ef();
-            let (tau, thrust, next) = self.step(ctrl, &plant, &x, &vc);
-            let t = (k + 1) as f64 * dt;
-            acc.step(&tau, &thrust);
-            obs.step(&StepRecord {
-                t,
-                tau: &tau,
-                thrust: &thrust,
-                current: &vc,
-                next: &next,
-            });
-            if !is_bounded(&next) {
-                return diverged(k + 1);
+        let mut steps = [n; LANES];
+        // A draw whose mass matrix is not positive definite cannot be simulated: it counts
+        // as diverged at step 0 and its lane holds the nominal plant, frozen at the target.
+        let mut alive: [bool; LANES] = std::array::from_fn(|i| plants[i].is_ok());
+        for i in 0..LANES {
+            if !alive[i] {
+                steps[i] = 0;
             }
-            acc.sample(t, &next);
+        }
+        let refs: [&Vehicle; LANES] = std::array::from_fn(|i| plants[i].as_ref().unwrap_or(&self.nominal));
+        let plant = Plant::<Pack>::gather(&refs);
+        let nominal = Plant::<Pack>::gather(&[&self.nominal]);
+        let limit = self.allocator.limit();
+        let mut acc = [MetricsAccumulator::new(sc.target, 0.5 * n as f64 * dt, limit, dt); LANES];
+        let mut current = [sc.current.start(dt); LANES];
+        let x0 = Vector6::new(sc.start.x, sc.start.y, sc.start.z, 0.0, 0.0, 0.0);
+        let rest = Vector6::new(sc.target.x, sc.target.y, sc.target.z, 0.0, 0.0, 0.0);
+        let mut x: Vector6<Pack> = x0.map(Pack::splat);
+        for i in 0..LANES {
+            if !alive[i] {
+                set_lane(&mut x, i, &rest);
+            }
+        }
+        for i in 0..runs {
+            acc[i].sample(0.0, &x0);
+            obs[i].start(&x0);
+        }
+        for k in 0..n {
+            let speed: Pack = gather(|i| current[i].speed);
+            let (s, c) = sin_cos(gather::<Pack>(|i| current[i].direction));
+            let vc = Vector2::new(speed * c, speed * s);
+            let (tau, thrust, mut next) = self.step(ctrl, &nominal, &plant, &x, &vc);
+            let t = (k + 1) as f64 * dt;
+            for i in 0..LANES {
+                if !alive[i] {
+                    continue;
+                }
+                let next_i = lane(&next, i);
+                if i < runs {
+                    let (tau_i, thrust_i, vc_i) = (lane(&tau, i), lane(&thrust, i), lane(&vc, i));
+                    acc[i].step(&tau_i, &thrust_i);
+                    obs[i].step(&StepRecord {
+                        t,
+                        tau: &tau_i,
+                        thrust: &thrust_i,
+                        current: &vc_i,
+                        next: &next_i,
+                    });
+                }
+                if !is_bounded(&next_i) {
+                    alive[i] = false;
+                    steps[i] = k + 1;
+                    set_lane(&mut next, i, &rest);
+                    continue;
+                }
+                acc[i].sample(t, &next_i);
+                current[i].advance(&mut factor_rng[i].1);
+            }
             x = next;
-            current.advance(&mut current_rng);
+            if !alive.iter().any(|&a| a) {
+                break;
+            }
         }
-        RunSummary {
-            metrics: acc.finish(),
-            factors,
-            diverged: false,
-            steps: n,
-        }
+        (0..runs)
+            .map(|i| {
+                let diverged = steps[i] < n || plants[i].is_err();
+                RunSummary {
+                    metrics: if diverged { Metrics::nan() } else { acc[i].finish() },
+                    factors: factors[i],
+                    diverged,
+                    steps: steps[i],
+                }
+            })
+            .collect()
+    }
+}
+
+/// Lane i of a vector of packs.
+#[inline]
+fn lane<const D: usize>(v: &SVector<Pack, D>, i: usize) -> SVector<f64, D> {
+    v.map(|x| x.extract(i))
+}
+
+#[inline]
+fn set_lane(v: &mut Vector6<Pack>, i: usize, value: &Vector6<f64>) {
+    for r in 0..6 {
+        v[r].replace(i, value[r]);
     }
 }
 

@@ -56,6 +56,7 @@ impl Plant {
 #[pyclass(module = "hauv._hauv", frozen)]
 struct ControlLaw {
     law: ControllerSpec,
+    model: Vehicle,
 }
 
 #[pymethods]
@@ -65,7 +66,8 @@ impl ControlLaw {
         let p = hauv_core::VehicleParams::from_array(&params).map_err(to_py)?;
         let model = Vehicle::new(p).map_err(to_py)?;
         Ok(Self {
-            law: spec::controller(controller, model)?,
+            law: spec::controller(controller)?,
+            model,
         })
     }
 
@@ -79,7 +81,7 @@ impl ControlLaw {
         let s = fixed::<6>("state", &state)?;
         let target = vector3("target", &target)?;
         let c = fixed::<2>("current", &current)?;
-        let tau = self.law.force(&s.into(), &target, &c.into());
+        let tau = self.law.force(self.model.plant(), &s.into(), &target, &c.into());
         Ok(Array1::from_iter(tau.iter().copied()).into_pyarray(py))
     }
 
@@ -88,7 +90,7 @@ impl ControlLaw {
         let s = fixed::<6>("state", &state)?;
         let target = vector3("target", &target)?;
         Ok(match &self.law {
-            ControllerSpec::SlidingMode(c) => Some(c.lyapunov(&s.into(), &target)),
+            ControllerSpec::SlidingMode(c) => Some(c.lyapunov(&self.model, &s.into(), &target)),
             ControllerSpec::Pd(_) => None,
         })
     }

@@ -6,7 +6,7 @@ use crate::errors::{to_py, ChoiceError};
 use hauv_core::current::GaussMarkov;
 use hauv_core::{
     AllocationMethod, ClosedLoop, ControllerSpec, CurrentModel, Pd, Scenario, SlidingMode,
-    ThrusterLayout, Vehicle, VehicleParams,
+    ThrusterLayout, VehicleParams,
 };
 use pyo3::exceptions::PyKeyError;
 use pyo3::prelude::*;
@@ -36,12 +36,12 @@ fn process(t: (f64, f64, f64, f64, f64)) -> GaussMarkov {
     GaussMarkov { mean: t.0, mu: t.1, sigma: t.2, lo: t.3, hi: t.4 }
 }
 
-pub fn controller(d: &Bound<'_, PyDict>, model: Vehicle) -> PyResult<ControllerSpec> {
+pub fn controller(d: &Bound<'_, PyDict>) -> PyResult<ControllerSpec> {
     let kind: String = item(d, "kind")?;
     let v3 = |key: &'static str| -> PyResult<[f64; 3]> { fixed::<3>(key, &item::<Vec<f64>>(d, key)?) };
     match kind.as_str() {
         "smc" => Ok(ControllerSpec::SlidingMode(
-            SlidingMode::new(v3("lam")?, v3("beta")?, v3("phi")?, item(d, "current_feedforward")?, model)
+            SlidingMode::new(v3("lam")?, v3("beta")?, v3("phi")?, item(d, "current_feedforward")?)
                 .map_err(to_py)?,
         )),
         "pd" => Ok(ControllerSpec::Pd(Pd::new(v3("kp")?, v3("kd")?).map_err(to_py)?)),
@@ -84,7 +84,6 @@ pub fn closed_loop(d: &Bound<'_, PyDict>) -> PyResult<ClosedLoop> {
         .map(|w| fixed::<4>("weights", &w))
         .transpose()?;
     let method: AllocationMethod = item::<String>(d, "allocation")?.parse().map_err(to_py)?;
-    let model = Vehicle::new(scenario.vehicle).map_err(to_py)?;
-    let controller = controller(&dict_item(d, "controller")?, model)?;
+    let controller = controller(&dict_item(d, "controller")?)?;
     ClosedLoop::new(scenario, controller, weights, method).map_err(to_py)
 }

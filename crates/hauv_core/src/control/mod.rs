@@ -8,20 +8,24 @@ pub use pd::Pd;
 pub use smc::SlidingMode;
 
 use crate::kinematics::{rotation, wrap_angle};
+use crate::dynamics::Plant;
+use crate::lanes::Real;
 use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
 
 /// A control law: the commanded body-frame force `tau` for a state, a constant target
-/// `eta_d = [x_d, y_d, psi_d]` and the measured earth-fixed current.
+/// `eta_d = [x_d, y_d, psi_d]` and the measured earth-frame current, evaluated on the
+/// controller's nominal model `model` (the plant the law believes in, not the true one).
 pub trait Controller {
-    fn force(&self, state: &Vector6<f64>, target: &Vector3<f64>, vc_ef: &Vector2<f64>)
-        -> Vector3<f64>;
+    /// Generic over the lane type so one law serves one vehicle or a pack of them.
+    fn force<T: Real>(&self, model: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, vc_ef: &Vector2<T>)
+        -> Vector3<T>;
 }
 
 /// Tracking error for a constant target (paper Eqs. 37-38): `e = eta_d - eta` with the
 /// heading wrapped, and `e_dot = -R(psi) nu` since `eta_d_dot = 0`. Also returns
 /// `R(psi)`, which every law needs again.
 #[inline]
-pub fn tracking_error(state: &Vector6<f64>, target: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>, Matrix3<f64>) {
+pub fn tracking_error<T: Real>(state: &Vector6<T>, target: &Vector3<T>) -> (Vector3<T>, Vector3<T>, Matrix3<T>) {
     let e = Vector3::new(
         target.x - state[0],
         target.y - state[1],
@@ -33,9 +37,7 @@ pub fn tracking_error(state: &Vector6<f64>, target: &Vector3<f64>) -> (Vector3<f
 }
 
 /// One of the laws this crate ships, chosen at run time and dispatched once per run so the
-/// step loop is monomorphised. The SMC variant carries its nominal model and is larger;
-/// specs are built once per run, so the size difference costs nothing.
-#[allow(clippy::large_enum_variant)]
+/// step loop is monomorphised.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ControllerSpec {
     SlidingMode(SlidingMode),
@@ -44,10 +46,10 @@ pub enum ControllerSpec {
 
 impl Controller for ControllerSpec {
     #[inline]
-    fn force(&self, state: &Vector6<f64>, target: &Vector3<f64>, vc_ef: &Vector2<f64>) -> Vector3<f64> {
+    fn force<T: Real>(&self, model: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, vc_ef: &Vector2<T>) -> Vector3<T> {
         match self {
-            Self::SlidingMode(c) => c.force(state, target, vc_ef),
-            Self::Pd(c) => c.force(state, target, vc_ef),
+            Self::SlidingMode(c) => c.force(model, state, target, vc_ef),
+            Self::Pd(c) => c.force(model, state, target, vc_ef),
         }
     }
 }

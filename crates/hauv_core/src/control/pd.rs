@@ -2,6 +2,8 @@
 
 use super::{tracking_error, Controller};
 use crate::error::{check, Result};
+use crate::dynamics::Plant;
+use crate::lanes::Real;
 use nalgebra::{Vector2, Vector3, Vector6};
 
 /// `tau = R^T (Kp e + Kd e_dot)` with diagonal gains.
@@ -38,9 +40,11 @@ impl Pd {
 
 impl Controller for Pd {
     #[inline]
-    fn force(&self, state: &Vector6<f64>, target: &Vector3<f64>, _vc: &Vector2<f64>) -> Vector3<f64> {
+    fn force<T: Real>(&self, _model: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, _vc: &Vector2<T>) -> Vector3<T> {
         let (e, e_dot, rot) = tracking_error(state, target);
-        rot.transpose() * (self.kp.component_mul(&e) + self.kd.component_mul(&e_dot))
+        let kp = self.kp.map(T::splat);
+        let kd = self.kd.map(T::splat);
+        rot.transpose() * (kp.component_mul(&e) + kd.component_mul(&e_dot))
     }
 }
 
@@ -54,7 +58,7 @@ mod tests {
         // At heading 90 deg, an earth-frame error of +1 m in x is -1 m along body y.
         let pd = Pd::default();
         let s = Vector6::new(-1.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0);
-        let tau = pd.force(&s, &Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2), &Vector2::zeros());
+        let tau = pd.force(crate::Vehicle::paper().plant(), &s, &Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2), &Vector2::zeros());
         assert_relative_eq!(tau, Vector3::new(0.0, -100.0, 0.0), epsilon = 1e-12);
     }
 

@@ -2,7 +2,8 @@
 //! form of MODEL.md "Sliding-mode station keeping".
 
 use super::{tracking_error, Controller};
-use crate::dynamics::Vehicle;
+use crate::dynamics::{Plant, Vehicle};
+use crate::lanes::Real;
 use crate::error::{check, Result};
 use crate::kinematics::skew_yaw;
 use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
@@ -18,23 +19,21 @@ pub struct SlidingMode {
     /// Use the measured current as the disturbance estimate F^_dis; without it the
     /// controller assumes still water (the paper's experiment).
     pub current_feedforward: bool,
-    /// The controller's nominal model (M^, C^, D^).
-    pub model: Vehicle,
 }
 
 /// The sliding variables at one state: `s = e_dot + Lambda e` (Eq. 39) and the body-frame
 /// reference velocity and acceleration it defines.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SlidingState {
-    pub s: Vector3<f64>,
+pub struct SlidingState<T> {
+    pub s: Vector3<T>,
     /// `R(psi)^T`.
-    pub rt: Matrix3<f64>,
-    pub nu_ref: Vector3<f64>,
-    pub nu_ref_dot: Vector3<f64>,
+    pub rt: Matrix3<T>,
+    pub nu_ref: Vector3<T>,
+    pub nu_ref_dot: Vector3<T>,
 }
 
 impl SlidingMode {
-    pub fn new(lam: [f64; 3], beta: [f64; 3], phi: [f64; 3], current_feedforward: bool, model: Vehicle) -> Result<Self> {
+    pub fn new(lam: [f64; 3], beta: [f64; 3], phi: [f64; 3], current_feedforward: bool) -> Result<Self> {
         for v in lam {
             check("lam", v, |x| x > 0.0, "every component of Lambda must be finite and > 0")?;
         }
@@ -49,7 +48,6 @@ impl SlidingMode {
             beta: beta.into(),
             phi: phi.into(),
             current_feedforward,
-            model,
         })
     }
 
@@ -60,19 +58,19 @@ impl SlidingMode {
             beta: Vector3::repeat(0.5),
             phi: Vector3::repeat(0.1),
             current_feedforward: true,
-            model: Vehicle::paper(),
         }
     }
 
     /// `s`, `nu_ref = R^T eta_r_dot` and `nu_ref_dot = R^T eta_r_ddot - S(r) nu_ref` with
     /// `eta_r_dot = Lambda e`, `eta_r_ddot = Lambda e_dot` for a constant target.
     #[inline]
-    pub fn sliding_state(&self, state: &Vector6<f64>, target: &Vector3<f64>) -> SlidingState {
+    pub fn sliding_state<T: Real>(&self, state: &Vector6<T>, target: &Vector3<T>) -> SlidingState<T> {
         let (e, e_dot, rot) = tracking_error(state, target);
         let rt = rot.transpose();
-        let eta_r_dot = self.lam.component_mul(&e);
+        let lam = self.lam.map(T::splat);
+        let eta_r_dot = lam.component_mul(&e);
         let nu_ref = rt * eta_r_dot;
-        let nu_ref_dot = rt * self.lam.component_mul(&e_dot) - skew_yaw(state[5]) * nu_ref;
+        let nu_ref_dot = rt * lam.component_mul(&e_dot) - skew_yaw(state[5]) * nu_ref;
         SlidingState {
             s: e_dot + eta_r_dot,
             rt,
@@ -83,10 +81,10 @@ impl SlidingMode {
 
     /// The Lyapunov function of the proof, `V = 1/2 s^T M_E s = 1/2 sigma^T M sigma` with
     /// `sigma = R^T s = nu_ref - nu` (Eq. 48), using the controller's model M^.
-    pub fn lyapunov(&self, state: &Vector6<f64>, target: &Vector3<f64>) -> f64 {
+    pub fn lyapunov(&self, model: &Vehicle, state: &Vector6<f64>, target: &Vector3<f64>) -> f64 {
         let ss = self.sliding_state(state, target);
         let nu = Vector3::new(state[3], state[4], state[5]);
-        self.model.kinetic_energy(&(ss.nu_ref - nu))
+        model.kinetic_energy(&(ss.nu_ref - nu))
     }
 }
 
@@ -94,22 +92,22 @@ impl Controller for SlidingMode {
     /// `tau = M^ nu_ref_dot + C_RB^(nu) nu_ref + C_A^(nu_r^) nu_ref_r + D^(nu_r^) nu_ref_r
     ///        + R^T beta sat(s / phi)` (Eq. 46 in the body frame; MODEL.md readings 6 and 7).
     #[inline]
-    fn force(&self, state: &Vector6<f64>, target: &Vector3<f64>, vc_ef: &Vector2<f64>) -> Vector3<f64> {
+    fn force<T: Real>(&self, m: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, vc_ef: &Vector2<T>) -> Vector3<T> {
         let ss = self.sliding_state(state, target);
         let nu = Vector3::new(state[3], state[4], state[5]);
         let nu_c = if self.current_feedforward {
-            ss.rt * Vector3::new(vc_ef.x, vc_ef.y, 0.0)
+            ss.rt * Vector3::new(vc_ef.x, vc_ef.y, T::zero())
         } else {
             Vector3::zeros()
         };
         let nu_r = nu - nu_c;
         let nu_ref_r = ss.nu_ref - nu_c;
-        let m = &self.model;
-        let sat = ss.s.component_div(&self.phi).map(|x| x.clamp(-1.0, 1.0));
-        m.mass() * ss.nu_ref_dot
-            + m.coriolis_rigid_body(&nu) * ss.nu_ref
-            + (m.coriolis_added_mass(&nu_r) + m.damping(&nu_r)) * nu_ref_r
-            + ss.rt * self.beta.component_mul(&sat)
+        let (one, phi, beta) = (T::one(), self.phi.map(T::splat), self.beta.map(T::splat));
+        let sat = ss.s.component_div(&phi).map(|x| x.simd_clamp(-one, one));
+        m.mass * ss.nu_ref_dot
+            + m.coriolis_rigid_body_times(&nu, &ss.nu_ref)
+            + m.added_mass_and_damping_times(&nu_r, &nu_ref_r)
+            + ss.rt * beta.component_mul(&sat)
     }
 }
 
@@ -141,7 +139,6 @@ mod tests {
         ) {
             let veh = offset_cg_vehicle();
             let mut smc = SlidingMode::paper();
-            smc.model = veh;
             let speed = if ff { speed } else { 0.0 }; // without feed-forward the model is exact only in still water
             smc.current_feedforward = ff;
             let vc = Vector2::new(speed * dir.cos(), speed * dir.sin());
@@ -150,11 +147,11 @@ mod tests {
             // Stay away from the heading-error wrap, where e jumps by 2 pi.
             let e_psi = crate::kinematics::wrap_angle(psi_d - psi);
             prop_assume!(e_psi.abs() < 3.0);
-            let tau = smc.force(&state, &target, &vc);
+            let tau = smc.force(veh.plant(), &state, &target, &vc);
             let xdot = veh.derivative(&state, &tau, &vc);
             let h = 1e-6;
-            let vdot_fd = (smc.lyapunov(&(state + xdot * h), &target)
-                         - smc.lyapunov(&(state - xdot * h), &target)) / (2.0 * h);
+            let vdot_fd = (smc.lyapunov(&veh, &(state + xdot * h), &target)
+                         - smc.lyapunov(&veh, &(state - xdot * h), &target)) / (2.0 * h);
             let ss = smc.sliding_state(&state, &target);
             let nu = Vector3::new(u, v, r);
             let sigma = ss.nu_ref - nu;
@@ -173,7 +170,7 @@ mod tests {
         let smc = SlidingMode::paper();
         let vc = Vector2::new(0.3, 0.0);
         let state = Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let tau = smc.force(&state, &Vector3::zeros(), &vc);
+        let tau = smc.force(Vehicle::paper().plant(), &state, &Vector3::zeros(), &vc);
         // nu_r = nu_ref_r = -nu_c = (-0.3, 0, 0): the current drags the vehicle along +x with
         // (72 + 227.18 * 0.3) * 0.3 N, and D^ nu_ref_r commands exactly that against it.
         let drag = (72.0 + 227.18 * 0.3) * 0.3;
