@@ -1,4 +1,5 @@
-"""The `hauv` command line: reproduce the paper's results, or simulate one run.
+"""The `hauv` command line: reproduce the paper's results, simulate one run, or run a
+Monte Carlo robustness study.
 
 Subcommands are registered in `add_subcommands`; the scenario and controller options are
 shared through `add_scenario_options`, `scenario_from_args` and `controller_from_args`.
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import sys
 import time
 from pathlib import Path
@@ -31,7 +33,16 @@ class ConfigError(ValueError):
     """A scenario file that cannot be read as a Scenario (unknown key, wrong type)."""
 
 
+class UsageError(Exception):
+    """Options that cannot be carried out: a missing optional dependency, an unreachable
+    Dask scheduler."""
+
+
 BASE_SCENARIOS = {"simulation": Scenario.paper_simulation, "experiment": Scenario.paper_experiment}
+CONTROLLERS = ("smc", "pd")
+# hauv montecarlo keeps about this many states per run for the watch circle.
+WATCH_CIRCLE_SAMPLES = 200
+SCHEDULER_TIMEOUT_S = 5.0
 
 # Tables of a scenario file and the dataclass each one builds.
 _TABLES = {"current": Current, "vehicle": VehicleParams, "thrusters": ThrusterLayout}
@@ -43,9 +54,11 @@ _DERIVED_CURRENT_FIELDS = ("speed_bounds", "direction_bounds_deg")
 # --- shared options ---------------------------------------------------------------------
 
 
-def add_scenario_options(parser: argparse.ArgumentParser) -> None:
+def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: bool = False) -> None:
     """Options that describe a run: the scenario, the controller and the allocation.
-    Applied in this order: --scenario, then --config, then the individual options."""
+    Applied in this order: --scenario, then --config, then the individual options.
+    With `several_controllers`, --controller may be repeated (args.controller is then a
+    list, or None when not given)."""
     g = parser.add_argument_group("scenario", "What to simulate. Positions in m, headings in deg (0 = north, 90 = east).")
     g.add_argument("--scenario", choices=sorted(BASE_SCENARIOS), default="simulation",
                    help="base scenario: 'simulation' = paper Figs. 5-8 (60 s, heading 0 -> 90 deg, 0.5 m/s "
@@ -71,8 +84,13 @@ def add_scenario_options(parser: argparse.ArgumentParser) -> None:
                    help="hold the current at its mean (no Gauss-Markov variation)")
 
     g = parser.add_argument_group("controller", "How the vehicle is controlled. Gains are per axis (surge, sway, yaw).")
-    g.add_argument("--controller", choices=("smc", "pd"), default="smc",
-                   help="'smc' = the paper's sliding-mode controller, 'pd' = its PD baseline. Default: %(default)s")
+    controller_help = "'smc' = the paper's sliding-mode controller, 'pd' = its PD baseline. Default: smc"
+    if several_controllers:
+        g.add_argument("--controller", choices=CONTROLLERS, action="append",
+                       help=controller_help + ". Repeat it to compare controllers on the same draws "
+                                              "(--controller smc --controller pd)")
+    else:
+        g.add_argument("--controller", choices=CONTROLLERS, default="smc", help=controller_help)
     g.add_argument("--no-feedforward", action="store_true",
                    help="SMC: do not use the measured current (as in the paper's experiment)")
     g.add_argument("--lam", type=float, nargs=3, metavar=("A", "B", "C"),
@@ -92,10 +110,10 @@ def add_scenario_options(parser: argparse.ArgumentParser) -> None:
                         "commanded force whenever the thrusters can). Default: %(default)s")
 
 
-def add_seed_option(parser) -> None:
+def add_seed_option(parser, help: Optional[str] = None) -> None:
     parser.add_argument("--seed", type=int, default=0,
-                        help="seed of the random model-uncertainty draw and current; the same seed gives the "
-                             "same run (default 0)")
+                        help=help or "seed of the random model-uncertainty draw and current; the same seed gives "
+                                     "the same run (default 0)")
 
 
 def _check_keys(table: dict, allowed, where: str, path: Path) -> None:
@@ -159,19 +177,46 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     return _build(base.replace, changes, f"the scenario ({source})")
 
 
-def controller_from_args(args: argparse.Namespace):
-    """The SlidingMode or PD the options describe (unset gains keep their defaults)."""
+def controller_from_args(args: argparse.Namespace, kind: Optional[str] = None):
+    """The SlidingMode or PD the options describe (unset gains keep their defaults);
+    `kind` ("smc" or "pd") overrides args.controller."""
     def given(*names):
         return {n: getattr(args, n) for n in names if getattr(args, n) is not None}
 
-    if args.controller == "pd":
+    if (kind or args.controller) == "pd":
         return PD(**given("kp", "kd"))
     return SlidingMode(current_feedforward=not args.no_feedforward, **given("lam", "beta", "phi"))
+
+
+def controller_spec(controller) -> dict:
+    """A controller as plain data for JSON: its kind and gains."""
+    return {"kind": type(controller).__name__, **dataclasses.asdict(controller)}
 
 
 def format_metrics(metrics: dict) -> str:
     width = max(map(len, METRIC_NAMES))
     return "\n".join(f"  {name.ljust(width)}  {metrics[name]:.6g}" for name in METRIC_NAMES)
+
+
+def format_sweep_summary(results) -> str:
+    """The table `hauv montecarlo` prints: percentiles and max of every metric per
+    controller (over the runs that did not diverge), then failure rate and speed."""
+    summaries = {name: res.summary() for name, res in results.items()}
+    mw, cw = max(map(len, METRIC_NAMES)), max(len("controller"), *map(len, results))
+    cols = ("p5", "p50", "p95", "max")
+    lines = [f"  {'metric'.ljust(mw)}  {'controller'.ljust(cw)}" + "".join(f"{c:>11}" for c in cols)]
+    for metric in METRIC_NAMES:
+        for i, (name, summary) in enumerate(summaries.items()):
+            row = summary[metric]
+            lines.append(f"  {(metric if i == 0 else '').ljust(mw)}  {name.ljust(cw)}"
+                         + "".join(f"{row[c]:>11.4g}" for c in cols))
+    lines.append("")
+    lines.append(f"  {'controller'.ljust(cw)}  {'failure rate':>12}  {'diverged':>12}  {'elapsed':>9}  {'runs/s':>9}")
+    for name, res in results.items():
+        diverged = int(res.metrics["diverged"].sum())
+        lines.append(f"  {name.ljust(cw)}  {100 * res.failure_rate:>11.2f}%  {f'{diverged}/{res.runs}':>12}  "
+                     f"{res.elapsed_s:>8.2f}s  {res.runs / res.elapsed_s:>9.0f}")
+    return "\n".join(lines)
 
 
 # --- subcommands ------------------------------------------------------------------------
@@ -211,14 +256,126 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         df.to_csv(table)
     else:
         df.to_parquet(table)
-    controller_spec = {"kind": type(controller).__name__, **dataclasses.asdict(controller)}
     write_json(out / "metrics.json", {
         "metrics": run.metrics, "diverged": run.diverged, "seed": run.seed, "allocation": run.allocation,
-        "controller": controller_spec, "scenario": dataclasses.asdict(scenario),
+        "controller": controller_spec(controller), "scenario": dataclasses.asdict(scenario),
     })
     save(plot_run(run), out / "run.png")
     print(f"wrote {table}, {out / 'metrics.json'}, {out / 'run.png'}")
     return 0
+
+
+def _connect(address: str):
+    """A dask.distributed Client of the scheduler at `address`, or a UsageError saying why not."""
+    try:
+        from dask.distributed import Client
+    except ImportError as exc:
+        raise UsageError("--scheduler needs dask.distributed, which is not installed; "
+                         "install it with: pip install 'hauv[distributed]'") from exc
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, ValueError, TypeError) as exc:  # unreachable (OSError, incl. timeouts) or malformed
+        raise UsageError(f"cannot connect to the Dask scheduler at {address!r} "
+                         f"(waited up to {SCHEDULER_TIMEOUT_S:g} s): {exc}") from exc
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    from ._validate import seed as check_seed
+    from .montecarlo import _count, compare
+
+    scenario = scenario_from_args(args)
+    names = list(dict.fromkeys(args.controller or ["smc"]))  # in the order given, each once
+    controllers = {name: controller_from_args(args, name) for name in names}
+    # Check every number before connecting to a cluster or starting minutes of work.
+    runs = _count("runs", args.runs, 1)
+    check_seed(args.seed)
+    threads = None if args.threads is None else _count("threads", args.threads, 1)
+    if args.keep_every is None:
+        keep_every = max(1, scenario.steps // WATCH_CIRCLE_SAMPLES)
+    else:
+        keep_every = _count("keep_every", args.keep_every, 0) or None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    start = time.perf_counter()
+    client = _connect(args.scheduler) if args.scheduler else None
+    try:
+        results = compare(scenario, controllers, runs=runs, seed=args.seed, allocation=args.allocation,
+                          threads=threads, client=client, progress=not args.no_progress, keep_every=keep_every)
+    finally:
+        if client is not None:
+            client.close()
+    swept = time.perf_counter()
+    print(f"Monte Carlo: {runs} runs per controller of {scenario.steps} steps of {scenario.dt:g} s, seed {args.seed}, "
+          f"allocation {args.allocation!r}, uncertainty ±{100 * scenario.uncertainty:g} %"
+          + (f", on {args.scheduler}" if args.scheduler else "") + "\n")
+    print(format_sweep_summary(results), flush=True)
+
+    from .plotting import plot_error_vs_factors, plot_montecarlo, plot_watch_circle, save
+    from .reproduce import write_json
+
+    df = results.to_pandas().reset_index()  # columns controller and run, then run_seed, metrics, factors
+    df.to_parquet(out / "runs.parquet", index=False)
+    df.to_csv(out / "runs.csv", index=False)
+    options = {
+        "runs": runs, "seed": args.seed, "allocation": args.allocation, "keep_every": keep_every,
+        "threads": threads, "scheduler": args.scheduler, "base_scenario": args.scenario,
+        "config": None if args.config is None else str(args.config),
+    }
+    write_json(out / "summary.json", {
+        "controllers": {
+            name: {"controller": controller_spec(res.controller), **res.summary(),
+                   "elapsed_s": res.elapsed_s, "runs_per_s": res.runs / res.elapsed_s}
+            for name, res in results.items()
+        },
+        "scenario": dataclasses.asdict(scenario),
+        "options": options,
+        "hauv_version": __version__,
+    })
+    figures = {"ecdf.png": functools.partial(plot_montecarlo, results),
+               "watch_circle.png": functools.partial(plot_watch_circle, results)}
+    figures.update({f"error_vs_factors_{name}.png": functools.partial(plot_error_vs_factors, res)
+                    for name, res in results.items()})
+    for file, make in figures.items():
+        save(make(), out / file)
+    print(f"\nwrote to {out.resolve()}/ (sweeps {swept - start:.1f} s, then files and figures "
+          f"{time.perf_counter() - swept:.1f} s):")
+    for file in ("runs.parquet", "runs.csv", "summary.json", *figures):
+        print(f"  {file}")
+    return 0
+
+
+def _add_montecarlo(sub) -> None:
+    p = sub.add_parser(
+        "montecarlo", help="run many simulations under random model uncertainty and currents (robustness study)",
+        description="Run the scenario many times: each run draws its own plant (every uncertain vehicle "
+                    "parameter scaled by a random factor in [1-U, 1+U], see --uncertainty) and its own current, "
+                    "and is reduced to its metrics. Several --controller options see the same draws run by run. "
+                    "Prints percentiles of each metric and the failure (divergence) rate per controller, and "
+                    "writes per-run tables, summary.json and figures to --out. Run i is reproducible on its own: "
+                    "'hauv simulate --seed RUN_SEED' with the same scenario options, RUN_SEED from the run_seed "
+                    "column of runs.csv.")
+    add_scenario_options(p, several_controllers=True)
+    g = p.add_argument_group("sweep and output")
+    g.add_argument("--runs", type=int, default=1000, metavar="N",
+                   help="number of runs (random draws) per controller (default %(default)s)")
+    add_seed_option(g, help="seed of the sweep: run i draws from a run seed derived from (seed, i) alone, so "
+                            "results do not depend on --threads or --scheduler (default 0)")
+    g.add_argument("--threads", type=int, metavar="N",
+                   help="threads on this machine (default: every core); with --scheduler, threads per Dask task")
+    g.add_argument("--keep-every", type=int, metavar="N",
+                   help="keep every N-th step of each run's trajectory for watch_circle.png (default: about "
+                        f"{WATCH_CIRCLE_SAMPLES} samples per run, i.e. steps // {WATCH_CIRCLE_SAMPLES}; "
+                        "0 = keep none, to save memory on very large sweeps)")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786 (needs pip install 'hauv[distributed]' "
+                        f"here and hauv on the workers; gives up after {SCHEDULER_TIMEOUT_S:g} s if unreachable)")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    g.add_argument("--out", required=True, metavar="DIR",
+                   help="directory (created if missing) for runs.parquet and runs.csv (one row per controller "
+                        "and run: run seed, metrics, diverged, the 13 uncertainty factors), summary.json, "
+                        "ecdf.png, watch_circle.png and error_vs_factors_<controller>.png")
+    p.set_defaults(func=cmd_montecarlo)
 
 
 def _add_reproduce(sub) -> None:
@@ -252,6 +409,7 @@ def add_subcommands(sub) -> None:
     """Register every subcommand; a new one (e.g. montecarlo) adds its `_add_...` here."""
     _add_reproduce(sub)
     _add_simulate(sub)
+    _add_montecarlo(sub)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -272,7 +430,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         return args.func(args)
     # Bad input, not bugs: hauv's errors name the bad value; anything else keeps its traceback.
-    except (HauvError, ConfigError, OSError) as exc:
+    except (HauvError, ConfigError, UsageError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

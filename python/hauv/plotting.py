@@ -1,4 +1,5 @@
-"""Figures of runs in the spirit of the paper's Figs. 5-8, 10 and 11.
+"""Figures of runs in the spirit of the paper's Figs. 5-8, 10 and 11, and of Monte Carlo
+sweeps (error distributions, watch circle, error against the uncertainty factors).
 
 Every function returns a matplotlib Figure and never shows it; `save` writes a PNG and
 closes it. Plots use marine convention: x north on the vertical axis, y east on the
@@ -23,10 +24,15 @@ if sys.platform.startswith("linux") and not (
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
-from matplotlib.patches import Polygon  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Circle, Polygon  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
 
-from .simulation import Run  # noqa: E402
+from .montecarlo import MonteCarloResult  # noqa: E402
+from .simulation import METRIC_NAMES, Run  # noqa: E402
+from .vehicle import FACTOR_NAMES  # noqa: E402
 
 HULL_LENGTH = 0.56  # m, along body x (paper: 560 x 750 mm hull)
 HULL_WIDTH = 0.75  # m, along body y
@@ -83,8 +89,9 @@ def _marine_axes(ax, title: str, adjustable: str = "datalim") -> None:
     ax.grid(alpha=0.3)
 
 
-def _current_arrow(ax, run: Run) -> None:
-    """The mean current's direction, drawn in screen units so the aspect ratio cannot bend it."""
+def _current_arrow(ax, run) -> None:
+    """The mean current's direction (of `run.scenario`: a Run or a MonteCarloResult), drawn
+    in screen units so the aspect ratio cannot bend it."""
     a = np.radians(run.scenario.current.direction_deg)
     ax.annotate(
         f"current {run.scenario.current.speed:g} m/s",
@@ -100,12 +107,17 @@ def _trajectory(ax, runs: Mapping[str, Run], title: str) -> None:
     """Paths in the horizontal plane with start, target and current arrow (of the first run)."""
     for i, (label, run) in enumerate(runs.items()):
         ax.plot(run.state[:, 1], run.state[:, 0], label=label, lw=1.2, ls=_LINESTYLES[i % len(_LINESTYLES)])
-    for kind, style in (("start", dict(marker="o", mfc="none", mec="k")), ("target", dict(marker="+", ms=14, mew=2))):
-        points = np.array(sorted({getattr(r.scenario, kind)[:2] for r in runs.values()}))
-        ax.plot(points[:, 1], points[:, 0], ls="none", color="k", label=kind, **style)
+    _start_and_target(ax, [r.scenario for r in runs.values()])
     _current_arrow(ax, next(iter(runs.values())))
     _marine_axes(ax, title)
     ax.legend(fontsize="small", loc="upper left")
+
+
+def _start_and_target(ax, scenarios) -> None:
+    """Start (circle) and target (cross) positions of the scenarios, each distinct point once."""
+    for kind, style in (("start", dict(marker="o", mfc="none", mec="k")), ("target", dict(marker="+", ms=14, mew=2))):
+        points = np.array(sorted({getattr(s, kind)[:2] for s in scenarios}))
+        ax.plot(points[:, 1], points[:, 0], ls="none", color="k", label=kind, **style)
 
 
 def _draw_hull(ax, x: float, y: float, psi: float, color) -> None:
@@ -242,6 +254,233 @@ def _zoom_after_turn(runs: Mapping[str, Run]) -> tuple[float, float]:
     return -reach, reach
 
 
+# --- Monte Carlo sweeps ------------------------------------------------------------------
+
+_UNITS = {"m": "m", "deg": "deg", "n": "N", "n2s": "N² s"}
+_METRIC_WORDS = {"max_heading_error_deg": "max heading error, 2nd half of run"}
+
+
+def _metric_label(metric: str) -> str:
+    """An axis label for a metric name, e.g. "max position error [m]"."""
+    stem, _, unit = metric.rpartition("_")
+    if unit not in _UNITS:
+        stem, unit = metric, None
+    words = _METRIC_WORDS.get(metric, stem.replace("_", " "))
+    return f"{words} [{_UNITS[unit]}]" if unit else words
+
+
+def _check_metric(metric: str) -> None:
+    if metric not in METRIC_NAMES:
+        raise ValueError(f"unknown metric {metric!r}; allowed: {', '.join(METRIC_NAMES)}")
+
+
+def _sweep_results(results, what: str) -> dict:
+    """Name -> MonteCarloResult; a single result is named after its controller."""
+    if isinstance(results, MonteCarloResult):
+        return {type(results.controller).__name__: results}
+    if not results:
+        raise ValueError(f"{what} needs at least one Monte Carlo result")
+    return dict(results)
+
+
+def _kept(result: MonteCarloResult, metric: str) -> np.ndarray:
+    """The metric over the runs that did not diverge (a diverged run's metrics are NaN)."""
+    return result.metrics[metric][~result.metrics["diverged"]]
+
+
+def _runs_note(result: MonteCarloResult) -> str:
+    diverged = int(np.count_nonzero(result.metrics["diverged"]))
+    if not diverged:
+        return f"{result.runs} runs, none diverged"
+    return f"{result.runs - diverged} of {result.runs} runs ({diverged} diverged, not shown)"
+
+
+def _describe_sweep(results: Mapping[str, MonteCarloResult]) -> str:
+    first = next(iter(results.values()))
+    counts = sorted({r.runs for r in results.values()})
+    runs = f"{counts[0]} runs each" if len(counts) == 1 else "runs " + "/".join(map(str, counts))
+    return (f"{' vs '.join(results)}, {runs} of {first.scenario.duration:g} s, seed {first.seed}, "
+            f"allocation {first.allocation!r}, uncertainty ±{100 * first.scenario.uncertainty:g} %")
+
+
+def _shared_bins(samples: Sequence[np.ndarray]) -> tuple[np.ndarray, bool]:
+    """Histogram bin edges common to the samples, and whether they are log-spaced. Log when
+    positive data span more than a decade (e.g. SMC next to PD: linear bins would put the
+    better controller in one bar); the bins are narrow enough to give each sample about
+    sqrt(n) bins over its own range, however far apart the samples lie."""
+    samples = [v[np.isfinite(v)] for v in map(np.asarray, samples)]
+    values = np.concatenate(samples)
+    if values.size == 0:
+        return np.linspace(0.0, 1.0, 11), False
+    lo, hi = values.min(), values.max()
+    if lo == hi:  # every run alike (no uncertainty, constant current): one bar, at a readable scale
+        pad = 0.05 * abs(lo) or 0.5
+        return np.linspace(lo - pad, hi + pad, 12), False  # 11 bins: the value in the middle one
+    log = bool(lo > 0 and hi > 10 * lo)
+    f = np.log10 if log else (lambda a: a)
+    widths = [np.ptp(f(v)) / np.sqrt(v.size) for v in samples if v.size > 1 and np.ptp(v) > 0]
+    total = float(f(hi) - f(lo))
+    n = int(np.clip(total / min(widths), 10, 150)) if widths and total > 0 else 10
+    if log:
+        return np.geomspace(lo, hi, n + 1), True
+    return np.histogram_bin_edges(values, bins=n), False
+
+
+def _distribution_panels(ax_hist, ax_ecdf, results: Mapping[str, MonteCarloResult], metric: str, tag: str) -> None:
+    """Histogram and empirical CDF of one metric, overlaid per controller (diverged runs excluded)."""
+    samples = {name: _kept(r, metric) for name, r in results.items()}
+    bins, log = _shared_bins(list(samples.values()))
+    label = _metric_label(metric)
+    for i, (name, v) in enumerate(samples.items()):
+        color, ls = f"C{i % 10}", _LINESTYLES[i % len(_LINESTYLES)]
+        ax_hist.hist(v, bins=bins, histtype="stepfilled", color=color, alpha=0.25)
+        ax_hist.hist(v, bins=bins, histtype="step", color=color, ls=ls, lw=1.5,
+                     label=f"{name}: {_runs_note(results[name])}")
+        if v.size:
+            x = np.sort(v)
+            y = np.arange(1, x.size + 1) / x.size
+            p50, p95 = np.percentile(v, [50, 95])
+            ax_ecdf.step(np.r_[x[0], x], np.r_[0.0, y], where="post", color=color, ls=ls, lw=1.5,
+                         label=f"{name}: median {p50:.3g}, p95 {p95:.3g}")
+            ax_ecdf.plot([p95], [0.95], "o", color=color, ms=5)
+    ax_ecdf.axhline(0.95, color="0.35", ls="--", lw=0.9, label="95 % of runs")
+    ax_hist.set(xlabel=label, ylabel="runs per bin", title=f"({tag}) histogram")
+    ax_ecdf.set(xlabel=label, ylabel="fraction of non-diverged runs ≤ x", title=f"({tag}) empirical CDF",
+                ylim=(0, 1.02))
+    for ax in (ax_hist, ax_ecdf):
+        if log:
+            ax.set_xscale("log")
+            # Decades alone leave most of a narrow sample unlabelled: label 1, 2, 5 x 10^k.
+            ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.xaxis.set_minor_formatter(NullFormatter())
+            ax.set_xlabel(f"{label}, log scale")
+        ax.grid(alpha=0.3, which="both" if log else "major")
+    ax_hist.legend(fontsize="small", loc="best")
+    ax_ecdf.legend(fontsize="small", loc="best")
+
+
+def plot_montecarlo(results: Mapping[str, MonteCarloResult], title: Optional[str] = None) -> plt.Figure:
+    """Distributions over a sweep: histogram and empirical CDF of the max position error
+    (a) and of the max heading error after the turn (b), overlaid per controller.
+    Diverged runs are left out and counted in the legend. `results` maps a label to a
+    MonteCarloResult (e.g. a hauv.Comparison); a single result is accepted too."""
+    results = _sweep_results(results, "plot_montecarlo")
+    fig, axes = plt.subplots(2, 2, figsize=(14, 10), layout="constrained")
+    _distribution_panels(*axes[0], results, "max_position_error_m", "a")
+    _distribution_panels(*axes[1], results, "max_heading_error_deg", "b")
+    fig.suptitle(title or f"Monte Carlo: {_describe_sweep(results)}", fontsize="x-large")
+    return fig
+
+
+def _watch_circle_panel(ax, legend_ax, name: str, result: MonteCarloResult, color) -> None:
+    """One controller's trajectories (kept samples) and its 95th-percentile watch circle;
+    the legend goes to `legend_ax` (an empty axes below, so it never hides a path)."""
+    ok = ~result.metrics["diverged"]
+    x_d, y_d, _ = result.scenario.target
+    errors = result.metrics["max_position_error_m"][ok]
+    reach = float(np.hypot(result.scenario.start[0] - x_d, result.scenario.start[1] - y_d))
+    handles = []
+    if result.states is None:
+        ax.text(0.5, 0.6, "no trajectories kept:\nrun the sweep with keep_every\n(hauv montecarlo --keep-every N)",
+                transform=ax.transAxes, ha="center", va="center", color="0.3")
+    elif ok.any():
+        paths = result.states[ok][:, :, [1, 0]]  # (east, north) per sample
+        alpha = float(np.clip(30.0 / ok.sum(), 0.04, 0.8))
+        ax.add_collection(LineCollection(paths, colors=color, linewidths=0.5, alpha=alpha))
+        handles.append(Line2D([], [], color=color, lw=1.2,
+                              label=f"{ok.sum()} paths (a sample every {result.keep_every} steps)"))
+        d = np.hypot(paths[..., 1] - x_d, paths[..., 0] - y_d)
+        reach = max(reach, float(np.nanmax(d)) if np.isfinite(d).any() else 0.0)
+    if errors.size:
+        p95, worst = np.percentile(errors, 95), errors.max()
+        handles.append(ax.add_patch(Circle((y_d, x_d), p95, fill=False, ec="k", lw=1.8,
+                                           label=f"watch circle: 95 % of runs within {p95:.3g} m")))
+        handles.append(ax.add_patch(Circle((y_d, x_d), worst, fill=False, ec="0.4", lw=1.0, ls="--",
+                                           label=f"worst run: {worst:.3g} m")))
+        reach = max(reach, worst)
+    _start_and_target(ax, [result.scenario])
+    _current_arrow(ax, result)
+    reach = 1.25 * reach if reach > 0 else 1.0
+    ax.set(xlim=(y_d - reach, y_d + reach), ylim=(x_d - reach, x_d + reach))
+    _marine_axes(ax, f"{name}: {_runs_note(result)}", "box")
+    markers = [h for h in ax.get_lines() if h.get_label() in ("start", "target")]
+    legend_ax.set_axis_off()
+    legend_ax.legend(handles=handles + markers, loc="upper center", fontsize="small", ncol=2)
+
+
+def plot_watch_circle(results: Mapping[str, MonteCarloResult], title: Optional[str] = None) -> plt.Figure:
+    """Every run's path in the horizontal plane (from the states kept with `keep_every`;
+    without them a note says so), with the watch circle around the target whose radius is
+    the 95th percentile of the max position error, and the worst run's. One panel per
+    controller, each at its own scale; diverged runs are left out."""
+    results = _sweep_results(results, "plot_watch_circle")
+    n = len(results)
+    fig, axes = plt.subplots(2, n, figsize=(6.5 * n + 0.5, 8.0), layout="constrained", squeeze=False,
+                             height_ratios=[1.0, 0.12])
+    for i, (name, res) in enumerate(results.items()):
+        _watch_circle_panel(axes[0, i], axes[1, i], name, res, f"C{i % 10}")
+    fig.suptitle(title or f"Watch circle: {_describe_sweep(results)}", fontsize="x-large")
+    return fig
+
+
+def _binned_median(x: np.ndarray, y: np.ndarray, bins: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """Medians of y in equal-width bins of x (bins with fewer than 5 points left out)."""
+    edges = np.linspace(x.min(), x.max(), bins + 1)
+    which = np.clip(np.digitize(x, edges) - 1, 0, bins - 1)
+    centres, medians = [], []
+    for b in range(bins):
+        sel = y[which == b]
+        if sel.size >= 5:
+            centres.append(0.5 * (edges[b] + edges[b + 1]))
+            medians.append(np.median(sel))
+    return np.array(centres), np.array(medians)
+
+
+def plot_error_vs_factors(result: MonteCarloResult, metric: str = "max_position_error_m",
+                          title: Optional[str] = None) -> plt.Figure:
+    """The metric of every run against each of the plant's 13 uncertainty factors (the
+    multiplier of that parameter, FACTOR_NAMES order), one small panel per factor, with
+    the binned median and the correlation coefficient r. Diverged runs are left out of the
+    scatter and marked as red ticks at the factor values they had."""
+    _check_metric(metric)
+    ok, div = ~result.metrics["diverged"], result.metrics["diverged"]
+    y = result.metrics[metric][ok]
+    rows, cols = 3, 5
+    fig, axes = plt.subplots(rows, cols, figsize=(17, 10), sharey=True, layout="constrained")
+    flat = axes.ravel()
+    alpha = float(np.clip(150.0 / max(y.size, 1), 0.25, 0.8))
+    for j, (ax, name) in enumerate(zip(flat, FACTOR_NAMES)):
+        x = result.factors[ok, j]
+        ax.scatter(x, y, s=3, alpha=alpha, color="C0", linewidths=0, label="one run")
+        r_text = ""
+        if y.size > 2 and np.ptp(x) > 0 and np.ptp(y) > 0:
+            r_text = f"   r = {np.corrcoef(x, y)[0, 1]:+.2f}"
+            ax.plot(*_binned_median(x, y), "k-", lw=1.3, label="median in 10 bins")
+        if div.any():
+            ax.plot(result.factors[div, j], np.full(div.sum(), 0.97), "|", color="red", ms=8,
+                    transform=ax.get_xaxis_transform(), label="diverged run")
+        ax.set_title(name + r_text, fontsize="medium")
+        ax.set_xlabel("factor (× nominal)", fontsize="small")
+        ax.grid(alpha=0.3)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(_metric_label(metric))
+    legend_ax = flat[len(FACTOR_NAMES)]
+    handles, labels = flat[0].get_legend_handles_labels()
+    for ax in flat[len(FACTOR_NAMES):]:
+        ax.set_axis_off()
+    legend_ax.legend(handles, labels, loc="upper left", markerscale=3)
+    legend_ax.text(0, 0.45, f"{_runs_note(result)}\nplant parameter = nominal × factor,\nfactor uniform on "
+                            f"[{1 - result.scenario.uncertainty:g}, {1 + result.scenario.uncertainty:g}];\n"
+                            "r: correlation coefficient of metric and factor",
+                   transform=legend_ax.transAxes, va="top", fontsize="medium")
+    kind = type(result.controller).__name__
+    fig.suptitle(title or f"{_metric_label(metric)} against the uncertainty factors: {kind}, "
+                          f"{result.runs} runs of {result.scenario.duration:g} s, seed {result.seed}",
+                 fontsize="x-large")
+    return fig
+
+
 def save(fig: plt.Figure, path) -> None:
     """Write the figure as a PNG (120 dpi) and close it."""
     try:
@@ -250,4 +489,5 @@ def save(fig: plt.Figure, path) -> None:
         plt.close(fig)
 
 
-__all__ = ["plot_run", "plot_comparison", "save", "PANEL_GROUPS", "HULL_LENGTH", "HULL_WIDTH"]
+__all__ = ["plot_run", "plot_comparison", "plot_montecarlo", "plot_watch_circle", "plot_error_vs_factors", "save",
+           "PANEL_GROUPS", "HULL_LENGTH", "HULL_WIDTH"]
