@@ -97,7 +97,7 @@ impl Allocator {
     }
 
     /// Thruster forces for the commanded body force `tau` (one vehicle, or one per lane).
-    #[inline]
+    #[inline(always)]
     pub fn allocate<T: Real>(&self, tau: &Vector3<T>, method: AllocationMethod) -> Vector4<T> {
         let u = self.t_pinv.map(T::splat) * tau;
         let l = T::splat(self.limit);
@@ -143,7 +143,7 @@ impl Allocator {
     /// limits is at the t of the feasible interval closest to 0. Returns that U and whether
     /// the interval was non-empty; where it was empty (by rounding only, when u0 comes from
     /// an achievable force) the interval's midpoint stands in.
-    #[inline]
+    #[inline(always)]
     fn on_null_line<T: Real>(&self, u0: &Vector4<T>) -> (Vector4<T>, T::SimdBool) {
         let l = T::splat(self.limit);
         let (mut lo, mut hi) = (T::splat(f64::NEG_INFINITY), T::splat(f64::INFINITY));

@@ -64,7 +64,7 @@ impl<T: Real> Plant<T> {
     }
 
     /// `C_RB(nu) w` (paper Eq. 6, first matrix), written out: the matrix is mostly zeros.
-    #[inline]
+    #[inline(always)]
     pub fn coriolis_rigid_body_times(&self, nu: &Vector3<T>, w: &Vector3<T>) -> Vector3<T> {
         let a = self.m * (self.x_g * nu.z + nu.y);
         let b = self.m * (self.y_g * nu.z - nu.x);
@@ -72,7 +72,7 @@ impl<T: Real> Plant<T> {
     }
 
     /// `(C_A(nu_r) + D(nu_r)) w` (paper Eqs. 6-7 at the relative velocity; MODEL.md reading 1).
-    #[inline]
+    #[inline(always)]
     pub fn added_mass_and_damping_times(&self, nu_r: &Vector3<T>, w: &Vector3<T>) -> Vector3<T> {
         let a = self.y_vdot * nu_r.y;
         let b = -self.x_udot * nu_r.x;
@@ -85,7 +85,7 @@ impl<T: Real> Plant<T> {
     /// Time derivative of the state `[x, y, psi, u, v, r]` under the delivered body force
     /// `tau` and the earth-fixed current `vc_ef = [vx, vy]` (paper Eq. 32):
     /// `eta_dot = R(psi) nu`, `M nu_dot = tau - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r`.
-    #[inline]
+    #[inline(always)]
     pub fn derivative(&self, state: &Vector6<T>, tau: &Vector3<T>, vc_ef: &Vector2<T>) -> Vector6<T> {
         let (s, c) = sin_cos(state[2]);
         let nu = Vector3::new(state[3], state[4], state[5]);

@@ -7,17 +7,27 @@
 use crate::lanes::Real;
 use nalgebra::Vector6;
 
+/// The right-hand side `f` of `x_dot = f(x)`. Closures are one; the closed loop uses a
+/// named type so that its evaluation can be forced inline into the SIMD kernel.
+pub trait Rhs<T> {
+    fn eval(&self, x: &Vector6<T>) -> Vector6<T>;
+}
+
+impl<T, F: Fn(&Vector6<T>) -> Vector6<T>> Rhs<T> for F {
+    #[inline(always)]
+    fn eval(&self, x: &Vector6<T>) -> Vector6<T> {
+        self(x)
+    }
+}
+
 /// One RK4 step of `x_dot = f(x)` of length `dt` (one vehicle, or one per lane).
-#[inline]
-pub fn rk4_step<T: Real, F>(x: &Vector6<T>, dt: f64, f: &F) -> Vector6<T>
-where
-    F: Fn(&Vector6<T>) -> Vector6<T>,
-{
+#[inline(always)]
+pub fn rk4_step<T: Real, F: Rhs<T>>(x: &Vector6<T>, dt: f64, f: &F) -> Vector6<T> {
     let (h, dt6, dtt, two) = (T::splat(0.5 * dt), T::splat(dt / 6.0), T::splat(dt), T::splat(2.0));
-    let k1 = f(x);
-    let k2 = f(&(x + k1 * h));
-    let k3 = f(&(x + k2 * h));
-    let k4 = f(&(x + k3 * dtt));
+    let k1 = f.eval(x);
+    let k2 = f.eval(&(x + k1 * h));
+    let k3 = f.eval(&(x + k2 * h));
+    let k4 = f.eval(&(x + k3 * dtt));
     x + (k1 + (k2 + k3) * two + k4) * dt6
 }
 

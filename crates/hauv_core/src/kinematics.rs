@@ -5,28 +5,28 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 use std::f64::consts::PI;
 
 /// `R(psi)`: body-fixed to earth-fixed rotation in the horizontal plane (paper Eq. 2).
-#[inline]
+#[inline(always)]
 pub fn rotation<T: Real>(psi: T) -> Matrix3<T> {
     let (s, c) = sin_cos(psi);
     rotation_sc(s, c)
 }
 
 /// `R(psi)` from `(sin psi, cos psi)`: the hot path takes one `sin_cos` per evaluation.
-#[inline]
+#[inline(always)]
 pub fn rotation_sc<T: Real>(s: T, c: T) -> Matrix3<T> {
     let (o, l) = (T::zero(), T::one());
     Matrix3::new(c, -s, o, s, c, o, o, o, l)
 }
 
 /// `S(r)`: the skew matrix with `d/dt R(psi) = R(psi) S(r)`.
-#[inline]
+#[inline(always)]
 pub fn skew_yaw<T: Real>(r: T) -> Matrix3<T> {
     let o = T::zero();
     Matrix3::new(o, -r, o, r, o, o, o, o, o)
 }
 
 /// An angle wrapped to [-pi, pi) (MODEL.md: heading errors are wrapped).
-#[inline]
+#[inline(always)]
 pub fn wrap_angle<T: Real>(a: T) -> T {
     let two_pi = splat::<T>(2.0 * PI);
     let w = a - two_pi * round(a / two_pi);
@@ -44,7 +44,7 @@ pub fn current_in_body<T: Real>(psi: T, vc_ef: &Vector2<T>) -> Vector3<T> {
 }
 
 /// `current_in_body` from `(sin psi, cos psi)`.
-#[inline]
+#[inline(always)]
 pub fn current_in_body_sc<T: Real>(s: T, c: T, vc_ef: &Vector2<T>) -> Vector3<T> {
     Vector3::new(c * vc_ef.x + s * vc_ef.y, -s * vc_ef.x + c * vc_ef.y, T::zero())
 }

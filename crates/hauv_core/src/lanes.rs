@@ -51,7 +51,7 @@ pub fn round<T: Real>(x: T) -> T {
 /// selects, so that it vectorises on every x86-64 CPU and gives each lane exactly what
 /// `f64` gives; the libm and `wide` versions differ from each other in the last bits and
 /// `wide`'s leans on per-lane libm calls without SSE4.1.
-#[inline]
+#[inline(always)]
 pub fn sin_cos<T: Real>(x: T) -> (T, T) {
     const DP1: f64 = 2.0 * 7.853_981_554_508_209_228_515_625e-1;
     const DP2: f64 = 2.0 * 7.946_627_356_147_928_367_14e-9;

@@ -5,7 +5,7 @@ use crate::allocation::{AllocationMethod, Allocator};
 use crate::control::{Controller, ControllerSpec};
 use crate::dynamics::Vehicle;
 use crate::error::Result;
-use crate::integrator::rk4_step;
+use crate::integrator::{rk4_step, Rhs};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::params::N_FACTORS;
 use crate::scenario::Scenario;
@@ -104,6 +104,27 @@ impl ClosedLoop {
     /// Each run's numbers are those of `run(seeds[i])`: lanes never interact.
     pub fn run_lanes<O: Observer>(&self, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
         assert!(!seeds.is_empty() && seeds.len() <= LANES && obs.len() == seeds.len());
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has just been checked to support AVX2.
+            #[allow(unsafe_code)]
+            return unsafe { self.run_lanes_avx2(seeds, obs) };
+        }
+        self.run_lanes_dispatched(seeds, obs)
+    }
+
+    /// The same kernel compiled with AVX2 allowed (not FMA: fused multiply-adds would
+    /// round differently and break bit-identity across machines). Every hot function is
+    /// `#[inline(always)]` so that it is compiled into this body.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    unsafe fn run_lanes_avx2<O: Observer>(&self, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
+        self.run_lanes_dispatched(seeds, obs)
+    }
+
+    #[inline(always)]
+    fn run_lanes_dispatched<O: Observer>(&self, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
         match self.controller {
             ControllerSpec::SlidingMode(c) => self.run_with(&c, seeds, obs),
             ControllerSpec::Pd(c) => self.run_with(&c, seeds, obs),
@@ -112,7 +133,7 @@ impl ClosedLoop {
 
     /// One closed-loop step from state `x` under the held current `vc`: the commanded
     /// force, the thrusters' forces and the state one `dt` later.
-    #[inline]
+    #[inline(always)]
     pub fn step<C: Controller, T: Real>(
         &self,
         ctrl: &C,
@@ -124,10 +145,12 @@ impl ClosedLoop {
         let tau = ctrl.force(nominal, x, &self.scenario.target.map(T::splat), vc);
         let thrust = self.allocator.allocate(&tau, self.method);
         let delivered = self.allocator.matrix().map(T::splat) * thrust;
-        let next = rk4_step(x, self.scenario.dt, &|s: &Vector6<T>| plant.derivative(s, &delivered, vc));
+        let held = HeldInputs { plant, tau: &delivered, vc };
+        let next = rk4_step(x, self.scenario.dt, &held);
         (tau, thrust, next)
     }
 
+    #[inline(always)]
     fn run_with<C: Controller, O: Observer>(&self, ctrl: &C, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
         let sc = &self.scenario;
         let runs = seeds.len();
@@ -217,6 +240,20 @@ impl ClosedLoop {
     }
 }
 
+/// The plant under the force and current held over one step (zero-order hold).
+struct HeldInputs<'a, T> {
+    plant: &'a Plant<T>,
+    tau: &'a Vector3<T>,
+    vc: &'a Vector2<T>,
+}
+
+impl<T: Real> Rhs<T> for HeldInputs<'_, T> {
+    #[inline(always)]
+    fn eval(&self, x: &Vector6<T>) -> Vector6<T> {
+        self.plant.derivative(x, self.tau, self.vc)
+    }
+}
+
 /// Lane i of a vector of packs.
 #[inline]
 fn lane<const D: usize>(v: &SVector<Pack, D>, i: usize) -> SVector<f64, D> {
@@ -302,6 +339,22 @@ mod tests {
             assert!(m.max_thrust_n <= 100.0);
             assert!(m.max_heading_error_deg < 1.0, "seed {seed}: {m:?}");
         }
+    }
+
+    #[test]
+    fn lanes_neighbours_and_cpu_path_do_not_change_a_run() {
+        let sc = Scenario { duration: 8.0, ..Scenario::paper_simulation() };
+        let cl = closed_loop(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), AllocationMethod::Exact);
+        let seeds = [11, 12, 13, 14];
+        let packed = cl.run_lanes(&seeds, &mut [(); 4]);
+        // The baseline (SSE2) build of the kernel, whatever this CPU would dispatch to.
+        let baseline = cl.run_lanes_dispatched(&seeds, &mut [(); 4]);
+        assert_eq!(packed, baseline);
+        for (i, &s) in seeds.iter().enumerate() {
+            assert_eq!(packed[i], cl.run(s, &mut ()));
+            assert_eq!(packed[i], cl.run_lanes(&[s, 99, 98], &mut [(); 3])[0]);
+        }
+        assert!(packed.iter().any(|r| r.metrics.saturated_fraction > 0.0), "the saturated branch must be exercised");
     }
 
     #[test]

@@ -24,7 +24,7 @@ pub trait Controller {
 /// Tracking error for a constant target (paper Eqs. 37-38): `e = eta_d - eta` with the
 /// heading wrapped, and `e_dot = -R(psi) nu` since `eta_d_dot = 0`. Also returns
 /// `R(psi)`, which every law needs again.
-#[inline]
+#[inline(always)]
 pub fn tracking_error<T: Real>(state: &Vector6<T>, target: &Vector3<T>) -> (Vector3<T>, Vector3<T>, Matrix3<T>) {
     let e = Vector3::new(
         target.x - state[0],
@@ -45,7 +45,7 @@ pub enum ControllerSpec {
 }
 
 impl Controller for ControllerSpec {
-    #[inline]
+    #[inline(always)]
     fn force<T: Real>(&self, model: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, vc_ef: &Vector2<T>) -> Vector3<T> {
         match self {
             Self::SlidingMode(c) => c.force(model, state, target, vc_ef),

@@ -39,7 +39,7 @@ impl Pd {
 }
 
 impl Controller for Pd {
-    #[inline]
+    #[inline(always)]
     fn force<T: Real>(&self, _model: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, _vc: &Vector2<T>) -> Vector3<T> {
         let (e, e_dot, rot) = tracking_error(state, target);
         let kp = self.kp.map(T::splat);

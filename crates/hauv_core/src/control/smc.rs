@@ -63,7 +63,7 @@ impl SlidingMode {
 
     /// `s`, `nu_ref = R^T eta_r_dot` and `nu_ref_dot = R^T eta_r_ddot - S(r) nu_ref` with
     /// `eta_r_dot = Lambda e`, `eta_r_ddot = Lambda e_dot` for a constant target.
-    #[inline]
+    #[inline(always)]
     pub fn sliding_state<T: Real>(&self, state: &Vector6<T>, target: &Vector3<T>) -> SlidingState<T> {
         let (e, e_dot, rot) = tracking_error(state, target);
         let rt = rot.transpose();
@@ -91,7 +91,7 @@ impl SlidingMode {
 impl Controller for SlidingMode {
     /// `tau = M^ nu_ref_dot + C_RB^(nu) nu_ref + C_A^(nu_r^) nu_ref_r + D^(nu_r^) nu_ref_r
     ///        + R^T beta sat(s / phi)` (Eq. 46 in the body frame; MODEL.md readings 6 and 7).
-    #[inline]
+    #[inline(always)]
     fn force<T: Real>(&self, m: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, vc_ef: &Vector2<T>) -> Vector3<T> {
         let ss = self.sliding_state(state, target);
         let nu = Vector3::new(state[3], state[4], state[5]);
