@@ -2,8 +2,8 @@
 //! (paper Eqs. 5-7 and 28-32; MODEL.md "Dynamics with ocean current").
 
 use crate::error::{HauvError, Result};
-use crate::kinematics::{current_in_body_sc, rotation_sc};
-use crate::lanes::{gather, sin_cos, Real};
+use crate::kinematics::Heading;
+use crate::lanes::{gather, Real};
 use crate::params::VehicleParams;
 use nalgebra::{Matrix3, SymmetricEigen, Vector2, Vector3, Vector6};
 
@@ -87,10 +87,10 @@ impl<T: Real> Plant<T> {
     /// `eta_dot = R(psi) nu`, `M nu_dot = tau - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r`.
     #[inline(always)]
     pub fn derivative(&self, state: &Vector6<T>, tau: &Vector3<T>, vc_ef: &Vector2<T>) -> Vector6<T> {
-        let (s, c) = sin_cos(state[2]);
+        let heading = Heading::of(state[2]);
         let nu = Vector3::new(state[3], state[4], state[5]);
-        let nu_r = nu - current_in_body_sc(s, c, vc_ef);
-        let eta_dot = rotation_sc(s, c) * nu;
+        let nu_r = nu - heading.to_body(&Vector3::new(vc_ef.x, vc_ef.y, T::zero()));
+        let eta_dot = heading.to_earth(&nu);
         let resisting = self.coriolis_rigid_body_times(&nu, &nu) + self.added_mass_and_damping_times(&nu_r, &nu_r);
         let nu_dot = self.mass_inv * (tau - resisting);
         Vector6::new(eta_dot.x, eta_dot.y, eta_dot.z, nu_dot.x, nu_dot.y, nu_dot.z)

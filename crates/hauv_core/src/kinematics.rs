@@ -18,6 +18,44 @@ pub fn rotation_sc<T: Real>(s: T, c: T) -> Matrix3<T> {
     Matrix3::new(c, -s, o, s, c, o, o, o, l)
 }
 
+/// `R(psi)` as its sine and cosine, applied component by component: the matrix has five
+/// structural zeros that a 3x3 product would multiply through.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Heading<T> {
+    pub s: T,
+    pub c: T,
+}
+
+impl<T: Real> Heading<T> {
+    #[inline(always)]
+    pub fn of(psi: T) -> Self {
+        let (s, c) = sin_cos(psi);
+        Self { s, c }
+    }
+
+    /// `R(psi) v`: body frame to earth frame.
+    #[inline(always)]
+    pub fn to_earth(&self, v: &Vector3<T>) -> Vector3<T> {
+        Vector3::new(self.c * v.x - self.s * v.y, self.s * v.x + self.c * v.y, v.z)
+    }
+
+    /// `R(psi)^T v`: earth frame to body frame.
+    #[inline(always)]
+    pub fn to_body(&self, v: &Vector3<T>) -> Vector3<T> {
+        Vector3::new(self.c * v.x + self.s * v.y, -self.s * v.x + self.c * v.y, v.z)
+    }
+
+    pub fn matrix(&self) -> Matrix3<T> {
+        rotation_sc(self.s, self.c)
+    }
+}
+
+/// `S(r) v`, with `S(r)` the skew matrix below, written out.
+#[inline(always)]
+pub fn yaw_cross<T: Real>(r: T, v: &Vector3<T>) -> Vector3<T> {
+    Vector3::new(-r * v.y, r * v.x, T::zero())
+}
+
 /// `S(r)`: the skew matrix with `d/dt R(psi) = R(psi) S(r)`.
 #[inline(always)]
 pub fn skew_yaw<T: Real>(r: T) -> Matrix3<T> {
@@ -39,14 +77,7 @@ pub fn wrap_angle<T: Real>(a: T) -> T {
 /// (paper Eqs. 26-27).
 #[inline]
 pub fn current_in_body<T: Real>(psi: T, vc_ef: &Vector2<T>) -> Vector3<T> {
-    let (s, c) = sin_cos(psi);
-    current_in_body_sc(s, c, vc_ef)
-}
-
-/// `current_in_body` from `(sin psi, cos psi)`.
-#[inline(always)]
-pub fn current_in_body_sc<T: Real>(s: T, c: T, vc_ef: &Vector2<T>) -> Vector3<T> {
-    Vector3::new(c * vc_ef.x + s * vc_ef.y, -s * vc_ef.x + c * vc_ef.y, T::zero())
+    Heading::of(psi).to_body(&Vector3::new(vc_ef.x, vc_ef.y, T::zero()))
 }
 
 #[cfg(test)]
@@ -95,5 +126,9 @@ mod tests {
         let psi = 1.1;
         let expect = rotation(psi).transpose() * Vector3::new(vc.x, vc.y, 0.0);
         assert_relative_eq!(current_in_body(psi, &vc), expect, epsilon = 1e-15);
+        let h = Heading::of(psi);
+        let v = Vector3::new(0.3, -0.7, 0.2);
+        assert_relative_eq!(h.to_earth(&v), rotation(psi) * v, epsilon = 1e-15);
+        assert_relative_eq!(yaw_cross(0.4, &v), skew_yaw(0.4) * v, epsilon = 1e-15);
     }
 }

@@ -7,10 +7,10 @@ pub mod smc;
 pub use pd::Pd;
 pub use smc::SlidingMode;
 
-use crate::kinematics::{rotation, wrap_angle};
+use crate::kinematics::{wrap_angle, Heading};
 use crate::dynamics::Plant;
 use crate::lanes::Real;
-use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
+use nalgebra::{Vector2, Vector3, Vector6};
 
 /// A control law: the commanded body-frame force `tau` for a state, a constant target
 /// `eta_d = [x_d, y_d, psi_d]` and the measured earth-frame current, evaluated on the
@@ -23,17 +23,17 @@ pub trait Controller {
 
 /// Tracking error for a constant target (paper Eqs. 37-38): `e = eta_d - eta` with the
 /// heading wrapped, and `e_dot = -R(psi) nu` since `eta_d_dot = 0`. Also returns
-/// `R(psi)`, which every law needs again.
+/// the heading's rotation, which every law needs again.
 #[inline(always)]
-pub fn tracking_error<T: Real>(state: &Vector6<T>, target: &Vector3<T>) -> (Vector3<T>, Vector3<T>, Matrix3<T>) {
+pub fn tracking_error<T: Real>(state: &Vector6<T>, target: &Vector3<T>) -> (Vector3<T>, Vector3<T>, Heading<T>) {
     let e = Vector3::new(
         target.x - state[0],
         target.y - state[1],
         wrap_angle(target.z - state[2]),
     );
     let nu = Vector3::new(state[3], state[4], state[5]);
-    let rot = rotation(state[2]);
-    (e, -(rot * nu), rot)
+    let heading = Heading::of(state[2]);
+    (e, -heading.to_earth(&nu), heading)
 }
 
 /// One of the laws this crate ships, chosen at run time and dispatched once per run so the

@@ -41,10 +41,10 @@ impl Pd {
 impl Controller for Pd {
     #[inline(always)]
     fn force<T: Real>(&self, _model: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, _vc: &Vector2<T>) -> Vector3<T> {
-        let (e, e_dot, rot) = tracking_error(state, target);
+        let (e, e_dot, heading) = tracking_error(state, target);
         let kp = self.kp.map(T::splat);
         let kd = self.kd.map(T::splat);
-        rot.transpose() * (kp.component_mul(&e) + kd.component_mul(&e_dot))
+        heading.to_body(&(kp.component_mul(&e) + kd.component_mul(&e_dot)))
     }
 }
 

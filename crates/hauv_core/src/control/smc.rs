@@ -5,8 +5,8 @@ use super::{tracking_error, Controller};
 use crate::dynamics::{Plant, Vehicle};
 use crate::lanes::Real;
 use crate::error::{check, Result};
-use crate::kinematics::skew_yaw;
-use nalgebra::{Matrix3, Vector2, Vector3, Vector6};
+use crate::kinematics::{yaw_cross, Heading};
+use nalgebra::{Vector2, Vector3, Vector6};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlidingMode {
@@ -26,8 +26,8 @@ pub struct SlidingMode {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlidingState<T> {
     pub s: Vector3<T>,
-    /// `R(psi)^T`.
-    pub rt: Matrix3<T>,
+    /// `R(psi)`.
+    pub heading: Heading<T>,
     pub nu_ref: Vector3<T>,
     pub nu_ref_dot: Vector3<T>,
 }
@@ -65,15 +65,14 @@ impl SlidingMode {
     /// `eta_r_dot = Lambda e`, `eta_r_ddot = Lambda e_dot` for a constant target.
     #[inline(always)]
     pub fn sliding_state<T: Real>(&self, state: &Vector6<T>, target: &Vector3<T>) -> SlidingState<T> {
-        let (e, e_dot, rot) = tracking_error(state, target);
-        let rt = rot.transpose();
+        let (e, e_dot, heading) = tracking_error(state, target);
         let lam = self.lam.map(T::splat);
         let eta_r_dot = lam.component_mul(&e);
-        let nu_ref = rt * eta_r_dot;
-        let nu_ref_dot = rt * lam.component_mul(&e_dot) - skew_yaw(state[5]) * nu_ref;
+        let nu_ref = heading.to_body(&eta_r_dot);
+        let nu_ref_dot = heading.to_body(&lam.component_mul(&e_dot)) - yaw_cross(state[5], &nu_ref);
         SlidingState {
             s: e_dot + eta_r_dot,
-            rt,
+            heading,
             nu_ref,
             nu_ref_dot,
         }
@@ -96,7 +95,7 @@ impl Controller for SlidingMode {
         let ss = self.sliding_state(state, target);
         let nu = Vector3::new(state[3], state[4], state[5]);
         let nu_c = if self.current_feedforward {
-            ss.rt * Vector3::new(vc_ef.x, vc_ef.y, T::zero())
+            ss.heading.to_body(&Vector3::new(vc_ef.x, vc_ef.y, T::zero()))
         } else {
             Vector3::zeros()
         };
@@ -107,7 +106,7 @@ impl Controller for SlidingMode {
         m.mass * ss.nu_ref_dot
             + m.coriolis_rigid_body_times(&nu, &ss.nu_ref)
             + m.added_mass_and_damping_times(&nu_r, &nu_ref_r)
-            + ss.rt * beta.component_mul(&sat)
+            + ss.heading.to_body(&beta.component_mul(&sat))
     }
 }
 
