@@ -125,7 +125,15 @@ def test_progress_bar_runs(capsys):
 
 @pytest.mark.parametrize(
     "kwargs, name",
-    [({"runs": 0}, "runs"), ({"threads": 0}, "threads"), ({"keep_every": 0}, "keep_every"), ({"seed": -3}, "seed")],
+    [
+        ({"runs": 0}, "runs"),
+        ({"runs": 10**12}, "runs"),
+        ({"threads": 0}, "threads"),
+        ({"threads": 10**6}, "threads"),
+        ({"keep_every": 0}, "keep_every"),
+        ({"runs": 10**7, "keep_every": 1}, "GiB"),
+        ({"seed": -3}, "seed"),
+    ],
 )
 def test_bad_arguments_are_named(kwargs, name):
     with pytest.raises(ValueError, match=name):

@@ -24,11 +24,18 @@ from .simulation import METRIC_NAMES, run_spec
 from .vehicle import FACTOR_NAMES
 
 PERCENTILES = (5, 50, 95)
+# Per-run results take about 200 bytes; beyond this a single call would need tens of GB.
+MAX_RUNS = 50_000_000
+# Kept trajectories beyond this many bytes would exhaust a workstation's memory.
+MAX_KEPT_BYTES = 8 * 2**30
+MAX_THREADS = 1024
 
 
-def _count(name: str, value, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
-        raise ParameterError(f"{name} = {value!r} is invalid: must be an integer >= {minimum}")
+def _count(name: str, value, minimum: int, maximum: Optional[int] = None) -> int:
+    ok = not isinstance(value, bool) and isinstance(value, (int, np.integer)) and int(value) >= minimum
+    if not ok or (maximum is not None and int(value) > maximum):
+        allowed = f"an integer >= {minimum}" if maximum is None else f"an integer in [{minimum}, {maximum}]"
+        raise ParameterError(f"{name} = {value!r} is invalid: must be {allowed}")
     return int(value)
 
 
@@ -85,7 +92,8 @@ class MonteCarloResult:
         return pd.DataFrame(cols, index=pd.RangeIndex(self.runs, name="run"))
 
     def plot(self, **kwargs):
-        """ECDFs of position and heading error, and position error against each factor."""
+        """Histograms and ECDFs of position and heading error (see also
+        hauv.plotting.plot_watch_circle and plot_error_vs_factors)."""
         from .plotting import plot_montecarlo
 
         return plot_montecarlo({type(self.controller).__name__: self}, **kwargs)
@@ -115,10 +123,16 @@ def monte_carlo(
     scenario = Scenario() if scenario is None else scenario
     controller = SlidingMode() if controller is None else controller
     spec = run_spec(scenario, controller, allocation, weights)
-    runs = _count("runs", runs, 1)
+    runs = _count("runs", runs, 1, MAX_RUNS)
     seed = check_seed(seed)
-    n_threads = 0 if threads is None else _count("threads", threads, 1)
+    n_threads = 0 if threads is None else _count("threads", threads, 1, MAX_THREADS)
     every = 0 if keep_every is None else _count("keep_every", keep_every, 1)
+    kept_bytes = runs * (scenario.steps // every + 1) * 6 * 8 if every else 0
+    if kept_bytes > MAX_KEPT_BYTES:
+        raise ParameterError(
+            f"keep_every = {every} is invalid: keeping every {every}-th state of {runs} runs needs "
+            f"{kept_bytes / 2**30:.1f} GiB (at most {MAX_KEPT_BYTES / 2**30:.0f} GiB); keep fewer states or runs"
+        )
     t0 = time.perf_counter()
     bar = _progress_bar(runs, progress, type(controller).__name__)
     try:
