@@ -1,9 +1,12 @@
 //! Criterion benches of the core: allocation, one closed-loop step, one run.
 //! `cargo bench -p hauv_core` (results in target/criterion).
+#![allow(clippy::panic)] // a benchmark harness, not library code: failing loudly is right
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use hauv_core::nalgebra::{Vector2, Vector3, Vector4, Vector6};
-use hauv_core::{AllocationMethod, Allocator, ClosedLoop, ControllerSpec, Scenario, SlidingMode, ThrusterLayout};
+use hauv_core::{
+    AllocationMethod, Allocator, ClosedLoop, ControllerSpec, Scenario, SlidingMode, ThrusterLayout,
+};
 use std::hint::black_box;
 
 fn allocation(c: &mut Criterion) {
@@ -33,7 +36,9 @@ fn closed_loop(c: &mut Criterion) {
     let x = Vector6::new(0.02, 0.03, 1.5, 0.01, -0.02, 0.05);
     let vc = Vector2::new(0.25, 0.43);
     let nominal = cl.nominal;
-    c.bench_function("closed_loop_step", |b| b.iter(|| cl.step(&smc, nominal.plant(), plant.plant(), black_box(&x), black_box(&vc))));
+    c.bench_function("closed_loop_step", |b| {
+        b.iter(|| cl.step(&smc, nominal.plant(), plant.plant(), black_box(&x), black_box(&vc)))
+    });
     let mut group = c.benchmark_group("run");
     group.sample_size(20);
     group.bench_function("paper_simulation_6000_steps", |b| b.iter(|| cl.run(black_box(7), &mut ())));

@@ -10,8 +10,8 @@
 use crate::error::{check, finite_slice, HauvError, Result};
 use crate::lanes::Real;
 use crate::thrusters::ThrusterLayout;
-use simba::simd::SimdBool;
 use nalgebra::{Matrix3x4, Matrix4, Matrix4x3, Vector3, Vector4};
+use simba::simd::SimdBool;
 use std::str::FromStr;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -65,9 +65,7 @@ impl Allocator {
         let t = layout.matrix();
         let w_inv = Matrix4::from_diagonal(&weights.map(|x| 1.0 / x));
         // Eq. 69: T_W^+ = W^-1 T^T (T W^-1 T^T)^-1; rank 3 was checked by validate().
-        let gram = (t * w_inv * t.transpose())
-            .try_inverse()
-            .ok_or(HauvError::Layout { rank: 2 })?;
+        let gram = (t * w_inv * t.transpose()).try_inverse().ok_or(HauvError::Layout { rank: 2 })?;
         let t_pinv = w_inv * t.transpose() * gram;
         let null = ThrusterLayout::null_vector(&t);
         Ok(Self {
@@ -191,10 +189,8 @@ impl Allocator {
             for signs in 0u8..(1 << (4 - k)) {
                 // Thrusters outside `free` sit at +L or -L by the successive bits of `signs`.
                 let mut u = Vector4::zeros();
-                let mut bit = 0;
-                for i in (0..4).filter(|i| free & (1 << i) == 0) {
+                for (bit, i) in (0..4).filter(|i| free & (1 << i) == 0).enumerate() {
                     u[i] = if signs & (1 << bit) == 0 { l } else { -l };
-                    bit += 1;
                 }
                 // Normal equations of the free thrusters: G_FF x = (T^T tau - G u_fixed)_F.
                 let rhs = t_tau - g * u;
@@ -235,11 +231,7 @@ impl Allocator {
 /// Validates a commanded force before allocation (the Python-facing entry point).
 pub fn check_force(tau: &[f64]) -> Result<Vector3<f64>> {
     if tau.len() != 3 {
-        return Err(HauvError::Shape {
-            name: "tau",
-            expected: "(3,)",
-            got: format!("({},)", tau.len()),
-        });
+        return Err(HauvError::Shape { name: "tau", expected: "(3,)", got: format!("({},)", tau.len()) });
     }
     finite_slice("tau", tau)?;
     Ok(Vector3::new(tau[0], tau[1], tau[2]))
@@ -259,7 +251,11 @@ mod tests {
     fn pseudo_inverse_is_a_right_inverse() {
         for w in [None, Some([1.0, 2.0, 0.5, 3.0])] {
             let a = Allocator::new(&ThrusterLayout::paper(), w).unwrap();
-            assert_relative_eq!(a.matrix() * a.pseudo_inverse(), nalgebra::Matrix3::identity(), epsilon = 1e-12);
+            assert_relative_eq!(
+                a.matrix() * a.pseudo_inverse(),
+                nalgebra::Matrix3::identity(),
+                epsilon = 1e-12
+            );
         }
     }
 

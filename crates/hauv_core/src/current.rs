@@ -37,13 +37,7 @@ impl GaussMarkov {
     pub fn discretise(&self, dt: f64) -> DiscreteGaussMarkov {
         let decay = (-self.mu * dt).exp();
         let gain = self.sigma * ((1.0 - decay * decay) / (2.0 * self.mu)).sqrt();
-        DiscreteGaussMarkov {
-            mean: self.mean,
-            decay,
-            gain,
-            lo: self.lo,
-            hi: self.hi,
-        }
+        DiscreteGaussMarkov { mean: self.mean, decay, gain, lo: self.lo, hi: self.hi }
     }
 
     /// Stationary variance of the unclamped process, `sigma^2 / (2 mu)`.
@@ -86,13 +80,7 @@ impl CurrentModel {
     /// sigma 0.02 m/s/sqrt(s) and 2 deg/sqrt(s), bounds mean +-20 % and mean +-10 deg.
     pub fn gauss_markov(speed: f64, direction: f64) -> Self {
         Self {
-            speed: GaussMarkov {
-                mean: speed,
-                mu: 0.05,
-                sigma: 0.02,
-                lo: 0.8 * speed,
-                hi: 1.2 * speed,
-            },
+            speed: GaussMarkov { mean: speed, mu: 0.05, sigma: 0.02, lo: 0.8 * speed, hi: 1.2 * speed },
             direction: GaussMarkov {
                 mean: direction,
                 mu: 0.05,
@@ -181,13 +169,7 @@ mod tests {
     fn stationary_variance_matches_closed_form() {
         // Bounds far away so that clamping does not matter: sample variance over a long
         // run (many correlation times 1/mu) against sigma^2 / (2 mu).
-        let gm = GaussMarkov {
-            mean: 1.0,
-            mu: 0.5,
-            sigma: 0.2,
-            lo: -1e9,
-            hi: 1e9,
-        };
+        let gm = GaussMarkov { mean: 1.0, mu: 0.5, sigma: 0.2, lo: -1e9, hi: 1e9 };
         let step = gm.discretise(0.1);
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let mut x = gm.mean;
@@ -201,7 +183,7 @@ mod tests {
         let mean = sum / n as f64;
         let var = sum2 / n as f64 - mean * mean;
         let expect = gm.stationary_variance(); // 0.04
-        // 200 s / 2 s correlation time ~ 100 000 independent samples: ~0.5 % standard error.
+                                               // 200 s / 2 s correlation time ~ 100 000 independent samples: ~0.5 % standard error.
         assert!((var / expect - 1.0).abs() < 0.03, "var {var} vs {expect}");
         assert!((mean - 1.0).abs() < 0.01);
     }

@@ -91,7 +91,8 @@ impl<T: Real> Plant<T> {
         let nu = Vector3::new(state[3], state[4], state[5]);
         let nu_r = nu - heading.to_body(&Vector3::new(vc_ef.x, vc_ef.y, T::zero()));
         let eta_dot = heading.to_earth(&nu);
-        let resisting = self.coriolis_rigid_body_times(&nu, &nu) + self.added_mass_and_damping_times(&nu_r, &nu_r);
+        let resisting =
+            self.coriolis_rigid_body_times(&nu, &nu) + self.added_mass_and_damping_times(&nu_r, &nu_r);
         let nu_dot = self.mass_inv * (tau - resisting);
         Vector6::new(eta_dot.x, eta_dot.y, eta_dot.z, nu_dot.x, nu_dot.y, nu_dot.z)
     }
@@ -108,9 +109,7 @@ impl Vehicle {
         if min_eigenvalue.is_nan() || min_eigenvalue <= 0.0 {
             return Err(HauvError::MassMatrix { min_eigenvalue });
         }
-        let mass_inv = mass
-            .try_inverse()
-            .ok_or(HauvError::MassMatrix { min_eigenvalue })?;
+        let mass_inv = mass.try_inverse().ok_or(HauvError::MassMatrix { min_eigenvalue })?;
         let p = &params;
         let plant = Plant {
             m: p.m,
@@ -127,12 +126,7 @@ impl Vehicle {
             mass,
             mass_inv,
         };
-        Ok(Self {
-            params,
-            mass,
-            mass_inv,
-            plant,
-        })
+        Ok(Self { params, mass, mass_inv, plant })
     }
 
     pub fn paper() -> Self {

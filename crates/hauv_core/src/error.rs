@@ -8,18 +8,10 @@ use thiserror::Error;
 pub enum HauvError {
     /// A scalar or vector parameter outside its allowed range (or not finite).
     #[error("{name} = {value} is invalid: {allowed}")]
-    Parameter {
-        name: &'static str,
-        value: String,
-        allowed: &'static str,
-    },
+    Parameter { name: &'static str, value: String, allowed: &'static str },
     /// An array of the wrong length or shape.
     #[error("{name} must have shape {expected}, got {got}")]
-    Shape {
-        name: &'static str,
-        expected: &'static str,
-        got: String,
-    },
+    Shape { name: &'static str, expected: &'static str, got: String },
     /// A mass matrix whose symmetric part is not positive definite.
     #[error("mass matrix M is not positive definite (its symmetric part has eigenvalue {min_eigenvalue:.6}); check m, izz and the added-mass coefficients")]
     MassMatrix { min_eigenvalue: f64 },
@@ -28,11 +20,7 @@ pub enum HauvError {
     Layout { rank: usize },
     /// A name that is not one of the allowed choices.
     #[error("unknown {name} {value:?}; allowed: {allowed}")]
-    Choice {
-        name: &'static str,
-        value: String,
-        allowed: &'static str,
-    },
+    Choice { name: &'static str, value: String, allowed: &'static str },
 }
 
 pub type Result<T> = std::result::Result<T, HauvError>;
@@ -47,11 +35,7 @@ pub(crate) fn check(
     if value.is_finite() && ok(value) {
         Ok(value)
     } else {
-        Err(HauvError::Parameter {
-            name,
-            value: value.to_string(),
-            allowed,
-        })
+        Err(HauvError::Parameter { name, value: value.to_string(), allowed })
     }
 }
 

@@ -52,6 +52,8 @@ pub fn round<T: Real>(x: T) -> T {
 /// `f64` gives; the libm and `wide` versions differ from each other in the last bits and
 /// `wide`'s leans on per-lane libm calls without SSE4.1.
 #[inline(always)]
+// The coefficients are quoted as Cephes publishes them; the compiler rounds them to f64.
+#[allow(clippy::excessive_precision)]
 pub fn sin_cos<T: Real>(x: T) -> (T, T) {
     const DP1: f64 = 2.0 * 7.853_981_554_508_209_228_515_625e-1;
     const DP2: f64 = 2.0 * 7.946_627_356_147_928_367_14e-9;

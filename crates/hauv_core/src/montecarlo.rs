@@ -51,11 +51,7 @@ struct Decimated {
 
 impl Decimated {
     fn new(every: usize, samples: usize) -> Self {
-        Self {
-            every,
-            step: 0,
-            states: Vec::with_capacity(6 * samples),
-        }
+        Self { every, step: 0, states: Vec::with_capacity(6 * samples) }
     }
 }
 
@@ -80,19 +76,19 @@ mod tests {
     use crate::scenario::Scenario;
 
     fn short() -> ClosedLoop {
-        let sc = Scenario {
-            duration: 3.0,
-            ..Scenario::paper_simulation()
-        };
-        ClosedLoop::new(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), None, AllocationMethod::Exact).unwrap()
+        let sc = Scenario { duration: 3.0, ..Scenario::paper_simulation() };
+        ClosedLoop::new(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), None, AllocationMethod::Exact)
+            .unwrap()
     }
 
     #[test]
     fn thread_count_and_chunking_do_not_change_results() {
         let cl = short();
         let seeds = run_seeds(42, 0, 24);
-        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| sweep(&cl, &seeds));
-        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap().install(|| sweep(&cl, &seeds));
+        let one =
+            rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(|| sweep(&cl, &seeds));
+        let two =
+            rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap().install(|| sweep(&cl, &seeds));
         let mut chunked = sweep(&cl, &seeds[..7]);
         chunked.extend(sweep(&cl, &seeds[7..]));
         assert_eq!(one, two);

@@ -30,14 +30,13 @@ pub const N_FACTORS: usize = 13;
 
 /// The order in which uncertainty factors are drawn and reported (MODEL.md "Model uncertainty").
 pub const FACTOR_NAMES: [&str; N_FACTORS] = [
-    "m", "izz", "x_udot", "y_vdot", "y_rdot", "n_vdot", "n_rdot", "x_u", "y_v", "n_r", "x_uu",
-    "y_vv", "n_rr",
+    "m", "izz", "x_udot", "y_vdot", "y_rdot", "n_vdot", "n_rdot", "x_u", "y_v", "n_r", "x_uu", "y_vv", "n_rr",
 ];
 
 /// Every field, in declaration order (the order the bindings exchange them in).
 pub const PARAM_NAMES: [&str; 15] = [
-    "m", "izz", "x_g", "y_g", "x_udot", "y_vdot", "y_rdot", "n_vdot", "n_rdot", "x_u", "y_v",
-    "n_r", "x_uu", "y_vv", "n_rr",
+    "m", "izz", "x_g", "y_g", "x_udot", "y_vdot", "y_rdot", "n_vdot", "n_rdot", "x_u", "y_v", "n_r", "x_uu",
+    "y_vv", "n_rr",
 ];
 
 impl Default for VehicleParams {
@@ -70,8 +69,20 @@ impl VehicleParams {
 
     pub fn to_array(&self) -> [f64; 15] {
         [
-            self.m, self.izz, self.x_g, self.y_g, self.x_udot, self.y_vdot, self.y_rdot,
-            self.n_vdot, self.n_rdot, self.x_u, self.y_v, self.n_r, self.x_uu, self.y_vv,
+            self.m,
+            self.izz,
+            self.x_g,
+            self.y_g,
+            self.x_udot,
+            self.y_vdot,
+            self.y_rdot,
+            self.n_vdot,
+            self.n_rdot,
+            self.x_u,
+            self.y_v,
+            self.n_r,
+            self.x_uu,
+            self.y_vv,
             self.n_rr,
         ]
     }
@@ -148,10 +159,7 @@ mod tests {
         assert_eq!(VehicleParams::from_array(&p.to_array()), Ok(p));
         assert_eq!(PARAM_NAMES.len(), p.to_array().len());
         // Every factor name is a parameter name, and x_g, y_g are the only ones left out.
-        let left: Vec<_> = PARAM_NAMES
-            .iter()
-            .filter(|n| !FACTOR_NAMES.contains(n))
-            .collect();
+        let left: Vec<_> = PARAM_NAMES.iter().filter(|n| !FACTOR_NAMES.contains(n)).collect();
         assert_eq!(left, [&"x_g", &"y_g"]);
     }
 

@@ -3,19 +3,19 @@
 
 use crate::allocation::{AllocationMethod, Allocator};
 use crate::control::{Controller, ControllerSpec};
+use crate::dynamics::Plant;
 use crate::dynamics::Vehicle;
 use crate::error::Result;
 use crate::integrator::{rk4_step, Rhs};
+use crate::lanes::{gather, sin_cos, Pack, Real, LANES};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::params::N_FACTORS;
 use crate::scenario::Scenario;
 use crate::seeds::run_generators;
-use crate::dynamics::Plant;
-use crate::lanes::{gather, sin_cos, Pack, Real, LANES};
 use nalgebra::{SVector, Vector2, Vector3, Vector4, Vector6};
-use simba::simd::SimdValue;
 use rand::Rng;
 use rand_distr::{Distribution, StandardUniform};
+use simba::simd::SimdValue;
 
 /// A state leaving these bounds counts as diverged: no station-keeping run gets near them.
 const MAX_POSITION_M: f64 = 1e4;
@@ -81,13 +81,7 @@ impl ClosedLoop {
     ) -> Result<Self> {
         scenario.validate()?;
         let allocator = Allocator::new(&scenario.thrusters, weights)?;
-        Ok(Self {
-            nominal: Vehicle::new(scenario.vehicle)?,
-            scenario,
-            controller,
-            allocator,
-            method,
-        })
+        Ok(Self { nominal: Vehicle::new(scenario.vehicle)?, scenario, controller, allocator, method })
     }
 
     /// The true plant for a draw of uncertainty factors.
@@ -151,7 +145,12 @@ impl ClosedLoop {
     }
 
     #[inline(always)]
-    fn run_with<C: Controller, O: Observer>(&self, ctrl: &C, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
+    fn run_with<C: Controller, O: Observer>(
+        &self,
+        ctrl: &C,
+        seeds: &[u64],
+        obs: &mut [O],
+    ) -> Vec<RunSummary> {
         let sc = &self.scenario;
         let runs = seeds.len();
         // Spare lanes repeat the first seed: they cost nothing extra and never saturate
@@ -167,11 +166,6 @@ impl ClosedLoop {
         // A draw whose mass matrix is not positive definite cannot be simulated: it counts
         // as diverged at step 0 and its lane holds the nominal plant, frozen at the target.
         let mut alive: [bool; LANES] = std::array::from_fn(|i| plants[i].is_ok());
-        for i in 0..LANES {
-            if !alive[i] {
-                steps[i] = 0;
-            }
-        }
         let refs: [&Vehicle; LANES] = std::array::from_fn(|i| plants[i].as_ref().unwrap_or(&self.nominal));
         let plant = Plant::<Pack>::gather(&refs);
         let nominal = Plant::<Pack>::gather(&[&self.nominal]);
@@ -181,10 +175,9 @@ impl ClosedLoop {
         let x0 = Vector6::new(sc.start.x, sc.start.y, sc.start.z, 0.0, 0.0, 0.0);
         let rest = Vector6::new(sc.target.x, sc.target.y, sc.target.z, 0.0, 0.0, 0.0);
         let mut x: Vector6<Pack> = x0.map(Pack::splat);
-        for i in 0..LANES {
-            if !alive[i] {
-                set_lane(&mut x, i, &rest);
-            }
+        for (i, _) in alive.iter().enumerate().filter(|(_, a)| !**a) {
+            steps[i] = 0;
+            set_lane(&mut x, i, &rest);
         }
         for i in 0..runs {
             acc[i].sample(0.0, &x0);
@@ -354,7 +347,10 @@ mod tests {
             assert_eq!(packed[i], cl.run(s, &mut ()));
             assert_eq!(packed[i], cl.run_lanes(&[s, 99, 98], &mut [(); 3])[0]);
         }
-        assert!(packed.iter().any(|r| r.metrics.saturated_fraction > 0.0), "the saturated branch must be exercised");
+        assert!(
+            packed.iter().any(|r| r.metrics.saturated_fraction > 0.0),
+            "the saturated branch must be exercised"
+        );
     }
 
     #[test]
@@ -387,7 +383,10 @@ mod tests {
         let cl = closed_loop(sc, ControllerSpec::Pd(Pd::default()), AllocationMethod::Exact);
         let r = cl.run(0, &mut ());
         let expect = (72.0 + 227.18 * 0.3) * 0.3 / 100.0;
-        assert!((r.metrics.final_position_error_m - expect).abs() < 1e-3 * expect,
-            "{} vs {expect}", r.metrics.final_position_error_m);
+        assert!(
+            (r.metrics.final_position_error_m - expect).abs() < 1e-3 * expect,
+            "{} vs {expect}",
+            r.metrics.final_position_error_m
+        );
     }
 }

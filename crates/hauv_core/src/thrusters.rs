@@ -19,12 +19,7 @@ pub struct ThrusterLayout {
 impl ThrusterLayout {
     /// The paper's layout: 30 deg, d_f = 0.2 m, d_s = 0.3 m (MODEL.md reading 4), +-100 N.
     pub fn paper() -> Self {
-        Self {
-            theta: 30f64.to_radians(),
-            d_f: 0.2,
-            d_s: 0.3,
-            limit: 100.0,
-        }
+        Self { theta: 30f64.to_radians(), d_f: 0.2, d_s: 0.3, limit: 100.0 }
     }
 
     pub fn validate(&self) -> Result<()> {

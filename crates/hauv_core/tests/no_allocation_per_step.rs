@@ -2,6 +2,7 @@
 //! grow with its number of steps. Counted with a global allocator wrapper (which needs
 //! `unsafe impl GlobalAlloc`; it only forwards to the system allocator).
 #![allow(unsafe_code)]
+#![allow(clippy::panic)] // a test: failing loudly is right
 
 use hauv_core::{AllocationMethod, ClosedLoop, ControllerSpec, Scenario, SlidingMode};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -25,8 +26,9 @@ static GLOBAL: Counting = Counting;
 
 fn allocations_of_a_run(duration: f64) -> usize {
     let sc = Scenario { duration, ..Scenario::paper_simulation() };
-    let cl = ClosedLoop::new(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), None, AllocationMethod::Exact)
-        .unwrap_or_else(|e| panic!("{e}"));
+    let cl =
+        ClosedLoop::new(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), None, AllocationMethod::Exact)
+            .unwrap_or_else(|e| panic!("{e}"));
     let before = ALLOCATIONS.load(Ordering::Relaxed);
     let out = cl.run_lanes(&[1, 2, 3, 4], &mut [(); 4]);
     let after = ALLOCATIONS.load(Ordering::Relaxed);

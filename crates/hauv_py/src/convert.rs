@@ -8,11 +8,7 @@ use pyo3::PyResult;
 /// Exactly N finite values.
 pub fn fixed<const N: usize>(name: &'static str, v: &[f64]) -> PyResult<[f64; N]> {
     let arr: [f64; N] = v.try_into().map_err(|_| {
-        to_py(HauvError::Shape {
-            name,
-            expected: shape_of(N),
-            got: format!("({},)", v.len()),
-        })
+        to_py(HauvError::Shape { name, expected: shape_of(N), got: format!("({},)", v.len()) })
     })?;
     if let Some(bad) = arr.iter().find(|x| !x.is_finite()) {
         return Err(to_py(HauvError::Parameter {

@@ -8,7 +8,12 @@ use pyo3::prelude::*;
 pyo3::create_exception!(_hauv, HauvError, PyValueError, "Invalid input to hauv (a ValueError).");
 pyo3::create_exception!(_hauv, ParameterError, HauvError, "A parameter outside its allowed range.");
 pyo3::create_exception!(_hauv, ShapeError, HauvError, "An array of the wrong shape.");
-pyo3::create_exception!(_hauv, ModelError, HauvError, "A vehicle or thruster layout that cannot be simulated.");
+pyo3::create_exception!(
+    _hauv,
+    ModelError,
+    HauvError,
+    "A vehicle or thruster layout that cannot be simulated."
+);
 pyo3::create_exception!(_hauv, ChoiceError, HauvError, "A name that is not one of the allowed choices.");
 
 pub fn to_py(e: CoreError) -> PyErr {

@@ -27,9 +27,7 @@ impl Plant {
     #[new]
     fn new(params: Vec<f64>) -> PyResult<Self> {
         let p = hauv_core::VehicleParams::from_array(&params).map_err(to_py)?;
-        Ok(Self {
-            vehicle: Vehicle::new(p).map_err(to_py)?,
-        })
+        Ok(Self { vehicle: Vehicle::new(p).map_err(to_py)? })
     }
 
     fn mass_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
@@ -65,10 +63,7 @@ impl ControlLaw {
     fn new(controller: &Bound<'_, PyDict>, params: Vec<f64>) -> PyResult<Self> {
         let p = hauv_core::VehicleParams::from_array(&params).map_err(to_py)?;
         let model = Vehicle::new(p).map_err(to_py)?;
-        Ok(Self {
-            law: spec::controller(controller)?,
-            model,
-        })
+        Ok(Self { law: spec::controller(controller)?, model })
     }
 
     fn force<'py>(
@@ -98,7 +93,10 @@ impl ControlLaw {
 
 /// T for a layout `(theta_rad, d_f, d_s, limit)`, validated (rank 3).
 #[pyfunction]
-fn thruster_matrix<'py>(py: Python<'py>, layout: (f64, f64, f64, f64)) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn thruster_matrix<'py>(
+    py: Python<'py>,
+    layout: (f64, f64, f64, f64),
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let lay = spec::layout(layout)?;
     let t = lay.matrix();
     Ok(Array2::from_shape_fn((3, 4), |(i, j)| t[(i, j)]).into_pyarray(py))
@@ -184,7 +182,7 @@ fn monte_carlo<'py>(
     // About two million vehicle-steps per thread per chunk: a fraction of a second, so
     // Ctrl-C and the progress bar answer quickly, yet long enough to amortise the hand-off.
     let per_chunk = (pool.current_num_threads() * (2_000_000 / steps).max(1)).min(4096);
-    let samples = if keep_every > 0 { steps / keep_every + 1 } else { 0 };
+    let samples = steps.checked_div(keep_every).map_or(0, |s| s + 1);
     let mut summaries = Vec::with_capacity(count);
     let mut kept: Vec<f64> = Vec::with_capacity(count * samples * 6);
     for chunk in seeds.chunks(per_chunk) {
@@ -203,7 +201,8 @@ fn monte_carlo<'py>(
         }
     }
     let out = PyDict::new(py);
-    let metrics = Array2::from_shape_fn((count, METRIC_NAMES.len()), |(i, j)| summaries[i].metrics.to_array()[j]);
+    let metrics =
+        Array2::from_shape_fn((count, METRIC_NAMES.len()), |(i, j)| summaries[i].metrics.to_array()[j]);
     let factors = Array2::from_shape_fn((count, hauv_core::N_FACTORS), |(i, j)| summaries[i].factors[j]);
     out.set_item("metrics", metrics.into_pyarray(py))?;
     out.set_item("factors", factors.into_pyarray(py))?;

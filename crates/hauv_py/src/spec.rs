@@ -5,14 +5,17 @@ use crate::convert::{fixed, vector3};
 use crate::errors::{to_py, ChoiceError};
 use hauv_core::current::GaussMarkov;
 use hauv_core::{
-    AllocationMethod, ClosedLoop, ControllerSpec, CurrentModel, Pd, Scenario, SlidingMode,
-    ThrusterLayout, VehicleParams,
+    AllocationMethod, ClosedLoop, ControllerSpec, CurrentModel, Pd, Scenario, SlidingMode, ThrusterLayout,
+    VehicleParams,
 };
 use pyo3::exceptions::PyKeyError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-fn item<'py, T: for<'a> FromPyObject<'a, 'py, Error = PyErr>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<T> {
+fn item<'py, T: for<'a> FromPyObject<'a, 'py, Error = PyErr>>(
+    d: &Bound<'py, PyDict>,
+    key: &str,
+) -> PyResult<T> {
     match d.get_item(key)? {
         Some(v) => v.extract::<T>(),
         None => Err(PyKeyError::new_err(format!("run spec is missing {key:?}"))),
@@ -45,17 +48,12 @@ pub fn controller(d: &Bound<'_, PyDict>) -> PyResult<ControllerSpec> {
                 .map_err(to_py)?,
         )),
         "pd" => Ok(ControllerSpec::Pd(Pd::new(v3("kp")?, v3("kd")?).map_err(to_py)?)),
-        other => Err(ChoiceError::new_err(format!(
-            "unknown controller {other:?}; allowed: \"smc\", \"pd\""
-        ))),
+        other => Err(ChoiceError::new_err(format!("unknown controller {other:?}; allowed: \"smc\", \"pd\""))),
     }
 }
 
 pub fn current(d: &Bound<'_, PyDict>) -> PyResult<CurrentModel> {
-    let c = CurrentModel {
-        speed: process(item(d, "speed")?),
-        direction: process(item(d, "direction")?),
-    };
+    let c = CurrentModel { speed: process(item(d, "speed")?), direction: process(item(d, "direction")?) };
     c.validate().map_err(to_py)?;
     Ok(c)
 }
@@ -80,9 +78,7 @@ pub fn scenario(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
 /// A whole run spec: scenario, controller (built on the nominal vehicle), allocation.
 pub fn closed_loop(d: &Bound<'_, PyDict>) -> PyResult<ClosedLoop> {
     let scenario = scenario(d)?;
-    let weights = item::<Option<Vec<f64>>>(d, "weights")?
-        .map(|w| fixed::<4>("weights", &w))
-        .transpose()?;
+    let weights = item::<Option<Vec<f64>>>(d, "weights")?.map(|w| fixed::<4>("weights", &w)).transpose()?;
     let method: AllocationMethod = item::<String>(d, "allocation")?.parse().map_err(to_py)?;
     let controller = controller(&dict_item(d, "controller")?)?;
     ClosedLoop::new(scenario, controller, weights, method).map_err(to_py)

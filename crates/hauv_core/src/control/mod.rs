@@ -7,8 +7,8 @@ pub mod smc;
 pub use pd::Pd;
 pub use smc::SlidingMode;
 
-use crate::kinematics::{wrap_angle, Heading};
 use crate::dynamics::Plant;
+use crate::kinematics::{wrap_angle, Heading};
 use crate::lanes::Real;
 use nalgebra::{Vector2, Vector3, Vector6};
 
@@ -17,20 +17,24 @@ use nalgebra::{Vector2, Vector3, Vector6};
 /// controller's nominal model `model` (the plant the law believes in, not the true one).
 pub trait Controller {
     /// Generic over the lane type so one law serves one vehicle or a pack of them.
-    fn force<T: Real>(&self, model: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, vc_ef: &Vector2<T>)
-        -> Vector3<T>;
+    fn force<T: Real>(
+        &self,
+        model: &Plant<T>,
+        state: &Vector6<T>,
+        target: &Vector3<T>,
+        vc_ef: &Vector2<T>,
+    ) -> Vector3<T>;
 }
 
 /// Tracking error for a constant target (paper Eqs. 37-38): `e = eta_d - eta` with the
 /// heading wrapped, and `e_dot = -R(psi) nu` since `eta_d_dot = 0`. Also returns
 /// the heading's rotation, which every law needs again.
 #[inline(always)]
-pub fn tracking_error<T: Real>(state: &Vector6<T>, target: &Vector3<T>) -> (Vector3<T>, Vector3<T>, Heading<T>) {
-    let e = Vector3::new(
-        target.x - state[0],
-        target.y - state[1],
-        wrap_angle(target.z - state[2]),
-    );
+pub fn tracking_error<T: Real>(
+    state: &Vector6<T>,
+    target: &Vector3<T>,
+) -> (Vector3<T>, Vector3<T>, Heading<T>) {
+    let e = Vector3::new(target.x - state[0], target.y - state[1], wrap_angle(target.z - state[2]));
     let nu = Vector3::new(state[3], state[4], state[5]);
     let heading = Heading::of(state[2]);
     (e, -heading.to_earth(&nu), heading)
@@ -46,7 +50,13 @@ pub enum ControllerSpec {
 
 impl Controller for ControllerSpec {
     #[inline(always)]
-    fn force<T: Real>(&self, model: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, vc_ef: &Vector2<T>) -> Vector3<T> {
+    fn force<T: Real>(
+        &self,
+        model: &Plant<T>,
+        state: &Vector6<T>,
+        target: &Vector3<T>,
+        vc_ef: &Vector2<T>,
+    ) -> Vector3<T> {
         match self {
             Self::SlidingMode(c) => c.force(model, state, target, vc_ef),
             Self::Pd(c) => c.force(model, state, target, vc_ef),

@@ -1,8 +1,8 @@
 //! The PD baseline (paper Sec. IV-B; MODEL.md "PD baseline").
 
 use super::{tracking_error, Controller};
-use crate::error::{check, Result};
 use crate::dynamics::Plant;
+use crate::error::{check, Result};
 use crate::lanes::Real;
 use nalgebra::{Vector2, Vector3, Vector6};
 
@@ -16,10 +16,7 @@ pub struct Pd {
 impl Default for Pd {
     /// MODEL.md defaults: Kp = diag(100, 100, 50), Kd = diag(200, 200, 50).
     fn default() -> Self {
-        Self {
-            kp: Vector3::new(100.0, 100.0, 50.0),
-            kd: Vector3::new(200.0, 200.0, 50.0),
-        }
+        Self { kp: Vector3::new(100.0, 100.0, 50.0), kd: Vector3::new(200.0, 200.0, 50.0) }
     }
 }
 
@@ -31,16 +28,19 @@ impl Pd {
         for v in kd {
             check("kd", v, |x| x >= 0.0, "every gain must be finite and >= 0")?;
         }
-        Ok(Self {
-            kp: kp.into(),
-            kd: kd.into(),
-        })
+        Ok(Self { kp: kp.into(), kd: kd.into() })
     }
 }
 
 impl Controller for Pd {
     #[inline(always)]
-    fn force<T: Real>(&self, _model: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, _vc: &Vector2<T>) -> Vector3<T> {
+    fn force<T: Real>(
+        &self,
+        _model: &Plant<T>,
+        state: &Vector6<T>,
+        target: &Vector3<T>,
+        _vc: &Vector2<T>,
+    ) -> Vector3<T> {
         let (e, e_dot, heading) = tracking_error(state, target);
         let kp = self.kp.map(T::splat);
         let kd = self.kd.map(T::splat);
@@ -58,7 +58,12 @@ mod tests {
         // At heading 90 deg, an earth-frame error of +1 m in x is -1 m along body y.
         let pd = Pd::default();
         let s = Vector6::new(-1.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0);
-        let tau = pd.force(crate::Vehicle::paper().plant(), &s, &Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2), &Vector2::zeros());
+        let tau = pd.force(
+            crate::Vehicle::paper().plant(),
+            &s,
+            &Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+            &Vector2::zeros(),
+        );
         assert_relative_eq!(tau, Vector3::new(0.0, -100.0, 0.0), epsilon = 1e-12);
     }
 

@@ -3,9 +3,9 @@
 
 use super::{tracking_error, Controller};
 use crate::dynamics::{Plant, Vehicle};
-use crate::lanes::Real;
 use crate::error::{check, Result};
 use crate::kinematics::{yaw_cross, Heading};
+use crate::lanes::Real;
 use nalgebra::{Vector2, Vector3, Vector6};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,12 +43,7 @@ impl SlidingMode {
         for v in phi {
             check("phi", v, |x| x > 0.0, "every boundary-layer width must be finite and > 0")?;
         }
-        Ok(Self {
-            lam: lam.into(),
-            beta: beta.into(),
-            phi: phi.into(),
-            current_feedforward,
-        })
+        Ok(Self { lam: lam.into(), beta: beta.into(), phi: phi.into(), current_feedforward })
     }
 
     /// The paper's gains on the paper's vehicle, with current feed-forward.
@@ -70,12 +65,7 @@ impl SlidingMode {
         let eta_r_dot = lam.component_mul(&e);
         let nu_ref = heading.to_body(&eta_r_dot);
         let nu_ref_dot = heading.to_body(&lam.component_mul(&e_dot)) - yaw_cross(state[5], &nu_ref);
-        SlidingState {
-            s: e_dot + eta_r_dot,
-            heading,
-            nu_ref,
-            nu_ref_dot,
-        }
+        SlidingState { s: e_dot + eta_r_dot, heading, nu_ref, nu_ref_dot }
     }
 
     /// The Lyapunov function of the proof, `V = 1/2 s^T M_E s = 1/2 sigma^T M sigma` with
@@ -91,7 +81,13 @@ impl Controller for SlidingMode {
     /// `tau = M^ nu_ref_dot + C_RB^(nu) nu_ref + C_A^(nu_r^) nu_ref_r + D^(nu_r^) nu_ref_r
     ///        + R^T beta sat(s / phi)` (Eq. 46 in the body frame; MODEL.md readings 6 and 7).
     #[inline(always)]
-    fn force<T: Real>(&self, m: &Plant<T>, state: &Vector6<T>, target: &Vector3<T>, vc_ef: &Vector2<T>) -> Vector3<T> {
+    fn force<T: Real>(
+        &self,
+        m: &Plant<T>,
+        state: &Vector6<T>,
+        target: &Vector3<T>,
+        vc_ef: &Vector2<T>,
+    ) -> Vector3<T> {
         let ss = self.sliding_state(state, target);
         let nu = Vector3::new(state[3], state[4], state[5]);
         let nu_c = if self.current_feedforward {
