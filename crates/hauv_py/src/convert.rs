@@ -2,7 +2,7 @@
 
 use crate::errors::to_py;
 use hauv_core::nalgebra::Vector3;
-use hauv_core::HauvError;
+use hauv_core::{HauvError, Vehicle, VehicleParams};
 use pyo3::PyResult;
 
 /// Exactly N finite values.
@@ -32,4 +32,9 @@ fn shape_of(n: usize) -> &'static str {
 
 pub fn vector3(name: &'static str, v: &[f64]) -> PyResult<Vector3<f64>> {
     Ok(fixed::<3>(name, v)?.into())
+}
+
+/// A validated vehicle from its 15 parameters in `PARAM_NAMES` order.
+pub fn vehicle(params: &[f64]) -> PyResult<Vehicle> {
+    Vehicle::new(VehicleParams::from_array(params).map_err(to_py)?).map_err(to_py)
 }

@@ -26,8 +26,7 @@ struct Plant {
 impl Plant {
     #[new]
     fn new(params: Vec<f64>) -> PyResult<Self> {
-        let p = hauv_core::VehicleParams::from_array(&params).map_err(to_py)?;
-        Ok(Self { vehicle: Vehicle::new(p).map_err(to_py)? })
+        Ok(Self { vehicle: convert::vehicle(&params)? })
     }
 
     fn mass_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
@@ -61,9 +60,7 @@ struct ControlLaw {
 impl ControlLaw {
     #[new]
     fn new(controller: &Bound<'_, PyDict>, params: Vec<f64>) -> PyResult<Self> {
-        let p = hauv_core::VehicleParams::from_array(&params).map_err(to_py)?;
-        let model = Vehicle::new(p).map_err(to_py)?;
-        Ok(Self { law: spec::controller(controller)?, model })
+        Ok(Self { law: spec::controller(controller)?, model: convert::vehicle(&params)? })
     }
 
     fn force<'py>(
