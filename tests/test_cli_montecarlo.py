@@ -192,3 +192,15 @@ def test_help_exits_zero(capsys):
     assert exc.value.code == 0
     printed = capsys.readouterr().out
     assert "usage: hauv montecarlo" in printed and "--scheduler" in printed
+
+
+def test_ctrl_c_ends_the_command_cleanly(tmp_path, capsys):
+    import _thread
+    import threading
+
+    timer = threading.Timer(0.5, _thread.interrupt_main)
+    timer.start()
+    code = main(["montecarlo", "--runs", "1000000", "--keep-every", "0", "--out", str(tmp_path), "--no-progress"])
+    timer.cancel()
+    assert code == 130
+    assert "interrupted" in capsys.readouterr().err

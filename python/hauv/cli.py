@@ -433,6 +433,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except (HauvError, ConfigError, UsageError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Ctrl-C is the user's choice, not a crash: no traceback, the shell's usual code.
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover
