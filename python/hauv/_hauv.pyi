@@ -1,9 +1,30 @@
 """Type stubs of the Rust extension `hauv._hauv` (the public API is the `hauv` package)."""
 
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence, final
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import Self
+
+__all__ = [
+    "ChoiceError",
+    "ControlLaw",
+    "FACTOR_NAMES",
+    "HauvError",
+    "METRIC_NAMES",
+    "ModelError",
+    "PARAM_NAMES",
+    "ParameterError",
+    "Plant",
+    "ShapeError",
+    "allocate",
+    "check_current",
+    "check_scenario",
+    "monte_carlo",
+    "run_seed",
+    "simulate",
+    "thruster_matrix",
+]
 
 FACTOR_NAMES: list[str]
 METRIC_NAMES: list[str]
@@ -15,15 +36,17 @@ class ShapeError(HauvError): ...
 class ModelError(HauvError): ...
 class ChoiceError(HauvError): ...
 
+@final
 class Plant:
-    def __init__(self, params: Sequence[float]) -> None: ...
+    def __new__(cls, params: Sequence[float]) -> Self: ...
     def mass_matrix(self) -> npt.NDArray[np.float64]: ...
     def derivative(
         self, state: Sequence[float], tau: Sequence[float], current: Sequence[float]
     ) -> npt.NDArray[np.float64]: ...
 
+@final
 class ControlLaw:
-    def __init__(self, controller: dict[str, Any], params: Sequence[float]) -> None: ...
+    def __new__(cls, controller: dict[str, Any], params: Sequence[float]) -> Self: ...
     def force(
         self, state: Sequence[float], target: Sequence[float], current: Sequence[float]
     ) -> npt.NDArray[np.float64]: ...
