@@ -10,7 +10,7 @@
 use crate::error::{check, finite_slice, HauvError, Result};
 use crate::lanes::Real;
 use crate::thrusters::ThrusterLayout;
-use nalgebra::{Matrix3x4, Matrix4, Matrix4x3, Vector3, Vector4};
+use nalgebra::{Matrix2, Matrix3x4, Matrix4, Matrix4x3, Vector3, Vector4};
 use simba::simd::SimdBool;
 use std::str::FromStr;
 
@@ -46,8 +46,8 @@ pub struct Allocator {
     null: Vector4<f64>,
     /// Componentwise 1 / null (infinite where null is 0): multiplications on the hot path.
     null_inv: Vector4<f64>,
-    /// `T^T T`, for the least-squares fallback.
-    gram: Matrix4<f64>,
+    /// The candidate faces of the least-squares fallback, factorised once.
+    faces: [Face; N_FACES],
     weights: Vector4<f64>,
     limit: f64,
 }
@@ -73,7 +73,7 @@ impl Allocator {
             t_pinv,
             null,
             null_inv: null.map(|n| 1.0 / n),
-            gram: t.transpose() * t,
+            faces: faces(&t, layout.limit),
             weights,
             limit: layout.limit,
         })
@@ -176,56 +176,106 @@ impl Allocator {
     /// general QP crate would allocate and iterate.
     fn closest_within_limits(&self, tau: &Vector3<f64>) -> Vector4<f64> {
         let l = self.limit;
-        let g = self.gram;
         let t_tau = self.t.transpose() * tau;
         let inside = |x: f64| x.abs() <= l * (1.0 + 1e-12);
         let mut best = Vector4::zeros();
         let mut best_r = f64::INFINITY;
-        for free in 0u8..16 {
-            let k = free.count_ones();
-            if k > 2 {
+        for face in self.faces.iter().filter(|f| f.spans) {
+            let mut u = face.u_fixed;
+            // Normal equations of the free thrusters: G_FF x = (T^T tau - G u_fixed)_F.
+            let ok = match face.free {
+                Free::None => true,
+                Free::One(j) => {
+                    u[j] = (t_tau[j] - face.g_u[j]) * face.inv[(0, 0)];
+                    inside(u[j])
+                }
+                Free::Two(i, j) => {
+                    let (ri, rj) = (t_tau[i] - face.g_u[i], t_tau[j] - face.g_u[j]);
+                    u[i] = face.inv[(0, 0)] * ri + face.inv[(0, 1)] * rj;
+                    u[j] = face.inv[(1, 0)] * ri + face.inv[(1, 1)] * rj;
+                    inside(u[i]) && inside(u[j])
+                }
+            };
+            if !ok {
                 continue;
             }
-            for signs in 0u8..(1 << (4 - k)) {
-                // Thrusters outside `free` sit at +L or -L by the successive bits of `signs`.
-                let mut u = Vector4::zeros();
-                for (bit, i) in (0..4).filter(|i| free & (1 << i) == 0).enumerate() {
-                    u[i] = if signs & (1 << bit) == 0 { l } else { -l };
-                }
-                // Normal equations of the free thrusters: G_FF x = (T^T tau - G u_fixed)_F.
-                let rhs = t_tau - g * u;
-                let ok = match k {
-                    0 => true,
-                    1 => {
-                        let j = free.trailing_zeros() as usize;
-                        u[j] = rhs[j] / g[(j, j)];
-                        inside(u[j])
-                    }
-                    _ => {
-                        let i = free.trailing_zeros() as usize;
-                        let j = 7 - (free.leading_zeros() as usize);
-                        let det = g[(i, i)] * g[(j, j)] - g[(i, j)] * g[(j, i)];
-                        if det.abs() <= 1e-12 * g[(i, i)] * g[(j, j)] {
-                            false // parallel columns span no face
-                        } else {
-                            u[i] = (rhs[i] * g[(j, j)] - g[(i, j)] * rhs[j]) / det;
-                            u[j] = (g[(i, i)] * rhs[j] - g[(j, i)] * rhs[i]) / det;
-                            inside(u[i]) && inside(u[j])
-                        }
-                    }
-                };
-                if !ok {
-                    continue;
-                }
-                let r = (self.t * u - tau).norm_squared();
-                if r < best_r {
-                    best_r = r;
-                    best = u;
-                }
+            let r = (self.t * u - tau).norm_squared();
+            if r < best_r {
+                best_r = r;
+                best = u;
             }
         }
         best.map(|x| x.clamp(-l, l))
     }
+}
+
+/// Which thrusters are strictly inside their limits on a face.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Free {
+    None,
+    One(usize),
+    Two(usize, usize),
+}
+
+/// One pattern of the fallback: the free thrusters, the others' forces at +-L, and what
+/// every call would otherwise recompute: `G u_fixed` and the inverse of `G_FF` (G = T^T T).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Face {
+    free: Free,
+    u_fixed: Vector4<f64>,
+    g_u: Vector4<f64>,
+    inv: Matrix2<f64>,
+    /// False where the free columns are parallel and span no face.
+    spans: bool,
+}
+
+/// 16 corners, 4 x 8 edges and 6 x 4 faces.
+const N_FACES: usize = 72;
+
+fn faces(t: &Matrix3x4<f64>, l: f64) -> [Face; N_FACES] {
+    let g = t.transpose() * t;
+    let mut out = [Face {
+        free: Free::None,
+        u_fixed: Vector4::zeros(),
+        g_u: Vector4::zeros(),
+        inv: Matrix2::zeros(),
+        spans: false,
+    }; N_FACES];
+    let mut n = 0;
+    for free in 0u8..16 {
+        let k = free.count_ones();
+        if k > 2 {
+            continue;
+        }
+        for signs in 0u8..(1 << (4 - k)) {
+            // Thrusters outside `free` sit at +L or -L by the successive bits of `signs`.
+            let mut u = Vector4::zeros();
+            for (bit, i) in (0..4).filter(|i| free & (1 << i) == 0).enumerate() {
+                u[i] = if signs & (1 << bit) == 0 { l } else { -l };
+            }
+            let lo = free.trailing_zeros() as usize;
+            let hi = 7 - free.leading_zeros() as usize;
+            let (free_set, inv) = match k {
+                0 => (Free::None, Some(Matrix2::zeros())),
+                1 => (Free::One(lo), Some(Matrix2::new(1.0 / g[(lo, lo)], 0.0, 0.0, 0.0))),
+                _ => {
+                    let gff = Matrix2::new(g[(lo, lo)], g[(lo, hi)], g[(hi, lo)], g[(hi, hi)]);
+                    let parallel = gff.determinant().abs() <= 1e-12 * g[(lo, lo)] * g[(hi, hi)];
+                    (Free::Two(lo, hi), if parallel { None } else { gff.try_inverse() })
+                }
+            };
+            out[n] = Face {
+                free: free_set,
+                u_fixed: u,
+                g_u: g * u,
+                inv: inv.unwrap_or_else(Matrix2::zeros),
+                spans: inv.is_some(),
+            };
+            n += 1;
+        }
+    }
+    debug_assert_eq!(n, N_FACES);
+    out
 }
 
 /// Validates a commanded force before allocation (the Python-facing entry point).

@@ -2,6 +2,7 @@
 //! Monte Carlo never keeps trajectories it does not need.
 
 use crate::kinematics::wrap_angle;
+use crate::lanes::Real;
 use nalgebra::{Vector3, Vector4, Vector6};
 
 /// Names and order of the metrics, as they appear in `Run.metrics` and Monte Carlo output.
@@ -68,93 +69,97 @@ impl Metrics {
     }
 }
 
-/// The running reduction behind [`Metrics`].
+/// The running reduction behind [`Metrics`], over a lane type: one run, or one run per
+/// SIMD lane (every lane steps in lockstep, so the counters are shared).
 #[derive(Debug, Clone, Copy)]
-pub struct MetricsAccumulator {
-    target: Vector3<f64>,
+pub struct MetricsAccumulator<T> {
+    target: Vector3<T>,
     settle_time: f64,
-    limit: f64,
-    dt: f64,
+    limit: T,
+    dt: T,
     samples: usize,
     steps: usize,
-    saturated_steps: usize,
-    max_pos: f64,
-    sum_pos2: f64,
-    last_pos: f64,
-    max_heading: f64,
-    max_thrust: f64,
-    effort: f64,
-    chattering: f64,
-    last_tau: Option<Vector3<f64>>,
+    saturated_steps: T,
+    max_pos: T,
+    sum_pos2: T,
+    last_pos: T,
+    max_heading: T,
+    max_thrust: T,
+    effort: T,
+    chattering: T,
+    last_tau: Option<Vector3<T>>,
 }
 
-impl MetricsAccumulator {
+impl<T: Real> MetricsAccumulator<T> {
     /// Heading errors count from `settle_time` on (half the run's duration).
     pub fn new(target: Vector3<f64>, settle_time: f64, limit: f64, dt: f64) -> Self {
+        let zero = T::zero();
         Self {
-            target,
+            target: target.map(T::splat),
             settle_time,
-            limit,
-            dt,
+            limit: T::splat(limit),
+            dt: T::splat(dt),
             samples: 0,
             steps: 0,
-            saturated_steps: 0,
-            max_pos: 0.0,
-            sum_pos2: 0.0,
-            last_pos: 0.0,
-            max_heading: 0.0,
-            max_thrust: 0.0,
-            effort: 0.0,
-            chattering: 0.0,
+            saturated_steps: zero,
+            max_pos: zero,
+            sum_pos2: zero,
+            last_pos: zero,
+            max_heading: zero,
+            max_thrust: zero,
+            effort: zero,
+            chattering: zero,
             last_tau: None,
         }
     }
 
     /// One state sample at time t (the initial state and the state after every step).
-    #[inline]
-    pub fn sample(&mut self, t: f64, state: &Vector6<f64>) {
+    #[inline(always)]
+    pub fn sample(&mut self, t: f64, state: &Vector6<T>) {
         let (dx, dy) = (state[0] - self.target.x, state[1] - self.target.y);
         // sqrt of the sum of squares rather than hypot: no overflow is possible here and
         // libm's hypot costs several times more.
-        let d = (dx * dx + dy * dy).sqrt();
+        let d = (dx * dx + dy * dy).simd_sqrt();
         self.samples += 1;
-        self.max_pos = self.max_pos.max(d);
+        self.max_pos = self.max_pos.simd_max(d);
         self.sum_pos2 += d * d;
         self.last_pos = d;
         // A small tolerance so that the sample at exactly T/2 counts despite rounding in k dt.
-        if t >= self.settle_time - 1e-9 * self.dt {
-            let e = wrap_angle(self.target.z - state[2]).abs();
-            self.max_heading = self.max_heading.max(e);
+        if t >= self.settle_time - 1e-9 * self.dt.extract(0) {
+            let e = wrap_angle(self.target.z - state[2]).simd_abs();
+            self.max_heading = self.max_heading.simd_max(e);
         }
     }
 
     /// One step's commanded force and delivered thrust.
-    #[inline]
-    pub fn step(&mut self, tau_cmd: &Vector3<f64>, thrust: &Vector4<f64>) {
+    #[inline(always)]
+    pub fn step(&mut self, tau_cmd: &Vector3<T>, thrust: &Vector4<T>) {
         self.steps += 1;
-        let peak = thrust.amax();
-        self.max_thrust = self.max_thrust.max(peak);
+        let peak = thrust.iter().fold(T::zero(), |m, u| m.simd_max(u.simd_abs()));
+        self.max_thrust = self.max_thrust.simd_max(peak);
         // Exact and clip allocation land on the limit up to rounding.
-        if peak >= self.limit * (1.0 - 1e-9) {
-            self.saturated_steps += 1;
-        }
-        self.effort += thrust.norm_squared() * self.dt;
+        let at_limit = peak.simd_ge(self.limit * T::splat(1.0 - 1e-9));
+        self.saturated_steps += T::one().select(at_limit, T::zero());
+        self.effort += thrust.iter().fold(T::zero(), |s, u| s + *u * *u) * self.dt;
         if let Some(prev) = self.last_tau {
-            self.chattering += (tau_cmd - prev).abs().sum();
+            let d = tau_cmd - prev;
+            self.chattering += d.x.simd_abs() + d.y.simd_abs() + d.z.simd_abs();
         }
         self.last_tau = Some(*tau_cmd);
     }
 
-    pub fn finish(&self) -> Metrics {
+    /// The metrics of lane `lane` (0 for `f64`).
+    pub fn finish(&self, lane: usize) -> Metrics {
+        let at = |v: T| v.extract(lane);
         Metrics {
-            max_position_error_m: self.max_pos,
-            rms_position_error_m: (self.sum_pos2 / self.samples.max(1) as f64).sqrt(),
-            final_position_error_m: self.last_pos,
-            max_heading_error_deg: self.max_heading.to_degrees(),
-            max_thrust_n: self.max_thrust,
-            control_effort_n2s: self.effort,
-            saturated_fraction: self.saturated_steps as f64 / self.steps.max(1) as f64,
-            chattering: self.chattering,
+            max_position_error_m: at(self.max_pos),
+            rms_position_error_m: (at(self.sum_pos2) / self.samples.max(1) as f64).sqrt(),
+            final_position_error_m: at(self.last_pos),
+            max_heading_error_deg: at(self.max_heading).to_degrees(),
+            max_thrust_n: at(self.max_thrust),
+            control_effort_n2s: at(self.effort),
+            saturated_fraction: at(self.saturated_steps) / self.steps.max(1) as f64,
+            chattering: at(self.chattering),
         }
     }
 }
@@ -165,14 +170,14 @@ mod tests {
 
     #[test]
     fn metrics_of_a_hand_made_trajectory() {
-        let mut acc = MetricsAccumulator::new(Vector3::new(1.0, 0.0, 0.0), 1.0, 100.0, 0.5);
+        let mut acc = MetricsAccumulator::<f64>::new(Vector3::new(1.0, 0.0, 0.0), 1.0, 100.0, 0.5);
         // Distances 3, 4 (a 3-4-5 triangle point), 0 at t = 0, 0.5, 1.0; heading error 0.1 rad at t = 1.
         acc.sample(0.0, &Vector6::new(4.0, 0.0, 1.0, 0.0, 0.0, 0.0));
         acc.step(&Vector3::new(1.0, 0.0, 0.0), &Vector4::new(100.0, 0.0, 0.0, 0.0));
         acc.sample(0.5, &Vector6::new(1.0, 4.0, 1.0, 0.0, 0.0, 0.0));
         acc.step(&Vector3::new(0.0, 2.0, 0.0), &Vector4::new(0.0, -3.0, 4.0, 0.0));
         acc.sample(1.0, &Vector6::new(1.0, 0.0, -0.1, 0.0, 0.0, 0.0));
-        let m = acc.finish();
+        let m = acc.finish(0);
         assert_eq!(m.max_position_error_m, 4.0);
         assert!((m.rms_position_error_m - (25.0f64 / 3.0).sqrt()).abs() < 1e-12);
         assert_eq!(m.final_position_error_m, 0.0);

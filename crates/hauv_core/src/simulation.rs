@@ -15,7 +15,7 @@ use crate::seeds::run_generators;
 use nalgebra::{SVector, Vector2, Vector3, Vector4, Vector6};
 use rand::Rng;
 use rand_distr::{Distribution, StandardUniform};
-use simba::simd::SimdValue;
+use simba::simd::{SimdBool, SimdValue};
 
 /// A state leaving these bounds counts as diverged: no station-keeping run gets near them.
 const MAX_POSITION_M: f64 = 1e4;
@@ -43,12 +43,17 @@ pub struct StepRecord<'a> {
 
 /// Receives every step of a run (e.g. to keep the trajectory).
 pub trait Observer {
+    /// Whether `step` wants to be called; an observer that keeps nothing spares the
+    /// kernel the per-lane extraction of every step.
+    const RECORDS: bool = true;
     fn start(&mut self, _state: &Vector6<f64>) {}
     fn step(&mut self, _rec: &StepRecord<'_>) {}
 }
 
 /// An observer that keeps nothing.
-impl Observer for () {}
+impl Observer for () {
+    const RECORDS: bool = false;
+}
 
 /// The outcome of one run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -170,7 +175,7 @@ impl ClosedLoop {
         let plant = Plant::<Pack>::gather(&refs);
         let nominal = Plant::<Pack>::gather(&[&self.nominal]);
         let limit = self.allocator.limit();
-        let mut acc = [MetricsAccumulator::new(sc.target, 0.5 * n as f64 * dt, limit, dt); LANES];
+        let mut acc = MetricsAccumulator::<Pack>::new(sc.target, 0.5 * n as f64 * dt, limit, dt);
         let mut current = [sc.current.start(dt); LANES];
         let x0 = Vector6::new(sc.start.x, sc.start.y, sc.start.z, 0.0, 0.0, 0.0);
         let rest = Vector6::new(sc.target.x, sc.target.y, sc.target.z, 0.0, 0.0, 0.0);
@@ -179,9 +184,9 @@ impl ClosedLoop {
             steps[i] = 0;
             set_lane(&mut x, i, &rest);
         }
-        for i in 0..runs {
-            acc[i].sample(0.0, &x0);
-            obs[i].start(&x0);
+        acc.sample(0.0, &x);
+        for o in obs.iter_mut() {
+            o.start(&x0);
         }
         for k in 0..n {
             let speed: Pack = gather(|i| current[i].speed);
@@ -189,30 +194,31 @@ impl ClosedLoop {
             let vc = Vector2::new(speed * c, speed * s);
             let (tau, thrust, mut next) = self.step(ctrl, &nominal, &plant, &x, &vc);
             let t = (k + 1) as f64 * dt;
-            for i in 0..LANES {
-                if !alive[i] {
-                    continue;
-                }
-                let next_i = lane(&next, i);
-                if i < runs {
-                    let (tau_i, thrust_i, vc_i) = (lane(&tau, i), lane(&thrust, i), lane(&vc, i));
-                    acc[i].step(&tau_i, &thrust_i);
-                    obs[i].step(&StepRecord {
+            // Lanes that diverge leave NaN or huge values in the accumulator; their metrics
+            // are reported as NaN below, whatever the accumulator holds.
+            acc.step(&tau, &thrust);
+            if O::RECORDS {
+                for (i, o) in obs.iter_mut().enumerate().filter(|(i, _)| alive[*i]) {
+                    o.step(&StepRecord {
                         t,
-                        tau: &tau_i,
-                        thrust: &thrust_i,
-                        current: &vc_i,
-                        next: &next_i,
+                        tau: &lane(&tau, i),
+                        thrust: &lane(&thrust, i),
+                        current: &lane(&vc, i),
+                        next: &lane(&next, i),
                     });
                 }
-                if !is_bounded(&next_i) {
+            }
+            let bounded = bounded(&next).bitmask();
+            for i in 0..LANES {
+                if alive[i] && bounded & (1 << i) == 0 {
                     alive[i] = false;
                     steps[i] = k + 1;
                     set_lane(&mut next, i, &rest);
-                    continue;
                 }
-                acc[i].sample(t, &next_i);
-                current[i].advance(&mut factor_rng[i].1);
+            }
+            acc.sample(t, &next);
+            for (i, c) in current.iter_mut().enumerate().filter(|(i, _)| alive[*i]) {
+                c.advance(&mut factor_rng[i].1);
             }
             x = next;
             if !alive.iter().any(|&a| a) {
@@ -223,7 +229,7 @@ impl ClosedLoop {
             .map(|i| {
                 let diverged = steps[i] < n || plants[i].is_err();
                 RunSummary {
-                    metrics: if diverged { Metrics::nan() } else { acc[i].finish() },
+                    metrics: if diverged { Metrics::nan() } else { acc.finish(i) },
                     factors: factors[i],
                     diverged,
                     steps: steps[i],
@@ -260,14 +266,16 @@ fn set_lane(v: &mut Vector6<Pack>, i: usize, value: &Vector6<f64>) {
     }
 }
 
-#[inline]
-fn is_bounded(x: &Vector6<f64>) -> bool {
-    x.iter().all(|v| v.is_finite())
-        && x[0].abs() <= MAX_POSITION_M
-        && x[1].abs() <= MAX_POSITION_M
-        && x[3].abs() <= MAX_SPEED
-        && x[4].abs() <= MAX_SPEED
-        && x[5].abs() <= MAX_SPEED
+/// Lanes whose state is finite and within the bounds (NaN compares false, so it is out).
+#[inline(always)]
+fn bounded<T: Real>(x: &Vector6<T>) -> T::SimdBool {
+    let within = |v: T, bound: f64| v.simd_abs().simd_le(T::splat(bound));
+    within(x[0], MAX_POSITION_M)
+        & within(x[1], MAX_POSITION_M)
+        & within(x[2], f64::MAX)
+        & within(x[3], MAX_SPEED)
+        & within(x[4], MAX_SPEED)
+        & within(x[5], MAX_SPEED)
 }
 
 /// An observer that keeps the whole trajectory, flat and row-major, for plotting and export.
