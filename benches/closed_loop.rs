@@ -3,6 +3,8 @@
 #![allow(clippy::panic)] // a benchmark harness, not library code: failing loudly is right
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use hauv_core::dynamics::Plant;
+use hauv_core::lanes::{splat, Pack};
 use hauv_core::nalgebra::{Vector2, Vector3, Vector4, Vector6};
 use hauv_core::{
     AllocationMethod, Allocator, ClosedLoop, ControllerSpec, Scenario, SlidingMode, ThrusterLayout,
@@ -36,8 +38,14 @@ fn closed_loop(c: &mut Criterion) {
     let x = Vector6::new(0.02, 0.03, 1.5, 0.01, -0.02, 0.05);
     let vc = Vector2::new(0.25, 0.43);
     let nominal = cl.nominal;
-    c.bench_function("closed_loop_step", |b| {
+    c.bench_function("closed_loop_step_one_vehicle", |b| {
         b.iter(|| cl.step(&smc, nominal.plant(), plant.plant(), black_box(&x), black_box(&vc)))
+    });
+    // The path every run takes: four vehicles per SIMD pack.
+    let (nominal4, plant4) = (Plant::<Pack>::gather(&[&nominal]), Plant::<Pack>::gather(&[&plant]));
+    let (x4, vc4) = (x.map(splat::<Pack>), vc.map(splat::<Pack>));
+    c.bench_function("closed_loop_step_pack_of_4", |b| {
+        b.iter(|| cl.step(&smc, &nominal4, &plant4, black_box(&x4), black_box(&vc4)))
     });
     let mut group = c.benchmark_group("run");
     group.sample_size(20);

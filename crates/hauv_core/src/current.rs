@@ -57,7 +57,7 @@ pub struct DiscreteGaussMarkov {
 }
 
 impl DiscreteGaussMarkov {
-    #[inline]
+    #[inline(always)]
     pub fn next<R: Rng + ?Sized>(&self, x: f64, rng: &mut R) -> f64 {
         if self.gain == 0.0 {
             // A constant current draws nothing: sigma = 0 is the deterministic case.
@@ -134,7 +134,7 @@ impl CurrentState {
         Vector2::new(self.speed * c, self.speed * s)
     }
 
-    #[inline]
+    #[inline(always)]
     pub fn advance<R: Rng + ?Sized>(&mut self, rng: &mut R) {
         self.speed = self.speed_step.next(self.speed, rng);
         self.direction = self.direction_step.next(self.direction, rng);
