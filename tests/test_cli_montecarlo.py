@@ -155,7 +155,6 @@ def test_bad_counts_are_errors(tmp_path, capsys, args, word):
 
 
 def test_unreachable_scheduler_is_an_error_not_a_hang(tmp_path, capsys):
-    pytest.importorskip("dask.distributed")
     t0 = time.perf_counter()
     code = main(["montecarlo", "--runs", "2", "--duration", "1", "--scheduler", "tcp://127.0.0.1:1",
                  "--out", str(tmp_path), "--no-progress"])
@@ -175,7 +174,9 @@ def test_scheduler_without_dask_names_the_extra(tmp_path, capsys, monkeypatch):
 
 
 def test_scheduler_gives_the_local_result(tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    # dask is in the test extra: a missing install must fail here, not skip.
+    from dask import distributed
+
     argv = ["--runs", "12", "--duration", "2", "--controller", "pd", "--keep-every", "0", "--no-progress"]
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
                                   dashboard_address=None) as cluster:

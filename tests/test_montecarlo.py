@@ -153,7 +153,9 @@ def test_ctrl_c_stops_a_sweep_promptly():
 
 @pytest.fixture(scope="module")
 def dask_client():
-    distributed = pytest.importorskip("dask.distributed")
+    # dask is in the test extra: a missing install must fail here, not skip.
+    from dask import distributed
+
     cluster = distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
     )
