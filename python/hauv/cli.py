@@ -42,6 +42,7 @@ BASE_SCENARIOS = {"simulation": Scenario.paper_simulation, "experiment": Scenari
 CONTROLLERS = ("smc", "pd")
 # hauv montecarlo keeps about this many states per run for the watch circle.
 WATCH_CIRCLE_SAMPLES = 200
+WATCH_CIRCLE_BUDGET = 2_000_000
 SCHEDULER_TIMEOUT_S = 5.0
 
 # Tables of a scenario file and the dataclass each one builds.
@@ -291,7 +292,10 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     check_seed(args.seed)
     threads = None if args.threads is None else _count("threads", args.threads, 1)
     if args.keep_every is None:
-        keep_every = max(1, scenario.steps // WATCH_CIRCLE_SAMPLES)
+        # About WATCH_CIRCLE_SAMPLES states per run, fewer for huge sweeps so that the kept
+        # paths stay near WATCH_CIRCLE_BUDGET states (~100 MB) in all.
+        per_run = max(2, min(WATCH_CIRCLE_SAMPLES, WATCH_CIRCLE_BUDGET // runs))
+        keep_every = max(1, scenario.steps // per_run)
     else:
         keep_every = _count("keep_every", args.keep_every, 0) or None
     out = Path(args.out)
@@ -365,7 +369,8 @@ def _add_montecarlo(sub) -> None:
                    help="threads on this machine (default: every core); with --scheduler, threads per Dask task")
     g.add_argument("--keep-every", type=int, metavar="N",
                    help="keep every N-th step of each run's trajectory for watch_circle.png (default: about "
-                        f"{WATCH_CIRCLE_SAMPLES} samples per run, i.e. steps // {WATCH_CIRCLE_SAMPLES}; "
+                        f"{WATCH_CIRCLE_SAMPLES} samples per run, fewer beyond {WATCH_CIRCLE_BUDGET // WATCH_CIRCLE_SAMPLES:,} runs "
+                        f"to keep {WATCH_CIRCLE_BUDGET:,} states in all; "
                         "0 = keep none, to save memory on very large sweeps)")
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786 (needs pip install 'hauv[distributed]' "

@@ -373,6 +373,9 @@ def plot_montecarlo(results: Mapping[str, MonteCarloResult], title: Optional[str
     return fig
 
 
+MAX_DRAWN_PATHS = 5000
+
+
 def _watch_circle_panel(ax, legend_ax, name: str, result: MonteCarloResult, color) -> None:
     """One controller's trajectories (kept samples) and its 95th-percentile watch circle;
     the legend goes to `legend_ax` (an empty axes below, so it never hides a path)."""
@@ -385,11 +388,16 @@ def _watch_circle_panel(ax, legend_ax, name: str, result: MonteCarloResult, colo
         ax.text(0.5, 0.6, "no trajectories kept:\nrun the sweep with keep_every\n(hauv montecarlo --keep-every N)",
                 transform=ax.transAxes, ha="center", va="center", color="0.3")
     elif ok.any():
-        paths = result.states[ok][:, :, [1, 0]]  # (east, north) per sample
-        alpha = float(np.clip(30.0 / ok.sum(), 0.04, 0.8))
+        # Beyond a few thousand paths a figure shows nothing more, only takes minutes to draw:
+        # draw an evenly spaced subset (the circles below still use every run).
+        drawn = np.flatnonzero(ok)
+        drawn = drawn[:: max(1, len(drawn) // MAX_DRAWN_PATHS)]
+        paths = result.states[drawn][:, :, [1, 0]]  # (east, north) per sample
+        alpha = float(np.clip(30.0 / len(drawn), 0.04, 0.8))
         ax.add_collection(LineCollection(paths, colors=color, linewidths=0.5, alpha=alpha))
+        shown = f"{len(drawn)} of {ok.sum()}" if len(drawn) < ok.sum() else f"{ok.sum()}"
         handles.append(Line2D([], [], color=color, lw=1.2,
-                              label=f"{ok.sum()} paths (a sample every {result.keep_every} steps)"))
+                              label=f"{shown} paths (a sample every {result.keep_every} steps)"))
         d = np.hypot(paths[..., 1] - x_d, paths[..., 0] - y_d)
         reach = max(reach, float(np.nanmax(d)) if np.isfinite(d).any() else 0.0)
     if errors.size:
