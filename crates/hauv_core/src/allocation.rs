@@ -278,15 +278,6 @@ fn faces(t: &Matrix3x4<f64>, l: f64) -> [Face; N_FACES] {
     out
 }
 
-/// Validates a commanded force before allocation (the Python-facing entry point).
-pub fn check_force(tau: &[f64]) -> Result<Vector3<f64>> {
-    if tau.len() != 3 {
-        return Err(HauvError::Shape { name: "tau", expected: "(3,)", got: format!("({},)", tau.len()) });
-    }
-    finite_slice("tau", tau)?;
-    Ok(Vector3::new(tau[0], tau[1], tau[2]))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -11,8 +11,7 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector2, Vector3, Vector6};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Vehicle {
     pub params: VehicleParams,
-    mass: Matrix3<f64>,
-    mass_inv: Matrix3<f64>,
+    /// The equations on f64, holding M and M^-1.
     plant: Plant<f64>,
 }
 
@@ -126,7 +125,7 @@ impl Vehicle {
             mass,
             mass_inv,
         };
-        Ok(Self { params, mass, mass_inv, plant })
+        Ok(Self { params, plant })
     }
 
     pub fn paper() -> Self {
@@ -136,12 +135,12 @@ impl Vehicle {
 
     #[inline]
     pub fn mass(&self) -> &Matrix3<f64> {
-        &self.mass
+        &self.plant.mass
     }
 
     #[inline]
     pub fn mass_inv(&self) -> &Matrix3<f64> {
-        &self.mass_inv
+        &self.plant.mass_inv
     }
 
     /// `C_RB(nu)` (paper Eq. 6, first matrix).
@@ -187,7 +186,7 @@ impl Vehicle {
 
     /// Kinetic energy `1/2 nu^T M nu` (with the symmetric part of M).
     pub fn kinetic_energy(&self, nu: &Vector3<f64>) -> f64 {
-        0.5 * nu.dot(&(self.mass * nu))
+        0.5 * nu.dot(&(self.mass() * nu))
     }
 }
 

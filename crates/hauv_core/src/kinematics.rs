@@ -44,10 +44,6 @@ impl<T: Real> Heading<T> {
     pub fn to_body(&self, v: &Vector3<T>) -> Vector3<T> {
         Vector3::new(self.c * v.x + self.s * v.y, -self.s * v.x + self.c * v.y, v.z)
     }
-
-    pub fn matrix(&self) -> Matrix3<T> {
-        rotation_sc(self.s, self.c)
-    }
 }
 
 /// `S(r) v`, with `S(r)` the skew matrix below, written out.

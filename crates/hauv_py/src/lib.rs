@@ -8,7 +8,6 @@ mod spec;
 
 use convert::{fixed, vector3};
 use errors::to_py;
-use hauv_core::allocation::check_force;
 use hauv_core::control::Controller;
 use hauv_core::{ClosedLoop, ControllerSpec, Trajectory, Vehicle, METRIC_NAMES};
 use numpy::ndarray::{Array1, Array2};
@@ -109,7 +108,7 @@ fn allocate<'py>(
     method: &str,
     weights: Option<Vec<f64>>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let tau = check_force(&tau).map_err(to_py)?;
+    let tau = vector3("tau", &tau)?;
     let method = method.parse().map_err(to_py)?;
     let weights = weights.map(|w| fixed::<4>("weights", &w)).transpose()?;
     let alloc = hauv_core::Allocator::new(&spec::layout(layout)?, weights).map_err(to_py)?;
@@ -198,8 +197,11 @@ fn monte_carlo<'py>(
         }
     }
     let out = PyDict::new(py);
-    let metrics =
-        Array2::from_shape_fn((count, METRIC_NAMES.len()), |(i, j)| summaries[i].metrics.to_array()[j]);
+    let metrics = Array2::from_shape_vec(
+        (count, METRIC_NAMES.len()),
+        summaries.iter().flat_map(|s| s.metrics.to_array()).collect(),
+    )
+    .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
     let factors = Array2::from_shape_fn((count, hauv_core::N_FACTORS), |(i, j)| summaries[i].factors[j]);
     out.set_item("metrics", metrics.into_pyarray(py))?;
     out.set_item("factors", factors.into_pyarray(py))?;
