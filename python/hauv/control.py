@@ -6,6 +6,7 @@ Each can run in the package's simulator (`hauv.simulate`) or in a caller's own l
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Optional
@@ -15,6 +16,12 @@ import numpy as np
 from . import _hauv
 from ._validate import triple, vector
 from .vehicle import VehicleParams
+
+
+@functools.lru_cache(maxsize=64)
+def _bound(law: "_Law", vehicle: VehicleParams) -> "_hauv.ControlLaw":
+    # Laws and parameters are frozen dataclasses, so they are hashable and a cache key.
+    return _hauv.ControlLaw(law._spec(), vehicle.to_list())
 
 
 class _Law:
@@ -27,8 +34,9 @@ class _Law:
         _hauv.ControlLaw(self._spec(), VehicleParams().to_list())
 
     def bind(self, vehicle: Optional[VehicleParams] = None) -> "_hauv.ControlLaw":
-        """The law bound to a nominal model (default: the paper's vehicle)."""
-        return _hauv.ControlLaw(self._spec(), (vehicle or VehicleParams()).to_list())
+        """The law bound to a nominal model (default: the paper's vehicle). Cached: a
+        caller's loop calls `force` every step, and binding validates the model each time."""
+        return _bound(self, vehicle or VehicleParams())
 
     def force(self, state, target=(0.0, 0.0, 0.0), current=(0.0, 0.0), vehicle: Optional[VehicleParams] = None) -> np.ndarray:
         """Commanded body force tau = [X, Y, N] for state [x, y, psi, u, v, r] (psi in rad),
