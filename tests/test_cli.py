@@ -269,11 +269,42 @@ def test_bad_toml_value_is_an_error(tmp_path, capsys):
     (["--uncertainty", "2"], "uncertainty"),
     (["--seed", "-1"], "seed"),
     (["--lam", "-1", "1", "1"], "lam"),
+    # Too many steps names both factors; tiny and huge values print as 1e-300, not 300 digits.
+    (["--duration", "1e300"], "duration / dt = 1e300 / 0.01"),
+    (["--dt", "1e-300"], "60 / 1e-300 ="),
+    # Angles beyond where trigonometry resolves them are refused, not silently wrapped.
+    (["--target", "0", "0", "1e20"], "target heading"),
+    (["--current-direction-deg", "1e20"], "direction"),
 ])
 def test_bad_value_is_an_error(capsys, args, word):
     assert main(["simulate", *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and word in err and "Traceback" not in err
+    assert len(err) < 400, err
+
+
+@pytest.mark.parametrize("command", [["simulate", "--duration", "1"], ["montecarlo", "--runs", "2"],
+                                     ["reproduce", "--no-progress"]])
+def test_an_unwritable_out_is_refused_before_any_run(tmp_path, capsys, command):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    for bad in (blocker, blocker / "below"):
+        assert main([*command, "--out", str(bad)]) == 2
+        out, err = capsys.readouterr()
+        # Nothing printed on stdout: the check came before the runs and their report.
+        assert err.startswith(f"error: --out {str(bad)!r} is not a directory") and out == "", (out, err)
+
+
+def test_a_closed_pipe_ends_quietly():
+    """`hauv simulate | head`: the reader leaving is no error, and no traceback at exit."""
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-m", "hauv", "simulate", "--duration", "1"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read()
+    assert p.wait() == 141 and err == b"", err
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["simulate", "--help"], ["reproduce", "--help"]])

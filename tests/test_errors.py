@@ -50,13 +50,45 @@ nan, inf = math.nan, math.inf
         (lambda: hauv.Vehicle().derivative(np.zeros((2, 3)), np.zeros(3)), "state"),
         (lambda: hauv.simulate(allocation="best"), "allocation"),
         (lambda: hauv.simulate(seed=-1), "seed"),
-        (lambda: hauv.simulate(seed=1.5), "seed"),
+        (lambda: hauv.run_seed(0, 2**64), "index"),
+        (lambda: hauv.Scenario(target=(0, 0, 1e20)), "target heading"),
+        (lambda: hauv.Current.constant(direction_deg=-1e20), "direction"),
     ],
 )
 def test_bad_input_raises_value_error_naming_it(make, name):
     with pytest.raises(ValueError, match=name) as info:
         make()
-    assert isinstance(info.value, hauv.HauvError)
+    assert isinstance(info.value, hauv.HauvError) and not isinstance(info.value, TypeError)
+
+
+SHORT = hauv.Scenario(duration=0.1)
+
+
+@pytest.mark.parametrize(
+    "make, name",
+    [
+        (lambda: hauv.simulate(seed=1.5), "seed"),
+        (lambda: hauv.simulate("paper"), "scenario"),
+        (lambda: hauv.simulate(SHORT, "smc"), "controller"),
+        (lambda: hauv.simulate(SHORT, allocation=np.array(["exact"])), "allocation"),
+        (lambda: hauv.Scenario(thrusters="paper"), "thrusters"),
+        (lambda: hauv.Scenario(vehicle="bluerov2"), "vehicle"),
+        (lambda: hauv.Scenario(duration=True), "duration"),
+        (lambda: hauv.Vehicle("paper"), "params"),
+        (lambda: hauv.VehicleParams(m="11.5"), "m"),
+        (lambda: hauv.Current(speed=None), "speed"),
+        (lambda: hauv.SlidingMode(lam="abc"), "lam"),
+        (lambda: hauv.monte_carlo(SHORT, runs=2, client="tcp://127.0.0.1:8786"), "client"),
+        (lambda: hauv.monte_carlo(SHORT, runs=2.0), "runs"),
+        (lambda: hauv.monte_carlo(SHORT, runs=2, progress="no"), "progress"),
+        (lambda: hauv.compare(SHORT, [hauv.PD()], runs=2), "controllers"),
+        (lambda: hauv.run_seed(0, 1.0), "index"),
+    ],
+)
+def test_wrong_kind_raises_type_error_naming_it(make, name):
+    with pytest.raises(TypeError, match=name) as info:
+        make()
+    assert isinstance(info.value, hauv.HauvError) and not isinstance(info.value, ValueError)
 
 
 def test_misspelled_keywords_raise():

@@ -170,3 +170,15 @@ def test_dask_gives_the_local_result(dask_client, sweep):
     assert same(remote, sweep)
     again = hauv.monte_carlo(SHORT, runs=64, seed=11, client=dask_client, progress=True)
     assert same(again, sweep)
+
+
+def test_result_repr_is_a_short_summary_of_its_percentiles():
+    res = hauv.monte_carlo(hauv.Scenario(duration=1.0), runs=6, seed=2, progress=False)
+    text, s = repr(res), res.summary()
+    assert len(text) < 600 and "array" not in text, text
+    assert text.startswith("MonteCarloResult(SlidingMode, allocation 'exact', seed 2: 6 runs of 100 steps, 0 diverged")
+    p = s["max_position_error_m"]
+    assert f"max position error p50 {p['p50']:.4g} / p95 {p['p95']:.4g} m" in text
+    html = res._repr_html_()
+    assert html.count("<tr>") == 1 + len(hauv.METRIC_NAMES)
+    assert f"<td>{s['max_thrust_n']['max']:.4g}</td><td>N</td>" in html

@@ -145,3 +145,42 @@ def test_steps_follow_the_cores_one_rounding_rule():
     scn = hauv.Scenario(duration=0.5, dt=0.2)
     assert scn.steps == 3
     assert len(hauv.simulate(scn).thrust) == 3
+
+
+@pytest.mark.skipif(not hasattr(__import__("signal"), "SIGINT") or __import__("sys").platform == "win32",
+                    reason="POSIX signals")
+def test_ctrl_c_stops_a_long_simulation():
+    """The core polls Python's signal handlers while it runs: SIGINT during a 2e7-step run
+    (about 10 s) raises KeyboardInterrupt out of simulate within moments, not at its end."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = ("import sys, time, hauv\n"
+            "sc = hauv.Scenario(duration=20000.0, dt=0.001)\n"
+            "print('ready', flush=True)\n"
+            "t = time.monotonic()\n"
+            "try:\n"
+            "    hauv.simulate(sc, hauv.PD())\n"
+            "except KeyboardInterrupt:\n"
+            "    print('interrupted after', time.monotonic() - t, flush=True)\n")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=120)
+    assert p.returncode == 0 and out.startswith("interrupted after"), out
+    # A run that ignored the signal would have finished its ~10 s before raising.
+    assert float(out.split()[-1]) < 5.0, out
+
+
+def test_run_repr_is_a_short_summary_of_its_own_numbers():
+    run = hauv.simulate(hauv.Scenario(duration=2.0), hauv.PD(), allocation="clip", seed=3)
+    text = repr(run)
+    assert len(text) < 400 and "array" not in text, text
+    assert text.startswith("Run(PD, allocation 'clip', seed 3: 200 steps of 0.01 s, 4 thrusters")
+    assert f"max position error {run.metrics['max_position_error_m']:.4g} m" in text
+    html = run._repr_html_()
+    assert html.count("<tr>") == 1 + len(hauv.METRIC_NAMES)
+    assert f"<td>{run.metrics['max_thrust_n']:.4g}</td><td>N</td>" in html

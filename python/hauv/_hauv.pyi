@@ -35,11 +35,11 @@ FACTOR_NAMES: list[str]
 METRIC_NAMES: list[str]
 PARAM_NAMES: list[str]
 
-class HauvError(ValueError): ...
-class ParameterError(HauvError): ...
-class ShapeError(HauvError): ...
-class ModelError(HauvError): ...
-class ChoiceError(HauvError): ...
+from ._errors import ChoiceError as ChoiceError
+from ._errors import HauvError as HauvError
+from ._errors import ModelError as ModelError
+from ._errors import ParameterError as ParameterError
+from ._errors import ShapeError as ShapeError
 
 @final
 class Plant:

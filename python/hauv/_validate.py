@@ -7,16 +7,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from . import _hauv
-
-HauvError = _hauv.HauvError
-ParameterError = _hauv.ParameterError
-ShapeError = _hauv.ShapeError
-
-
-class HauvTypeError(HauvError, TypeError):
-    """A value of the wrong kind (a string, a boolean or a complex number where a real number
-    belongs): a TypeError, and a hauv.HauvError like every other invalid input."""
+from ._errors import HauvError, HauvTypeError, ParameterError, ShapeError  # noqa: F401  (re-exported)
 
 
 def real(name: str, value: Any) -> float:
@@ -35,6 +26,14 @@ def flag(name: str, value: Any) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be True or False, got {type(value).__name__}")
     return bool(value)
+
+
+def instance(name: str, value: Any, kind, what: str):
+    """`value` itself if it is a `kind` (a class or a tuple of classes), else a HauvTypeError
+    naming `name` and what belongs there (`what`, e.g. "a hauv.Scenario")."""
+    if not isinstance(value, kind):
+        raise HauvTypeError(f"{name} must be {what}, got {type(value).__name__}")
+    return value
 
 
 def optional_real(name: str, value: Any) -> Optional[float]:
@@ -105,9 +104,20 @@ def triple(name: str, value: Any) -> tuple[float, float, float]:
     return (float(a[0]), float(a[1]), float(a[2]))
 
 
+def count(name: str, value: Any, minimum: int, maximum: Optional[int] = None) -> int:
+    """A whole number in [minimum, maximum]: a HauvTypeError for another kind of value
+    (a bool, a float, a string), a ParameterError for one out of range."""
+    allowed = f"an integer >= {minimum}" if maximum is None else f"an integer in [{minimum}, {maximum}]"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise HauvTypeError(f"{name} = {value!r} is invalid: must be {allowed}, got {type(value).__name__}")
+    if int(value) < minimum or (maximum is not None and int(value) > maximum):
+        raise ParameterError(f"{name} = {value!r} is invalid: must be {allowed}")
+    return int(value)
+
+
 def seed(value: Any) -> int:
-    if isinstance(value, (bool, float)) or not isinstance(value, (int, np.integer)):
-        raise ParameterError(f"seed = {value!r} is invalid: must be an integer in [0, 2**64)")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise HauvTypeError(f"seed = {value!r} is invalid: must be an integer in [0, 2**64), got {type(value).__name__}")
     v = int(value)
     if not 0 <= v < 2**64:
         raise ParameterError(f"seed = {v} is invalid: must be an integer in [0, 2**64)")

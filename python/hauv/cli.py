@@ -11,7 +11,9 @@ import argparse
 import dataclasses
 import functools
 import math
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Optional, Sequence
@@ -223,15 +225,29 @@ def format_sweep_summary(results) -> str:
 # --- subcommands ------------------------------------------------------------------------
 
 
+def output_dir(path: str) -> Path:
+    """The --out directory, created if missing and checked to be writable before any work
+    starts, so that a bad path fails in a second rather than after the runs."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        raise UsageError(f"--out {path!r} is not a directory hauv can write to: "
+                         f"{exc.strerror or exc}") from exc
+    return out
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .paper import format_table
     from .reproduce import FIGURES, reproduce
 
     start = time.perf_counter()
-    metrics = reproduce(args.out, seed=args.seed, progress=not args.no_progress)
+    out = output_dir(args.out)
+    metrics = reproduce(out, seed=args.seed, progress=not args.no_progress)
     print(f"Paper (Section IV) vs hauv, seed {args.seed}:\n")
     print(format_table(metrics["paper_comparison"]))
-    out = Path(args.out)
     print(f"\nwrote to {out.resolve()}/ in {time.perf_counter() - start:.1f} s:")
     for name in FIGURES + ("metrics.json",):
         print(f"  {name}")
@@ -241,17 +257,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     check_controller_options(args, [args.controller])
     scenario, controller = scenario_from_args(args), controller_from_args(args)
+    out = None if args.out is None else output_dir(args.out)
     run = simulate(scenario, controller, allocation=args.allocation, seed=args.seed)
     print(f"{type(controller).__name__}, allocation {args.allocation!r}, seed {args.seed}, "
           f"{scenario.steps} steps of {scenario.dt:g} s{' (DIVERGED)' if run.diverged else ''}:")
     print(format_metrics(run.metrics))
-    if args.out is None:
+    if out is None:
         return 0
     from .plotting import plot_run, save
     from .reproduce import write_json
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     table = out / f"run.{args.format}"
     df = run.to_pandas()
     if args.format == "csv":
@@ -282,30 +297,30 @@ def _connect(address: str):
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
+    from ._validate import count
     from ._validate import seed as check_seed
-    from .montecarlo import _count, compare
+    from .montecarlo import compare
 
     names = list(dict.fromkeys(args.controller or ["smc"]))  # in the order given, each once
     check_controller_options(args, names)
     scenario = scenario_from_args(args)
     controllers = {name: controller_from_args(args, name) for name in names}
     # Check every number before connecting to a cluster or starting minutes of work.
-    runs = _count("runs", args.runs, 1)
+    runs = count("runs", args.runs, 1)
     check_seed(args.seed)
-    threads = None if args.threads is None else _count("threads", args.threads, 1)
+    threads = None if args.threads is None else count("threads", args.threads, 1)
     if args.keep_every is None:
         # About WATCH_CIRCLE_SAMPLES states per run, fewer for huge sweeps so that the kept
         # paths stay near WATCH_CIRCLE_BUDGET states (~100 MB) in all.
         per_run = max(2, min(WATCH_CIRCLE_SAMPLES, WATCH_CIRCLE_BUDGET // runs))
         keep_every = max(1, scenario.steps // per_run)
     else:
-        keep_every = _count("keep_every", args.keep_every, 0) or None
+        keep_every = count("keep_every", args.keep_every, 0) or None
     random_fault = None
     if args.random_fault:
         random_fault = RandomFault(at=tuple(args.random_fault), remaining=_remaining(args),
                                    known_after=_known_after(args))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(args.out)
 
     start = time.perf_counter()
     client = _connect(args.scheduler) if args.scheduler else None
@@ -448,7 +463,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the `hauv` script; returns the exit code (2 on bad input)."""
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # here, so that a closed pipe is answered below, not at exit
+        return code
+    except BrokenPipeError:
+        # The reader left (`hauv simulate | head`): not an error of ours. Point stdout at
+        # /dev/null so the interpreter's own flush at exit stays quiet.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE: what a shell reports for a writer whose pipe closed
     # Bad input, not bugs: hauv's errors name the bad value; anything else keeps its traceback.
     except (HauvError, ConfigError, UsageError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -16,12 +16,12 @@ from typing import Mapping, Optional
 import numpy as np
 
 from . import _hauv
-from ._validate import ParameterError
+from ._validate import ParameterError, count, flag, instance
 from ._validate import seed as check_seed
 from .control import Controller, SlidingMode
 from .faults import RandomFault
 from .scenario import Scenario
-from .simulation import METRIC_NAMES, run_spec
+from .simulation import METRIC_NAMES, headline, metric_label, run_spec, summary_html
 from .vehicle import FACTOR_NAMES
 
 PERCENTILES = (5, 50, 95)
@@ -30,14 +30,6 @@ MAX_RUNS = 50_000_000
 # Kept trajectories beyond this many bytes would exhaust a workstation's memory.
 MAX_KEPT_BYTES = 8 * 2**30
 MAX_THREADS = 1024
-
-
-def _count(name: str, value, minimum: int, maximum: Optional[int] = None) -> int:
-    ok = not isinstance(value, bool) and isinstance(value, (int, np.integer)) and int(value) >= minimum
-    if not ok or (maximum is not None and int(value) > maximum):
-        allowed = f"an integer >= {minimum}" if maximum is None else f"an integer in [{minimum}, {maximum}]"
-        raise ParameterError(f"{name} = {value!r} is invalid: must be {allowed}")
-    return int(value)
 
 
 def _sweep_chunk(spec: dict, seed: int, start: int, count: int, threads: int, keep_every: int) -> dict:
@@ -70,6 +62,28 @@ class MonteCarloResult:
     @property
     def runs(self) -> int:
         return len(self.run_seeds)
+
+    def _title(self) -> str:
+        diverged = int(np.sum(self.metrics["diverged"]))
+        return (f"{type(self.controller).__name__}, allocation {self.allocation!r}, seed {self.seed}: "
+                f"{self.runs} runs of {self.scenario.steps} steps, {diverged} diverged"
+                + (f", random failure at {self.random_fault.at[0]:g}-{self.random_fault.at[1]:g} s"
+                   if self.random_fault is not None else ""))
+
+    def __repr__(self) -> str:
+        s = self.summary()
+
+        def p50_p95(name: str) -> str:
+            return f"p50 {s[name]['p50']:.4g} / p95 {s[name]['p95']:.4g}"
+
+        return f"MonteCarloResult({self._title()}; {headline(p50_p95)})"
+
+    def _repr_html_(self) -> str:
+        s = self.summary()
+        header = ("metric", *(f"p{p}" for p in PERCENTILES), "max", "unit")
+        rows = [(label, *(f"{s[n][f'p{p}']:.4g}" for p in PERCENTILES), f"{s[n]['max']:.4g}", unit)
+                for n in METRIC_NAMES for label, unit in [metric_label(n)]]
+        return summary_html(f"hauv.MonteCarloResult: {self._title()}", header, rows)
 
     @property
     def failure_rate(self) -> float:
@@ -136,10 +150,13 @@ def monte_carlo(
     scenario = Scenario() if scenario is None else scenario
     controller = SlidingMode() if controller is None else controller
     spec = run_spec(scenario, controller, allocation, weights, priority, random_fault)
-    runs = _count("runs", runs, 1, MAX_RUNS)
+    runs = count("runs", runs, 1, MAX_RUNS)
+    progress = flag("progress", progress)
+    if client is not None:
+        _check_client(client)
     seed = check_seed(seed)
-    n_threads = 0 if threads is None else _count("threads", threads, 1, MAX_THREADS)
-    every = 0 if keep_every is None else _count("keep_every", keep_every, 1)
+    n_threads = 0 if threads is None else count("threads", threads, 1, MAX_THREADS)
+    every = 0 if keep_every is None else count("keep_every", keep_every, 1)
     kept_bytes = runs * (scenario.steps // every + 1) * 6 * 8 if every else 0
     if kept_bytes > MAX_KEPT_BYTES:
         raise ParameterError(
@@ -175,13 +192,23 @@ def monte_carlo(
     )
 
 
+def _check_client(client) -> None:
+    """A dask.distributed.Client, or a HauvTypeError before any work is sent."""
+    try:
+        from dask.distributed import Client
+    except ImportError as exc:
+        raise ParameterError("client needs dask.distributed, which is not installed; "
+                             "install it with: pip install 'hauv[distributed]'") from exc
+    instance("client", client, Client, "a dask.distributed.Client or None")
+
+
 def _on_dask(client, spec, seed, runs, threads, every, chunk_size, bar) -> dict:
     from dask.distributed import as_completed
 
     if chunk_size is None:
         workers = max(1, len(client.scheduler_info().get("workers", {})))
         chunk_size = math.ceil(runs / (4 * workers))
-    chunk_size = _count("chunk_size", chunk_size, 1)
+    chunk_size = count("chunk_size", chunk_size, 1)
     starts = list(range(0, runs, chunk_size))
     counts = [min(chunk_size, runs - s) for s in starts]
     futures = client.map(_sweep_chunk, [spec] * len(starts), [seed] * len(starts), starts, counts,
@@ -236,6 +263,7 @@ def compare(
 ) -> Comparison:
     """Monte Carlo of several controllers on the same plants and currents: run i of every
     controller has the same run seed, hence the same uncertainty factors and current."""
+    instance("controllers", controllers, Mapping, "a mapping of names to controllers, e.g. {'smc': hauv.SlidingMode()}")
     if not controllers:
         raise ParameterError("controllers must name at least one controller")
     return Comparison(
@@ -245,4 +273,4 @@ def compare(
 
 def run_seed(seed: int, index: int) -> int:
     """The run seed of run `index` of a sweep seeded with `seed`."""
-    return _hauv.run_seed(check_seed(seed), _count("index", index, 0))
+    return _hauv.run_seed(check_seed(seed), count("index", index, 0, 2**64 - 1))

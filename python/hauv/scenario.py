@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from . import _hauv
-from ._validate import HauvTypeError, real, vector
+from ._validate import HauvTypeError, instance, real, vector
 from .current import Current
 from .faults import ThrusterFault
 from .thrusters import ThrusterLayout
@@ -34,8 +34,7 @@ class Scenario:
         object.__setattr__(self, "start", tuple(vector("start", self.start, 3).tolist()))
         object.__setattr__(self, "target", tuple(vector("target", self.target, 3).tolist()))
         for name, kind in (("current", Current), ("vehicle", VehicleParams), ("thrusters", ThrusterLayout)):
-            if not isinstance(getattr(self, name), kind):
-                raise TypeError(f"{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
+            instance(name, getattr(self, name), kind, f"a hauv.{kind.__name__}")
         if isinstance(self.faults, (str, bytes, ThrusterFault)) or not hasattr(self.faults, "__iter__"):
             raise HauvTypeError(f"faults must be a sequence of hauv.ThrusterFault, got {type(self.faults).__name__}")
         faults = tuple(self.faults)

@@ -9,14 +9,46 @@ from typing import Optional
 import numpy as np
 
 from . import _hauv
+from ._validate import HauvTypeError, instance, vector
 from ._validate import seed as check_seed
-from ._validate import vector
 from .control import Controller, SlidingMode
 from .scenario import Scenario
 from .thrusters import ALLOCATION_METHODS
 from .vehicle import FACTOR_NAMES
 
 METRIC_NAMES: tuple[str, ...] = tuple(_hauv.METRIC_NAMES)
+# The metrics a one-line summary shows, with their units split off the name.
+HEADLINE_METRICS = ("max_position_error_m", "final_position_error_m", "max_heading_error_deg", "max_thrust_n")
+
+
+def metric_label(name: str) -> tuple[str, str]:
+    """("max position error", "m") from "max_position_error_m"; unitless metrics get ""."""
+    words = name.split("_")
+    units = {"m": "m", "deg": "deg", "n": "N", "n2s": "N²s"}
+    if words[-1] in units:
+        return " ".join(words[:-1]), units[words[-1]]
+    return " ".join(words), ""
+
+
+def headline(value) -> str:
+    """The HEADLINE_METRICS as "label value unit, ...", `value(name)` giving each value's text."""
+    parts = []
+    for name in HEADLINE_METRICS:
+        label, unit = metric_label(name)
+        parts.append(f"{label} {value(name)}{' ' + unit if unit else ''}")
+    return ", ".join(parts)
+
+
+def summary_html(title: str, header: tuple[str, ...], rows) -> str:
+    """A small HTML table for notebooks (the `_repr_html_` of Run and MonteCarloResult);
+    rows are (metric name, values...) with the values already formatted."""
+    import html
+
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>" for row in rows
+    )
+    return f"<div><b>{html.escape(title)}</b><table><tr>{head}</tr>{body}</table></div>"
 
 
 def run_spec(scenario: Scenario, controller: Controller, allocation: str, weights=None, priority=None,
@@ -24,14 +56,15 @@ def run_spec(scenario: Scenario, controller: Controller, allocation: str, weight
     """The run description the Rust core reads (shared by `simulate` and the Monte Carlo)."""
     from .faults import RandomFault
 
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario must be a hauv.Scenario, got {type(scenario).__name__}")
-    if not isinstance(controller, Controller):
-        raise TypeError(f"controller must be hauv.SlidingMode or hauv.PD, got {type(controller).__name__}")
-    if not isinstance(allocation, str) or allocation not in ALLOCATION_METHODS:
-        raise _hauv.ChoiceError(f"unknown allocation {allocation!r}; allowed: {', '.join(map(repr, ALLOCATION_METHODS))}")
-    if random_fault is not None and not isinstance(random_fault, RandomFault):
-        raise TypeError(f"random_fault must be a hauv.RandomFault or None, got {type(random_fault).__name__}")
+    instance("scenario", scenario, Scenario, "a hauv.Scenario")
+    instance("controller", controller, Controller, "hauv.SlidingMode or hauv.PD")
+    allowed = ", ".join(map(repr, ALLOCATION_METHODS))
+    if not isinstance(allocation, str):
+        raise HauvTypeError(f"allocation must be one of {allowed}, got {type(allocation).__name__}")
+    if allocation not in ALLOCATION_METHODS:
+        raise _hauv.ChoiceError(f"unknown allocation {allocation!r}; allowed: {allowed}")
+    if random_fault is not None:
+        instance("random_fault", random_fault, RandomFault, "a hauv.RandomFault or None")
     n = len(scenario.thrusters)
     return {
         "scenario": scenario._spec(),
@@ -66,6 +99,19 @@ class Run:
     allocation: str
     seed: int
     extra: dict = field(default_factory=dict)
+
+    def _title(self) -> str:
+        sc = self.scenario
+        return (f"{type(self.controller).__name__}, allocation {self.allocation!r}, seed {self.seed}: "
+                f"{len(self.t) - 1} steps of {sc.dt:g} s, {len(sc.thrusters)} thrusters"
+                + (", DIVERGED" if self.diverged else ""))
+
+    def __repr__(self) -> str:
+        return f"Run({self._title()}; {headline(lambda n: f'{self.metrics[n]:.4g}')})"
+
+    def _repr_html_(self) -> str:
+        rows = [(label, f"{self.metrics[n]:.4g}", unit) for n in METRIC_NAMES for label, unit in [metric_label(n)]]
+        return summary_html(f"hauv.Run: {self._title()}", ("metric", "value", "unit"), rows)
 
     @property
     def heading_deg(self) -> np.ndarray:

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _hauv
-from ._validate import vector
+from ._validate import instance, real, vector
 
 PARAM_NAMES: tuple[str, ...] = tuple(_hauv.PARAM_NAMES)
 FACTOR_NAMES: tuple[str, ...] = tuple(_hauv.FACTOR_NAMES)
@@ -40,10 +40,7 @@ class VehicleParams:
 
     def __post_init__(self) -> None:
         for name in PARAM_NAMES:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise _hauv.ParameterError(f"{name} = {value!r} is invalid: must be a real number")
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, real(name, getattr(self, name)))
         _hauv.Plant(self.to_list())  # raises with the parameter's name
 
     @classmethod
@@ -83,8 +80,7 @@ class Vehicle:
 
     def __init__(self, params: VehicleParams | None = None) -> None:
         self.params = VehicleParams() if params is None else params
-        if not isinstance(self.params, VehicleParams):
-            raise TypeError(f"params must be a VehicleParams, got {type(self.params).__name__}")
+        instance("params", self.params, VehicleParams, "a hauv.VehicleParams")
         self._plant = _hauv.Plant(self.params.to_list())
 
     def __repr__(self) -> str:

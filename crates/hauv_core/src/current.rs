@@ -1,6 +1,6 @@
 //! Bounded first-order Gauss-Markov ocean current (paper Eqs. 21-25; docs/model.md §4).
 
-use crate::error::{check, finite, positive, HauvError, Result};
+use crate::error::{angle, check, finite, positive, HauvError, Result};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -102,7 +102,10 @@ impl CurrentModel {
         check("speed", self.speed.mean, |v| v >= 0.0, "current speed must be finite and >= 0")?;
         self.speed.validate("speed")?;
         check("speed lo", self.speed.lo, |v| v >= 0.0, "the lower speed bound must be >= 0")?;
-        self.direction.validate("direction")
+        self.direction.validate("direction")?;
+        angle("direction", self.direction.mean)?;
+        angle("direction bounds", self.direction.lo)?;
+        angle("direction bounds", self.direction.hi).map(|_| ())
     }
 
     /// The per-run state, starting at the means (docs/model.md: each process starts at its mean).
@@ -220,5 +223,12 @@ mod tests {
     fn rejects_negative_speed() {
         let c = CurrentModel::constant(-0.1, 0.0);
         assert!(c.validate().unwrap_err().to_string().contains("speed"));
+    }
+
+    #[test]
+    fn rejects_absurd_direction() {
+        let far = CurrentModel::constant(0.5, 1e20);
+        assert!(far.validate().unwrap_err().to_string().starts_with("direction = 1e20"));
+        assert!(CurrentModel::gauss_markov(0.5, -1e6 + 1.0).validate().is_ok());
     }
 }

@@ -35,8 +35,33 @@ pub(crate) fn check(
     if value.is_finite() && ok(value) {
         Ok(value)
     } else {
-        Err(HauvError::Parameter { name, value: value.to_string(), allowed })
+        Err(HauvError::Parameter { name, value: show(value), allowed })
     }
+}
+
+/// A value as an error message shows it: plain between 1e-4 and 1e16, otherwise in the
+/// shortest exponent form (f64's Display would print 1e-300 as 300 digits).
+pub(crate) fn show(value: f64) -> String {
+    let a = value.abs();
+    if a == 0.0 || !a.is_finite() || (1e-4..1e16).contains(&a) {
+        value.to_string()
+    } else {
+        format!("{value:e}")
+    }
+}
+
+/// Beyond this (in radians) an angle's floating-point spacing exceeds 1e-10 rad, and the
+/// sine and cosine of a larger one mean less and less (at 1e20 rad the spacing is 2e4 rad).
+pub const MAX_ANGLE: f64 = 1e6;
+
+/// A finite angle (rad) with |angle| <= MAX_ANGLE.
+pub(crate) fn angle(name: &'static str, value: f64) -> Result<f64> {
+    check(
+        name,
+        value,
+        |a| a.abs() <= MAX_ANGLE,
+        "angles must be finite with |angle| <= 1e6 rad (5.7e7 deg), where double-precision trigonometry still resolves 1e-10 rad",
+    )
 }
 
 /// A finite value of any sign.
@@ -55,7 +80,7 @@ pub(crate) fn finite_slice(name: &'static str, values: &[f64]) -> Result<()> {
         None => Ok(()),
         Some(v) => Err(HauvError::Parameter {
             name,
-            value: v.to_string(),
+            value: show(*v),
             allowed: "every component must be finite",
         }),
     }

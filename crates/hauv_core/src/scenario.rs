@@ -1,7 +1,7 @@
 //! A station-keeping scenario: what is fixed before any random draw (docs/model.md §9).
 
 use crate::current::CurrentModel;
-use crate::error::{check, finite_slice, positive, HauvError, Result};
+use crate::error::{angle, check, finite_slice, positive, show, HauvError, Result};
 use crate::faults::Faults;
 use crate::params::VehicleParams;
 use crate::thrusters::ThrusterLayout;
@@ -61,19 +61,21 @@ impl Scenario {
         if self.dt > self.duration {
             return Err(HauvError::Parameter {
                 name: "dt",
-                value: self.dt.to_string(),
+                value: show(self.dt),
                 allowed: "must be <= duration",
             });
         }
         if self.steps() > MAX_STEPS {
             return Err(HauvError::Parameter {
-                name: "dt",
-                value: self.dt.to_string(),
-                allowed: "duration / dt must be at most 1e9 steps",
+                name: "duration / dt",
+                value: format!("{} / {} = {}", show(self.duration), show(self.dt), show(self.duration / self.dt)),
+                allowed: "a run must have at most 1e9 steps",
             });
         }
         finite_slice("start", self.start.as_slice())?;
         finite_slice("target", self.target.as_slice())?;
+        angle("start heading", self.start.z)?;
+        angle("target heading", self.target.z)?;
         check("uncertainty", self.uncertainty, |u| (0.0..1.0).contains(&u), "must be in [0, 1)")?;
         self.current.validate()?;
         self.vehicle.validate()?;
@@ -116,5 +118,15 @@ mod tests {
         assert!(err(Scenario { dt: 100.0, ..base }).contains("<= duration"));
         assert!(err(Scenario { duration: -1.0, ..base }).starts_with("duration"));
         assert!(err(Scenario { uncertainty: 1.0, ..base }).starts_with("uncertainty"));
+        // Too many steps names both factors, and tiny or huge values print in exponent form.
+        let e = err(Scenario { duration: 1e300, ..base });
+        assert!(e.starts_with("duration / dt = 1e300 / 0.01 = 1e302"), "{e}");
+        assert!(err(Scenario { dt: 1e-300, ..base }).contains("1e-300"));
+        // An angle must stay where double-precision trigonometry resolves it.
+        let far = Vector3::new(0.0, 0.0, 1e20);
+        assert!(err(Scenario { target: far, ..base }).starts_with("target heading = 1e20"));
+        assert!(err(Scenario { start: far, ..base }).starts_with("start heading"));
+        let ok = Vector3::new(0.0, 0.0, -1e6);
+        assert!(Scenario { target: ok, ..base }.validate().is_ok());
     }
 }

@@ -90,7 +90,16 @@ pub trait Observer {
     const RECORDS: bool = true;
     fn start(&mut self, _state: &Vector6<f64>) {}
     fn step(&mut self, _rec: &StepRecord<'_>) {}
+    /// Asked every [`POLL_STEPS`] steps; `false` ends the runs there, marked `interrupted`
+    /// (the Python bindings answer Ctrl-C this way). The poll costs one branch per step.
+    fn keep_going(&mut self) -> bool {
+        true
+    }
 }
+
+/// How often, in steps, the kernel asks its observers whether to go on: about 10 ms of a
+/// single run.
+pub const POLL_STEPS: usize = 1 << 16;
 
 /// An observer that keeps nothing.
 impl Observer for () {
@@ -108,6 +117,8 @@ pub struct RunSummary {
     pub steps: usize,
     /// The failure drawn for this run, when the loop has a random fault.
     pub random_fault: Option<ThrusterFault>,
+    /// An observer stopped the run early (`Observer::keep_going`); the metrics are NaN.
+    pub interrupted: bool,
 }
 
 /// Draws the 13 uncertainty factors, uniform on [1 - u, 1 + u] (paper Sec. IV-A).
@@ -278,7 +289,15 @@ impl ClosedLoop {
         for o in obs.iter_mut() {
             o.start(&x0);
         }
+        let mut interrupted = false;
         for k in 0..n {
+            if k % POLL_STEPS == POLL_STEPS - 1 && !obs.iter_mut().all(|o| o.keep_going()) {
+                interrupted = true;
+                for i in (0..LANES).filter(|&i| alive[i]) {
+                    steps[i] = k;
+                }
+                break;
+            }
             bank.begin_step(k);
             let speed: Pack = gather(|i| current[i].speed);
             let (s, c) = sin_cos(gather::<Pack>(|i| current[i].direction));
@@ -337,13 +356,14 @@ impl ClosedLoop {
         }
         (0..runs)
             .map(|i| {
-                let diverged = steps[i] < n || plants[i].is_err();
+                let diverged = (steps[i] < n && !(interrupted && alive[i])) || plants[i].is_err();
                 RunSummary {
-                    metrics: if diverged { Metrics::nan() } else { acc.finish(i) },
+                    metrics: if diverged || interrupted { Metrics::nan() } else { acc.finish(i) },
                     factors: factors[i],
                     diverged,
                     steps: steps[i],
                     random_fault: faults[i].1,
+                    interrupted,
                 }
             })
             .collect()
@@ -462,6 +482,27 @@ mod tests {
             assert!(m.max_thrust_n <= 100.0);
             assert!(m.max_heading_error_deg < 1.0, "seed {seed}: {m:?}");
         }
+    }
+
+    #[test]
+    fn an_observer_stops_a_run_at_a_poll() {
+        /// Says stop at its second poll.
+        struct StopAtSecondPoll(usize);
+        impl Observer for StopAtSecondPoll {
+            const RECORDS: bool = false;
+            fn keep_going(&mut self) -> bool {
+                self.0 += 1;
+                self.0 < 2
+            }
+        }
+        let sc = Scenario { duration: 3.0 * POLL_STEPS as f64 * 0.01, ..Scenario::paper_simulation() };
+        let cl = closed_loop(sc, ControllerSpec::Pd(Pd::default()), AllocationMethod::Clip);
+        let r = cl.run(1, &mut StopAtSecondPoll(0));
+        assert!(r.interrupted && !r.diverged, "{r:?}");
+        assert_eq!(r.steps, 2 * POLL_STEPS - 1);
+        assert!(r.metrics.max_position_error_m.is_nan());
+        let full = cl.run(1, &mut ());
+        assert!(!full.interrupted && full.steps == 3 * POLL_STEPS && full.metrics.max_position_error_m.is_finite());
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! asymmetric limits, first-order lag and rate limit (paper Eqs. 11-20 for the paper's four;
 //! docs/model.md §5 for the general form).
 
-use crate::error::{check, HauvError, Result};
+use crate::error::{angle, check, HauvError, Result};
 use nalgebra::{SMatrix, Vector3};
 
 /// The most thrusters a layout may have: the kernel keeps per-thruster state in fixed-size
@@ -44,12 +44,7 @@ impl Thruster {
     pub fn validate(&self) -> Result<()> {
         check("thruster x", self.x, |_| true, "must be finite")?;
         check("thruster y", self.y, |_| true, "must be finite")?;
-        check(
-            "thruster angle_deg",
-            self.angle,
-            |a| a.abs() <= MAX_ANGLE,
-            "must be finite, |angle| <= 1e6 rad",
-        )?;
+        angle("thruster angle_deg", self.angle)?;
         check("forward_max", self.forward_max, |v| v > 0.0, "must be finite and > 0 (N)")?;
         check("reverse_max", self.reverse_max, |v| v > 0.0, "must be finite and > 0 (N)")?;
         check("time_constant", self.time_constant, |v| v >= 0.0, "must be finite and >= 0 (s)")?;
@@ -59,9 +54,6 @@ impl Thruster {
         Ok(())
     }
 }
-
-/// Beyond this an angle's sine has lost most of its digits.
-const MAX_ANGLE: f64 = 1e6;
 
 /// The thrusters of one vehicle, 3 to 8 of them, in fixed-size storage.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,7 +89,7 @@ impl ThrusterLayout {
     /// "Thrusters"): (d_f, -d_s, theta), (d_f, d_s, -theta), (-d_f, -d_s, pi - theta),
     /// (-d_f, d_s, pi + theta), each limited to +-limit.
     pub fn symmetric(theta: f64, d_f: f64, d_s: f64, limit: f64) -> Result<Self> {
-        check("theta_deg", theta, |a| a.abs() <= MAX_ANGLE, "must be finite")?;
+        angle("theta_deg", theta)?;
         check("d_f", d_f, |v| v >= 0.0, "must be finite and >= 0")?;
         check("d_s", d_s, |v| v >= 0.0, "must be finite and >= 0")?;
         check("limit", limit, |v| v > 0.0, "must be finite and > 0")?;

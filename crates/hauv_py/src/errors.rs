@@ -1,37 +1,37 @@
-//! Core errors as Python exceptions: one base class `HauvError(ValueError)` and one
-//! subclass per kind of mistake, so callers can catch either.
+//! Core errors as Python exceptions. The classes live in `hauv._errors` (Python), where each
+//! is a `HauvError` and also a `ValueError`; Python classes because an exception class with
+//! two bases (hauv's own and Python's) cannot be declared with pyo3's `create_exception!`.
 
 use hauv_core::HauvError as CoreError;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyType;
 
-pyo3::create_exception!(_hauv, HauvError, PyValueError, "Invalid input to hauv (a ValueError).");
-pyo3::create_exception!(_hauv, ParameterError, HauvError, "A parameter outside its allowed range.");
-pyo3::create_exception!(_hauv, ShapeError, HauvError, "An array of the wrong shape.");
-pyo3::create_exception!(
-    _hauv,
-    ModelError,
-    HauvError,
-    "A vehicle or thruster layout that cannot be simulated."
-);
-pyo3::create_exception!(_hauv, ChoiceError, HauvError, "A name that is not one of the allowed choices.");
+/// The class `name` of `hauv._errors`.
+fn class<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyType>> {
+    Ok(py.import("hauv._errors")?.getattr(name)?.cast_into::<PyType>()?)
+}
 
 pub fn to_py(e: CoreError) -> PyErr {
     let msg = e.to_string();
-    match e {
-        CoreError::Parameter { .. } => ParameterError::new_err(msg),
-        CoreError::Shape { .. } => ShapeError::new_err(msg),
-        CoreError::MassMatrix { .. } | CoreError::Layout { .. } => ModelError::new_err(msg),
-        CoreError::Choice { .. } => ChoiceError::new_err(msg),
-    }
+    let name = match e {
+        CoreError::Parameter { .. } => "ParameterError",
+        CoreError::Shape { .. } => "ShapeError",
+        CoreError::MassMatrix { .. } | CoreError::Layout { .. } => "ModelError",
+        CoreError::Choice { .. } => "ChoiceError",
+    };
+    Python::attach(|py| match class(py, name) {
+        Ok(ty) => PyErr::from_type(ty, msg),
+        // Only if hauv's Python package is missing around its extension module.
+        Err(_) => PyValueError::new_err(msg),
+    })
 }
 
+/// The classes, also as attributes of `_hauv`.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
-    m.add("HauvError", py.get_type::<HauvError>())?;
-    m.add("ParameterError", py.get_type::<ParameterError>())?;
-    m.add("ShapeError", py.get_type::<ShapeError>())?;
-    m.add("ModelError", py.get_type::<ModelError>())?;
-    m.add("ChoiceError", py.get_type::<ChoiceError>())?;
+    for name in ["HauvError", "ParameterError", "ShapeError", "ModelError", "ChoiceError"] {
+        m.add(name, class(py, name)?)?;
+    }
     Ok(())
 }

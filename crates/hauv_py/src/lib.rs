@@ -176,6 +176,25 @@ fn allocate<'py>(
 /// Refuses a kept trajectory beyond this: the interpreter would abort on the allocation.
 const MAX_TRAJECTORY_BYTES: usize = 4 << 30;
 
+/// A trajectory that also stops the run when a Python signal handler raises (Ctrl-C).
+struct Interruptible {
+    traj: Trajectory,
+    error: Option<PyErr>,
+}
+
+impl hauv_core::simulation::Observer for Interruptible {
+    fn start(&mut self, state: &hauv_core::nalgebra::Vector6<f64>) {
+        self.traj.start(state);
+    }
+    fn step(&mut self, rec: &hauv_core::simulation::StepRecord<'_>) {
+        self.traj.step(rec);
+    }
+    fn keep_going(&mut self) -> bool {
+        self.error = Python::attach(|py| py.check_signals().err());
+        self.error.is_none()
+    }
+}
+
 /// One closed-loop run of `spec` (a dict built by `hauv.simulate`) with run seed `seed`.
 /// Returns a dict of numpy arrays, the metrics, the factors and the divergence flag.
 #[pyfunction]
@@ -193,11 +212,17 @@ fn simulate<'py>(py: Python<'py>, spec: spec::RunSpec, seed: u64) -> PyResult<Bo
             }))
         }
     }
-    let (summary, traj) = py.detach(|| {
-        let mut traj = Trajectory::with_capacity(steps, n_thr);
-        let summary = cl.run(seed, &mut traj);
-        (summary, traj)
+    // The run releases the GIL and, at each of the kernel's polls, takes it back for a
+    // moment to let Python handle Ctrl-C (this is the main thread, where signals are run).
+    let (summary, watched) = py.detach(|| {
+        let mut watched = Interruptible { traj: Trajectory::with_capacity(steps, n_thr), error: None };
+        let summary = cl.run(seed, &mut watched);
+        (summary, watched)
     });
+    if let Some(e) = watched.error {
+        return Err(e);
+    }
+    let traj = watched.traj;
     let n = traj.t.len();
     let out = PyDict::new(py);
     let rows = |v: Vec<f64>, cols: usize| -> PyResult<_> {

@@ -3,7 +3,7 @@
 //! were converted to radians on the Python side; ranges are checked by the core.
 
 use crate::convert::fixed;
-use crate::errors::{to_py, ChoiceError};
+use crate::errors::to_py;
 use hauv_core::current::GaussMarkov;
 use hauv_core::{
     AllocationMethod, AllocationSpec, ClosedLoop, ControllerSpec, CurrentModel, Faults, Pd, RandomFault,
@@ -167,7 +167,11 @@ pub fn controller(c: &LawSpec) -> PyResult<ControllerSpec> {
             .map_err(to_py)?,
         )),
         "pd" => Ok(ControllerSpec::Pd(Pd::new(gains("kp", c.kp)?, gains("kd", c.kd)?).map_err(to_py)?)),
-        other => Err(ChoiceError::new_err(format!("unknown controller {other:?}; allowed: \"smc\", \"pd\""))),
+        other => Err(to_py(hauv_core::HauvError::Choice {
+            name: "controller",
+            value: other.to_string(),
+            allowed: "\"smc\", \"pd\"",
+        })),
     }
 }
 

@@ -1,0 +1,29 @@
+"""hauv's exceptions. Every invalid input raises a HauvError that is also either a
+ValueError (a value of the right kind but not allowed) or a TypeError (a value of the wrong
+kind), so callers can catch hauv's errors, Python's usual classes, or both. The Rust core
+raises these same classes (its bindings look them up here)."""
+
+
+class HauvError(Exception):
+    """Invalid input to hauv: the message names the parameter and what is allowed."""
+
+
+class ParameterError(HauvError, ValueError):
+    """A parameter outside its allowed range (or not finite)."""
+
+
+class ShapeError(HauvError, ValueError):
+    """An array of the wrong shape or length."""
+
+
+class ModelError(HauvError, ValueError):
+    """A vehicle or thruster layout that cannot be simulated."""
+
+
+class ChoiceError(HauvError, ValueError):
+    """A name that is not one of the allowed choices."""
+
+
+class HauvTypeError(HauvError, TypeError):
+    """A value of the wrong kind (a string, a boolean or a complex number where a real number
+    belongs, a string where a layout belongs)."""
