@@ -9,8 +9,9 @@ horizontal one.
 from __future__ import annotations
 
 import os
+import string
 import sys
-from typing import Mapping, Optional, Sequence
+from typing import Iterable, Mapping, Optional, Sequence
 
 import matplotlib
 
@@ -28,7 +29,8 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
-from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter  # noqa: E402
+from matplotlib.text import OffsetFrom  # noqa: E402
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 
 from .montecarlo import MonteCarloResult  # noqa: E402
 from .simulation import METRIC_NAMES, Run  # noqa: E402
@@ -36,7 +38,12 @@ from .vehicle import FACTOR_NAMES  # noqa: E402
 
 HULL_LENGTH = 0.56  # m, along body x (paper: 560 x 750 mm hull)
 HULL_WIDTH = 0.75  # m, along body y
-HULL_SNAPSHOTS = 8
+HULL_SNAPSHOTS = 8  # at most; fewer when the vehicle barely moves (see _hull_poses)
+# A hull is drawn only where it has moved or turned this much from the ones drawn before
+# (the last one, half as much): closer outlines would print on top of each other.
+HULL_MIN_MOVE = HULL_LENGTH / 2  # m
+HULL_MIN_TURN_DEG = 30.0
+CURRENT_ARROW_POINTS = 40.0  # length of the current arrow, points
 PANEL_GROUPS = ("current", "trajectory", "states", "forces")
 _LINESTYLES = ("-", "--", ":", "-.")
 
@@ -93,6 +100,13 @@ def _target_heading_deg(run: Run) -> float:
     return target + 360.0 * round((final - target) / 360.0)
 
 
+def _letter_panels(axes) -> None:
+    """Prefix the panels' titles with (a), (b), ... in the order given (reading order): one
+    letter per panel of the whole figure, so a caption or a reader can name any panel."""
+    for letter, ax in zip(string.ascii_lowercase, axes):
+        ax.set_title(f"({letter}) {ax.get_title()}")
+
+
 def _marine_axes(ax, title: str, adjustable: str = "datalim") -> None:
     """Marine-convention axes at equal scale; by default the data limits widen to fill the
     panel rather than the panel shrinking to a sliver ("box" keeps limits set by the caller)."""
@@ -102,17 +116,25 @@ def _marine_axes(ax, title: str, adjustable: str = "datalim") -> None:
 
 
 def _current_arrow(ax, run) -> None:
-    """The mean current's direction (of `run.scenario`: a Run or a MonteCarloResult), drawn
-    in screen units so the aspect ratio cannot bend it."""
-    a = np.radians(run.scenario.current.direction_deg)
-    ax.annotate(
-        f"current {run.scenario.current.speed:g} m/s",
-        xy=(0.93, 0.1), xycoords="axes fraction",
-        xytext=(-40 * np.sin(a), -40 * np.cos(a)), textcoords="offset points",
-        ha="right", va="center", fontsize="small", color="tab:blue", zorder=5,
-        bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8),
-        arrowprops=dict(arrowstyle="->", color="tab:blue", lw=1.5),
-    )
+    """The mean current (of `run.scenario`: a Run or a MonteCarloResult) in the lower right
+    corner: an arrow toward where it flows, its speed and direction beside it. Both are
+    placed in points from the corner, so neither the aspect ratio nor the data limits can
+    bend or move them. The arrow is an annotation without text: one with text starts its
+    arrow at the text's centre, not at the point given, and so points elsewhere. It turns
+    about its middle, so whatever the direction it stays in a circle clear of the label."""
+    current = run.scenario.current
+    a = np.radians(current.direction_deg)
+    # direction_deg is toward, from north (up) to east (right).
+    half = 0.5 * CURRENT_ARROW_POINTS * np.array([np.sin(a), np.cos(a)])
+    radius = 0.5 * CURRENT_ARROW_POINTS + 6
+    corner = OffsetFrom(ax, (1.0, 0.0), unit="points")
+    middle = np.array([-radius, radius])
+    ax.annotate("", xy=tuple(middle + half), xycoords=corner, xytext=tuple(middle - half), textcoords=corner,
+                arrowprops=dict(arrowstyle="->", color="tab:blue", lw=1.5), zorder=5)
+    ax.annotate(f"current {current.speed:g} m/s\ntoward {current.direction_deg:g}°",
+                xy=(middle[0] - radius, middle[1]), xycoords=corner, ha="right", va="center",
+                fontsize="small", color="tab:blue", zorder=5,
+                bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8))
 
 
 def _trajectory(ax, runs: Mapping[str, Run], title: str) -> None:
@@ -132,6 +154,34 @@ def _start_and_target(ax, scenarios) -> None:
         ax.plot(points[:, 1], points[:, 0], ls="none", color="k", label=kind, **style)
 
 
+def _hull_poses(run: Run) -> np.ndarray:
+    """Indices of the samples at which to draw the hull: the first, then in time order each
+    one that has moved HULL_MIN_MOVE or turned HULL_MIN_TURN_DEG from every one chosen
+    before, and the last (evenly timed snapshots of a vehicle holding station, which moves
+    centimetres, coincide); at most HULL_SNAPSHOTS, evenly thinned."""
+    pose = run.state[:, :3]
+    finite = np.flatnonzero(np.isfinite(pose).all(axis=1))  # a diverged run may end non-finite
+    if finite.size == 0:
+        return finite
+
+    def apart(k, chosen, scale: float = 1.0) -> np.ndarray:
+        moved = np.hypot(*(pose[chosen, :2] - pose[k, :2]).T)
+        turned = np.abs(np.angle(np.exp(1j * (pose[chosen, 2] - pose[k, 2]))))
+        return (moved >= scale * HULL_MIN_MOVE) | (turned >= scale * np.radians(HULL_MIN_TURN_DEG))
+
+    first, last = finite[0], finite[-1]
+    chosen = [first]
+    for k in finite[1:-1]:
+        if apart(k, chosen).all():
+            chosen.append(k)
+    # The final pose replaces only those it nearly covers (within half a step): a turn of
+    # three steps would otherwise lose its third hull to the end of the turn.
+    if last != first:
+        chosen = [first] + [k for k, ok in zip(chosen[1:], apart(last, chosen[1:], 0.5)) if ok] + [last]
+    chosen = np.array(chosen)
+    return chosen[np.linspace(0, chosen.size - 1, min(chosen.size, HULL_SNAPSHOTS)).round().astype(int)]
+
+
 def _draw_hull(ax, x: float, y: float, psi: float, color) -> None:
     """The hull rectangle at (x, y) with heading psi, and a line from its centre to the bow."""
     c, s = np.cos(psi), np.sin(psi)
@@ -142,29 +192,31 @@ def _draw_hull(ax, x: float, y: float, psi: float, color) -> None:
     ax.plot([y, y + s * HULL_LENGTH / 2], [x, x + c * HULL_LENGTH / 2], color=color, lw=1.3)
 
 
-# --- panel groups: one per paper figure; each fills one subfigure (same signature, so
-# plot_run can dispatch on the name; only the trajectory uses `hull`) -------------------
+# --- panel groups: one per paper figure; each fills one subfigure and returns its panels
+# in reading order, for plot_run to letter (same signature, so plot_run can dispatch on the
+# name; only the trajectory uses `hull`) ----------------------------------------------------
 
 
-def _group_current(sf, run: Run, hull: bool) -> None:
-    ax_speed, ax_dir, ax_vec = sf.subplots(1, 3)
+def _group_current(sf, run: Run, hull: bool) -> list:
+    ax_speed, ax_dir, ax_vec = axes = sf.subplots(1, 3)
     vx, vy = run.current[:, 0], run.current[:, 1]
     speed_mean, dir_mean = run.scenario.current.speed, run.scenario.current.direction_deg
-    _series(ax_speed, run.t, {"speed": np.hypot(vx, vy)}, "speed [m/s]", "(a) current speed",
+    _series(ax_speed, run.t, {"speed": np.hypot(vx, vy)}, "speed [m/s]", "current speed",
             refs=[(speed_mean, f"mean {speed_mean:g} m/s")])
     _series(ax_dir, run.t, {"direction": np.degrees(np.unwrap(np.arctan2(vy, vx)))}, "direction [deg from north]",
-            "(a) current direction", refs=[(dir_mean, f"mean {dir_mean:g} deg")])
+            "current direction", refs=[(dir_mean, f"mean {dir_mean:g} deg")])
     _series(ax_vec, run.t, {"$v_x$ (north)": vx, "$v_y$ (east)": vy}, "velocity [m/s]",
-            "(b) current velocity, earth frame")
+            "current velocity, earth frame")
+    return list(axes)
 
 
-def _group_trajectory(sf, run: Run, hull: bool) -> None:
-    axes = np.atleast_1d(sf.subplots(1, 2 if hull else 1))
-    _trajectory(axes[0], {"path": run}, "(a) 2-D trajectory")
+def _group_trajectory(sf, run: Run, hull: bool) -> list:
+    axes = list(np.atleast_1d(sf.subplots(1, 2 if hull else 1)))
+    _trajectory(axes[0], {"path": run}, "2-D trajectory")
     if not hull:
-        return
+        return axes
     ax = axes[1]
-    idx = np.linspace(0, len(run.t) - 1, HULL_SNAPSHOTS).round().astype(int)
+    idx = _hull_poses(run)
     norm, cmap = Normalize(run.t[0], run.t[-1]), plt.get_cmap("viridis")
     for k in idx:
         _draw_hull(ax, run.state[k, 0], run.state[k, 1], run.state[k, 2], cmap(norm(run.t[k])))
@@ -173,32 +225,39 @@ def _group_trajectory(sf, run: Run, hull: bool) -> None:
     x_d, y_d, _ = run.scenario.target
     reach = 0.6 + np.nanmax(run.position_error())
     ax.set(xlim=(y_d - reach, y_d + reach), ylim=(x_d - reach, x_d + reach))
-    _marine_axes(ax, f"(b) hull {HULL_LENGTH:g} x {HULL_WIDTH:g} m at {HULL_SNAPSHOTS} times (line: bow)", "box")
+    _marine_axes(ax, f"hull {HULL_LENGTH:g} x {HULL_WIDTH:g} m at {len(idx)} times (line: bow)", "box")
     sf.colorbar(ScalarMappable(norm, cmap), ax=ax, label="time [s]")
+    return axes
 
 
-def _group_states(sf, run: Run, hull: bool) -> None:
-    ax_pos, ax_psi, ax_epos, ax_epsi = sf.subplots(1, 4)
+def _group_states(sf, run: Run, hull: bool) -> list:
+    ax_pos, ax_psi, ax_epos, ax_epsi = axes = sf.subplots(1, 4)
     x_d, y_d, _ = run.scenario.target
     x, y = run.state[:, 0], run.state[:, 1]
-    _series(ax_pos, run.t, {"x (north)": x, "y (east)": y}, "position [m]", "(a) position",
+    _series(ax_pos, run.t, {"x (north)": x, "y (east)": y}, "position [m]", "position",
             refs=[(x_d, "target")] + ([(y_d, None)] if y_d != x_d else []))
     psi_d = _target_heading_deg(run)
-    _series(ax_psi, run.t, {"heading ψ": _heading_deg(run)}, "heading [deg]", "(a) heading",
+    _series(ax_psi, run.t, {"heading ψ": _heading_deg(run)}, "heading [deg]", "heading",
             refs=[(psi_d, f"target {psi_d:g} deg")])
     _series(ax_epos, run.t, {"$x_d - x$": x_d - x, "$y_d - y$": y_d - y, "distance": run.position_error()},
-            "error [m]", "(b) position error")
-    _series(ax_epsi, run.t, {"$ψ_d - ψ$": run.heading_error_deg()}, "error [deg]", "(b) heading error")
+            "error [m]", "position error")
+    # The heading panel shows the turn; at its scale the residual error (tenths of a degree)
+    # is a flat line, so this one zooms in as plot_comparison does.
+    _series(ax_epsi, run.t, {"$ψ_d - ψ$": run.heading_error_deg()}, "error [deg]",
+            "heading error, zoomed after the turn")
+    ax_epsi.set_ylim(*_zoom_after_turn([run]))
+    return list(axes)
 
 
-def _group_forces(sf, run: Run, hull: bool) -> None:
-    ax_f, ax_n, ax_u = sf.subplots(1, 3)
+def _group_forces(sf, run: Run, hull: bool) -> list:
+    ax_f, ax_n, ax_u = axes = sf.subplots(1, 3)
     _series(ax_f, run.t, {"X (surge)": run.tau[:, 0], "Y (sway)": run.tau[:, 1]}, "force [N]",
-            "(a) commanded force")
-    _series(ax_n, run.t, {"N (yaw)": run.tau[:, 2]}, "moment [N m]", "(a) commanded moment")
+            "commanded force")
+    _series(ax_n, run.t, {"N (yaw)": run.tau[:, 2]}, "moment [N m]", "commanded moment")
     hi, lo = _limits(run.scenario.thrusters)
     _thrust_panel(ax_u, run.t, {f"$U_{i}$": run.thrust_actual[:, i] for i in range(run.thrust.shape[1])},
-                  hi, lo, "(b) thruster forces (index from 0)")
+                  hi, lo, "thruster forces (index from 0)")
+    return list(axes)
 
 
 _GROUPS = {
@@ -225,10 +284,12 @@ def plot_run(run: Run, hull: bool = True, title: Optional[str] = None,
     heights = [_GROUPS[p][1] for p in panels]
     fig = plt.figure(figsize=(17, 3.9 * sum(heights) + 0.5), layout="constrained")
     subfigs = np.atleast_1d(fig.subfigures(len(panels), 1, height_ratios=heights))
+    lettered = []
     for sf, name in zip(subfigs, panels):
         heading, _, draw = _GROUPS[name]
-        draw(sf, run, hull)
+        lettered += draw(sf, run, hull)
         sf.suptitle(heading, fontweight="bold")
+    _letter_panels(lettered)
     fig.suptitle(title or f"Station keeping: {_describe(run)}", fontsize="x-large")
     return fig
 
@@ -242,26 +303,27 @@ def plot_comparison(runs: Mapping[str, Run], title: Optional[str] = None) -> plt
                                  layout="constrained", height_ratios=[1, 1.2, 0.8])
     times = {k: r.t for k, r in runs.items()}
     targets = sorted({_target_heading_deg(r) for r in runs.values()})
-    _series(ax["psi"], times, {k: _heading_deg(r) for k, r in runs.items()}, "heading [deg]", "(a) heading",
+    _series(ax["psi"], times, {k: _heading_deg(r) for k, r in runs.items()}, "heading [deg]", "heading",
             refs=[(v, f"target {v:g} deg") for v in targets], distinct=True)
     # At the scale of the turn, errors of a few degrees are invisible: show them on their own.
     _series(ax["epsi"], times, {k: r.heading_error_deg() for k, r in runs.items()}, "error [deg]",
-            "(a) heading error $ψ_d - ψ$", distinct=True)
-    ax["epsi"].set_ylim(*_zoom_after_turn(runs))
-    _trajectory(ax["xy"], runs, "(b) 2-D trajectory")
+            "heading error $ψ_d - ψ$", distinct=True)
+    ax["epsi"].set_ylim(*_zoom_after_turn(runs.values()))
+    _trajectory(ax["xy"], runs, "2-D trajectory")
     _series(ax["err"], times, {k: r.position_error() for k, r in runs.items()}, "distance from target [m]",
-            "(b) position error", distinct=True)
+            "position error", distinct=True)
     limit = max(max(-lo, hi) for hi, lo in (_limits(r.scenario.thrusters) for r in runs.values()))
     _thrust_panel(ax["u"], times, {k: np.max(np.abs(r.thrust_actual), axis=1) for k, r in runs.items()},
-                  limit, None, "(c) largest thruster force max$_i$ |$U_i$|", distinct=True)
+                  limit, None, "largest thruster force max$_i$ |$U_i$|", distinct=True)
+    _letter_panels(ax[k] for k in ("psi", "epsi", "xy", "err", "u"))
     fig.suptitle(title or "Comparison: " + " vs ".join(runs), fontsize="x-large")
     return fig
 
 
-def _zoom_after_turn(runs: Mapping[str, Run]) -> tuple[float, float]:
-    """y-limits showing the heading error once the turn is over (the second half of each run,
-    as in the metrics), with some room; the turn itself runs off the top of the panel."""
-    late = np.concatenate([r.heading_error_deg()[len(r.t) // 2:] for r in runs.values()])
+def _zoom_after_turn(runs: Iterable[Run]) -> tuple[float, float]:
+    """y-limits showing the heading error of the runs once the turn is over (the second half
+    of each run, as in the metrics), with some room; the turn itself runs off the panel."""
+    late = np.concatenate([r.heading_error_deg()[len(r.t) // 2:] for r in runs])
     late = late[np.isfinite(late)]
     reach = 1.5 * max(np.max(np.abs(late)) if late.size else 1.0, 1.0)
     return -reach, reach
@@ -316,6 +378,23 @@ def _describe_sweep(results: Mapping[str, MonteCarloResult]) -> str:
             f"allocation {first.allocation!r}, uncertainty ±{100 * first.scenario.uncertainty:g} %")
 
 
+def _suptitle(fig, text: str, **kwargs) -> None:
+    """The figure's title, broken after commas into lines as wide as the figure: a sweep's
+    description is longer than a one-panel figure is wide."""
+    title = fig.suptitle(text, **kwargs)
+    width = 0.97 * fig.bbox.width
+    lines = []
+    for piece in text.split(", "):
+        if lines:
+            title.set_text(f"{lines[-1]}, {piece}")
+            if title.get_window_extent().width <= width:
+                lines[-1] += f", {piece}"
+                continue
+            lines[-1] += ","
+        lines.append(piece)
+    title.set_text("\n".join(lines))
+
+
 def _shared_bins(samples: Sequence[np.ndarray]) -> tuple[np.ndarray, bool]:
     """Histogram bin edges common to the samples, and whether they are log-spaced. Log when
     positive data span more than a decade (e.g. SMC next to PD: linear bins would put the
@@ -339,7 +418,7 @@ def _shared_bins(samples: Sequence[np.ndarray]) -> tuple[np.ndarray, bool]:
     return np.histogram_bin_edges(values, bins=n), False
 
 
-def _distribution_panels(ax_hist, ax_ecdf, results: Mapping[str, MonteCarloResult], metric: str, tag: str) -> None:
+def _distribution_panels(ax_hist, ax_ecdf, results: Mapping[str, MonteCarloResult], metric: str) -> None:
     """Histogram and empirical CDF of one metric, overlaid per controller (diverged runs excluded)."""
     samples = {name: _kept(r, metric) for name, r in results.items()}
     bins, log = _shared_bins(list(samples.values()))
@@ -357,8 +436,9 @@ def _distribution_panels(ax_hist, ax_ecdf, results: Mapping[str, MonteCarloResul
                          label=f"{name}: median {p50:.3g}, p95 {p95:.3g}")
             ax_ecdf.plot([p95], [0.95], "o", color=color, ms=5)
     ax_ecdf.axhline(0.95, color="0.35", ls="--", lw=0.9, label="95 % of runs")
-    ax_hist.set(xlabel=label, ylabel="runs per bin", title=f"({tag}) histogram")
-    ax_ecdf.set(xlabel=label, ylabel="fraction of non-diverged runs ≤ x", title=f"({tag}) empirical CDF",
+    ax_hist.set(xlabel=label, ylabel="runs per bin", title="histogram")
+    ax_hist.yaxis.set_major_locator(MaxNLocator(integer=True))  # a count: no half runs
+    ax_ecdf.set(xlabel=label, ylabel="fraction of non-diverged runs ≤ x", title="empirical CDF",
                 ylim=(0, 1.02))
     for ax in (ax_hist, ax_ecdf):
         if log:
@@ -380,9 +460,10 @@ def plot_montecarlo(results: Mapping[str, MonteCarloResult], title: Optional[str
     MonteCarloResult (e.g. a hauv.Comparison); a single result is accepted too."""
     results = _sweep_results(results, "plot_montecarlo")
     fig, axes = plt.subplots(2, 2, figsize=(14, 10), layout="constrained")
-    _distribution_panels(*axes[0], results, "max_position_error_m", "a")
-    _distribution_panels(*axes[1], results, "max_heading_error_deg", "b")
-    fig.suptitle(title or f"Monte Carlo: {_describe_sweep(results)}", fontsize="x-large")
+    _distribution_panels(*axes[0], results, "max_position_error_m")
+    _distribution_panels(*axes[1], results, "max_heading_error_deg")
+    _letter_panels(axes.ravel())
+    _suptitle(fig, title or f"Monte Carlo: {_describe_sweep(results)}", fontsize="x-large")
     return fig
 
 
@@ -437,11 +518,13 @@ def plot_watch_circle(results: Mapping[str, MonteCarloResult], title: Optional[s
     controller, each at its own scale; diverged runs are left out."""
     results = _sweep_results(results, "plot_watch_circle")
     n = len(results)
-    fig, axes = plt.subplots(2, n, figsize=(6.5 * n + 0.5, 8.0), layout="constrained", squeeze=False,
+    # Constrained layout keeps an equal-aspect panel's labels inside the figure only when the
+    # panel's height limits its size: a panel as wide as its column pushed the y label out.
+    fig, axes = plt.subplots(2, n, figsize=(6.5 * n + 1.0, 8.0), layout="constrained", squeeze=False,
                              height_ratios=[1.0, 0.12])
     for i, (name, res) in enumerate(results.items()):
         _watch_circle_panel(axes[0, i], axes[1, i], name, res, f"C{i % 10}")
-    fig.suptitle(title or f"Watch circle: {_describe_sweep(results)}", fontsize="x-large")
+    _suptitle(fig, title or f"Watch circle: {_describe_sweep(results)}", fontsize="x-large")
     return fig
 
 
@@ -527,9 +610,10 @@ def plot_error_vs_fault(result: MonteCarloResult, metric: str = "max_position_er
         for ax, x in ((ax_i, which[div]), (ax_t, when[div])):
             ax.plot(x, np.full(div.sum(), 0.97), "|", color="red", ms=8, transform=ax.get_xaxis_transform(),
                     label="diverged run")
-    ax_i.set(xlabel="failed thruster (index from 0)", ylabel=_metric_label(metric), title="(a) by failed thruster",
+    ax_i.set(xlabel="failed thruster (index from 0)", ylabel=_metric_label(metric), title="by failed thruster",
              xticks=range(n))
-    ax_t.set(xlabel="failure time [s]", title="(b) by failure time")
+    ax_t.set(xlabel="failure time [s]", title="by failure time")
+    _letter_panels((ax_i, ax_t))
     for ax in (ax_i, ax_t):
         ax.grid(alpha=0.3)
         ax.legend(fontsize="small", loc="upper right", markerscale=2)

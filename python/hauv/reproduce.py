@@ -80,17 +80,19 @@ def _figure_makers(runs: dict[tuple[str, str], Run]) -> list[tuple[str, Callable
     title = f"Simulation, SMC (seed {sim.seed})"
     makers = [(name, functools.partial(plotting.plot_run, sim, panels=(group,), title=title))
               for name, group in zip(FIGURES[:4], plotting.PANEL_GROUPS)]
+    # (runs, scenario, what is compared); every title names the seed, as the ones above do.
     comparisons = (
         ({"SMC": smc, "PD": runs["experiment", "pd"]},
-         "Experiment scenario (cf. Fig. 10): SMC without current feed-forward vs PD"),
+         "Experiment scenario (cf. Fig. 10)", "SMC without current feed-forward vs PD"),
         ({"saturation-aware allocation (exact)": smc, "per-thruster clipping (clip)": runs["experiment", "smc_clip"]},
-         "Experiment scenario (cf. Fig. 11): SMC with exact vs clip allocation"),
+         "Experiment scenario (cf. Fig. 11)", "SMC with exact vs clip allocation"),
         ({"exact allocation": runs["failure", "exact"], "per-thruster clipping (clip)": runs["failure", "clip"]},
          f"Simulation with thruster {FAILURE.thruster} dead from {FAILURE.at:g} s (known {FAILURE.known_after:g} s "
-         f"later), seed {sim.seed}: exact vs clip allocation"),
+         f"later)", "exact vs clip allocation"),
     )
-    makers += [(name, functools.partial(plotting.plot_comparison, group_runs, title=t))
-               for name, (group_runs, t) in zip(FIGURES[4:], comparisons)]
+    makers += [(name, functools.partial(plotting.plot_comparison, group_runs,
+                                        title=f"{where}, seed {sim.seed}: {what}"))
+               for name, (group_runs, where, what) in zip(FIGURES[4:], comparisons)]
     return makers
 
 

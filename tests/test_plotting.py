@@ -1,0 +1,252 @@
+"""The figures, checked through their matplotlib artists (not pixels): the current arrow's
+direction, text inside the figure, panel letters, the zoom on the heading error, integer
+histogram counts, the seed in the titles and hull outlines that do not coincide."""
+
+import re
+import string
+from itertools import combinations
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from matplotlib.patches import Polygon  # noqa: E402
+from matplotlib.path import Path as MplPath  # noqa: E402
+from matplotlib.text import Annotation  # noqa: E402
+
+import hauv  # noqa: E402
+from hauv import plotting, reproduce  # noqa: E402
+
+SEED = 3  # not the default 0, so a title cannot name the seed by accident
+
+
+@pytest.fixture(autouse=True)
+def close_figures():
+    yield
+    plt.close("all")
+
+
+@pytest.fixture(scope="module")
+def paper_figures(tmp_path_factory):
+    """The figures `reproduce` makes, drawn: file name -> Figure (caught at plotting.save)."""
+    figures = {}
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(plotting, "save", lambda fig, path: figures.__setitem__(Path(path).name, fig))
+        reproduce.reproduce(tmp_path_factory.mktemp("reproduce"), seed=SEED, progress=False)
+    assert list(figures) == list(reproduce.FIGURES)
+    for fig in figures.values():
+        fig.canvas.draw()
+    yield figures
+    for fig in figures.values():
+        plt.close(fig)
+
+
+def _inside(inner, outer) -> bool:
+    return outer.x0 <= inner.x0 and inner.x1 <= outer.x1 and outer.y0 <= inner.y0 and inner.y1 <= outer.y1
+
+
+# --- 1. the current arrow -----------------------------------------------------------------
+
+
+def _short(direction_deg: float) -> hauv.Scenario:
+    return hauv.Scenario(duration=1.0, current=hauv.Current.constant(0.5, direction_deg))
+
+
+def _run_figure(direction_deg):
+    return plotting.plot_run(hauv.simulate(_short(direction_deg), seed=0), panels=("trajectory",))
+
+
+def _comparison_figure(direction_deg):
+    scenario = _short(direction_deg)
+    return plotting.plot_comparison({"SMC": hauv.simulate(scenario, seed=0),
+                                     "PD": hauv.simulate(scenario, hauv.PD(), seed=0)})
+
+
+def _watch_circle_figure(direction_deg):
+    return plotting.plot_watch_circle(hauv.monte_carlo(_short(direction_deg), runs=2, keep_every=10, progress=False))
+
+
+def _arrow_ends(annotation: Annotation) -> tuple[np.ndarray, np.ndarray]:
+    """Start and tip of an annotation's arrow in display coordinates, as drawn: the shaft is
+    the first subpath of the arrow's path (the head's strokes follow)."""
+    patch = annotation.arrow_patch
+    path = patch.get_transform().transform_path(patch.get_path())
+    moves = np.flatnonzero(path.codes == MplPath.MOVETO)
+    shaft = path.vertices[: moves[1]] if moves.size > 1 else path.vertices
+    return shaft[0], shaft[-1]
+
+
+def _current_arrows(fig):
+    """(axes, arrow, label) for every current arrow of the figure."""
+    for ax in fig.axes:
+        arrows = [t for t in ax.texts if isinstance(t, Annotation) and t.arrow_patch is not None]
+        labels = [t for t in ax.texts if t.get_text().startswith("current")]
+        if arrows:
+            assert len(arrows) == 1 and len(labels) == 1
+            yield ax, arrows[0], labels[0]
+
+
+@pytest.mark.parametrize("make", [_run_figure, _comparison_figure, _watch_circle_figure],
+                         ids=["plot_run", "plot_comparison", "plot_watch_circle"])
+@pytest.mark.parametrize("direction", [0, 45, 60, 90, 135, 200, 300])
+def test_current_arrow_points_where_the_current_flows(make, direction):
+    """Marine convention: north up, east right; the direction is toward, clockwise from north.
+    So 0 deg points up, 90 deg right, 60 deg right and 30 deg above the horizontal."""
+    fig = make(direction)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    found = list(_current_arrows(fig))
+    assert found
+    for ax, arrow, label in found:
+        start, tip = _arrow_ends(arrow)
+        east, north = tip - start
+        drawn = np.degrees(np.arctan2(east, north))
+        assert abs((drawn - direction + 180) % 360 - 180) < 1.0, (drawn, direction)
+        assert np.hypot(east, north) > 20  # display pixels: an arrow, not a dot
+        # The whole arrow is inside the panel, and clear of its label for every direction.
+        box = arrow.arrow_patch.get_window_extent(renderer)
+        assert _inside(box, ax.bbox)
+        assert not box.overlaps(label.get_window_extent(renderer))
+        assert f"toward {direction:g}°" in label.get_text()
+
+
+# --- 2. the one-controller watch circle keeps its text inside the figure ------------------
+
+
+@pytest.mark.parametrize("title", [None, "Sweep"], ids=["default title", "short title"])
+@pytest.mark.parametrize("controllers", [1, 2])
+def test_watch_circle_text_lies_inside_the_figure(controllers, title):
+    """The default title is wider than a one-panel figure; with a short one, the panel
+    itself was as wide as the figure and pushed its y label out."""
+    result = hauv.monte_carlo(hauv.Scenario(duration=2.0), runs=4, keep_every=10, progress=False)
+    fig = plotting.plot_watch_circle(result if controllers == 1 else {"SMC": result, "again": result}, title=title)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    panels = [ax for ax in fig.axes if ax.axison]
+    assert len(panels) == controllers
+    texts = [fig._suptitle] + [t for ax in panels for t in (ax.title, ax.yaxis.label, ax.xaxis.label)]
+    for text in texts:
+        assert text.get_text()
+        assert _inside(text.get_window_extent(renderer), fig.bbox), text.get_text()
+    for ax in panels:
+        assert _inside(ax.get_tightbbox(renderer), fig.bbox)
+
+
+# --- 3. panel letters -----------------------------------------------------------------------
+
+
+def _panel_letters(fig) -> list[str]:
+    """The letter of every panel (an axes with a title; a colour bar has none), in order;
+    each title has one letter, at its start."""
+    titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
+    letters = [m.group(1) for t in titles if (m := re.match(r"\(([a-z])\) ", t))]
+    assert len(letters) == len(titles), titles
+    assert all(len(re.findall(r"\([a-z]\)", t)) == 1 for t in titles), titles
+    return letters
+
+
+@pytest.mark.parametrize("name", reproduce.FIGURES)
+def test_paper_figures_letter_their_panels_once_each(paper_figures, name):
+    letters = _panel_letters(paper_figures[name])
+    assert letters == list(string.ascii_lowercase[: len(letters)])  # unique, in reading order
+    assert len(letters) >= 2
+
+
+def test_a_run_with_every_panel_group_letters_each_panel_once():
+    fig = plotting.plot_run(hauv.simulate(hauv.Scenario(duration=2.0), seed=0))
+    letters = _panel_letters(fig)
+    assert letters == list(string.ascii_lowercase[: len(letters)])
+    assert len(letters) == 12  # 3 current + 2 trajectory + 4 states + 3 forces
+
+
+# --- 4. Fig. 7 zooms on the heading error after the turn ----------------------------------
+
+
+def test_fig7_heading_error_is_zoomed_on_the_residual(paper_figures):
+    fig = paper_figures["fig07_states.png"]
+    (ax,) = [ax for ax in fig.axes if "heading error" in ax.get_title()]
+    (line,) = ax.get_lines()
+    t, error = line.get_xdata(), line.get_ydata()
+    late = error[t >= t[-1] / 2]  # after the turn, as the metrics take it
+    lo, hi = ax.get_ylim()
+    assert lo <= late.min() and late.max() <= hi
+    assert hi - lo < 5.0  # deg: the turn starts at 90 deg, the residual is tenths of a degree
+    assert np.ptp(error) > 50  # the turn is drawn too, running off the panel
+
+
+# --- 5. histogram counts are whole runs ---------------------------------------------------
+
+
+@pytest.mark.parametrize("runs", [3, 6, 40])
+def test_histogram_ticks_are_whole_runs(runs):
+    result = hauv.monte_carlo(hauv.Scenario(duration=2.0), runs=runs, progress=False)
+    fig = plotting.plot_montecarlo(result)
+    fig.canvas.draw()
+    histograms = [ax for ax in fig.axes if ax.get_ylabel() == "runs per bin"]
+    assert len(histograms) == 2
+    for ax in histograms:
+        ticks = ax.get_yticks()
+        assert len(ticks) >= 2
+        np.testing.assert_array_equal(ticks, np.round(ticks))
+
+
+# --- 6. the seed is in every paper figure's title -----------------------------------------
+
+
+@pytest.mark.parametrize("name", reproduce.FIGURES)
+def test_paper_figure_titles_name_the_seed(paper_figures, name):
+    assert re.search(rf"\bseed {SEED}\b", paper_figures[name]._suptitle.get_text())
+
+
+# --- 7. hull outlines do not coincide -----------------------------------------------------
+
+
+def _hull_poses(fig) -> np.ndarray:
+    """(north, east, heading rad) of every hull outline drawn, in drawing order, read from
+    the polygons: the centre is the corners' mean, the bow the middle of the first edge."""
+    (ax,) = [ax for ax in fig.axes if "hull" in ax.get_title()]
+    poses = []
+    for polygon in (p for p in ax.patches if isinstance(p, Polygon)):
+        corners = polygon.get_xy()[:4]  # (east, north); the fifth closes the outline
+        centre, bow = corners.mean(axis=0), corners[:2].mean(axis=0)
+        east, north = bow - centre
+        poses.append((centre[1], centre[0], np.arctan2(east, north)))
+    assert f"at {len(poses)} times" in ax.get_title()
+    return np.array(poses)
+
+
+def _check_hulls_apart(poses: np.ndarray, run) -> None:
+    assert 2 <= len(poses) <= plotting.HULL_SNAPSHOTS
+    np.testing.assert_allclose(poses[0], run.state[0, :3], atol=1e-9)
+    np.testing.assert_allclose(poses[-1, :2], run.state[-1, :2], atol=1e-9)
+    # The rule: a full step apart from the earlier ones, the last at least half a step.
+    for a, b in combinations(poses, 2):
+        moved = np.hypot(*(a[:2] - b[:2]))
+        turned = np.degrees(abs(np.angle(np.exp(1j * (a[2] - b[2])))))
+        assert moved >= plotting.HULL_MIN_MOVE / 2 or turned >= plotting.HULL_MIN_TURN_DEG / 2, (a, b)
+
+
+def test_fig6_hulls_show_the_turn_without_coinciding(paper_figures):
+    sim = hauv.simulate(hauv.Scenario.paper_simulation(), seed=SEED)
+    poses = _hull_poses(paper_figures["fig06_trajectory.png"])
+    _check_hulls_apart(poses, sim)
+    # The vehicle turns 90 deg in place (it moves centimetres): start, two steps, end.
+    np.testing.assert_allclose(np.degrees(poses[:, 2]), [0, 30, 60, 90], atol=5)
+
+
+@pytest.mark.parametrize("case", ["short SMC run", "drifting PD run", "wandering run"])
+def test_hulls_are_drawn_only_where_the_vehicle_moved_or_turned(case):
+    if case == "short SMC run":  # evenly timed snapshots would pile up after the turn
+        run = hauv.simulate(hauv.Scenario.paper_simulation().replace(duration=10.0), seed=0)
+    elif case == "drifting PD run":  # over a metre downstream
+        run = hauv.simulate(hauv.Scenario.paper_experiment(), hauv.PD(), seed=0)
+    else:  # a thruster dead, clipped allocation: metres and spins, more distinct poses than snapshots
+        run = hauv.simulate(reproduce.failure_scenario(), allocation="clip", seed=0)
+    poses = _hull_poses(plotting.plot_run(run, panels=("trajectory",)))
+    _check_hulls_apart(poses, run)
+    if case == "wandering run":
+        assert len(poses) == plotting.HULL_SNAPSHOTS
