@@ -250,3 +250,29 @@ def test_hulls_are_drawn_only_where_the_vehicle_moved_or_turned(case):
     _check_hulls_apart(poses, run)
     if case == "wandering run":
         assert len(poses) == plotting.HULL_SNAPSHOTS
+
+
+def test_capability_plot_has_the_bow_up_starboard_right_and_the_envelopes_data():
+    """Read back from the artists: zero at the top, angles clockwise, the intact line is the
+    envelope (closed), the legend names every curve."""
+    from hauv.plotting import plot_capability
+
+    cap = hauv.capability(directions_deg=np.arange(0, 360, 30.0))
+    clip = hauv.capability(directions_deg=np.arange(0, 360, 30.0), allocation="clip")
+    fig = plot_capability({"exact": cap}, marks=[(60.0, 0.5, "paper")])
+    ax = fig.axes[0]
+    assert ax.get_theta_offset() == pytest.approx(np.pi / 2) and ax.get_theta_direction() == -1
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    theta, r = lines["intact"].get_data()
+    np.testing.assert_allclose(theta[:-1], np.radians(cap.directions_deg))
+    np.testing.assert_array_equal(r[:-1], cap.speed)
+    assert theta[-1] == pytest.approx(2 * np.pi) and r[-1] == r[0]
+    np.testing.assert_array_equal(lines["worst single failure"].get_data()[1][:-1], cap.worst_failure)
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend == [*(f"thruster {i} failed" for i in range(4)), "intact", "worst single failure"]
+    plt.close(fig)
+    fig = plot_capability({"exact": cap, "clip": clip}, failures=False)
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend == ["exact: intact", "exact: worst single failure", "clip: intact",
+                      "clip: worst single failure (holds none)"]
+    plt.close(fig)

@@ -10,6 +10,7 @@ from ._errors import ChoiceError, HauvError, HauvTypeError, ModelError, Paramete
 from .control import PD, SlidingMode
 from .current import Current
 from .faults import RandomFault, ThrusterFault
+from .capability import Capability, capability
 from .montecarlo import Comparison, MonteCarloResult, compare, monte_carlo, run_seed
 from .scenario import Scenario
 from .simulation import METRIC_NAMES, Run, simulate
@@ -22,6 +23,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ALLOCATION_METHODS",
+    "Capability",
     "ChoiceError",
     "Comparison",
     "Current",
@@ -45,6 +47,7 @@ __all__ = [
     "Vehicle",
     "VehicleParams",
     "allocate",
+    "capability",
     "compare",
     "monte_carlo",
     "run_seed",

@@ -32,6 +32,7 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 from matplotlib.text import OffsetFrom  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 
+from .capability import Capability  # noqa: E402, F401  (annotations)
 from .montecarlo import MonteCarloResult  # noqa: E402
 from .simulation import METRIC_NAMES, Run  # noqa: E402
 from .vehicle import FACTOR_NAMES  # noqa: E402
@@ -626,6 +627,71 @@ def plot_error_vs_fault(result: MonteCarloResult, metric: str = "max_position_er
     return fig
 
 
+def _closed(directions_deg: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Angles (rad) and values with the first point repeated at the end when the directions
+    go round the whole circle at even steps, so that the envelope's outline closes."""
+    d = np.asarray(directions_deg, dtype=float)
+    theta = np.radians(d)
+    if len(d) > 2:
+        gaps = np.diff(np.append(np.sort(d % 360.0), d.min() % 360.0 + 360.0))
+        if gaps.max() <= 1.5 * np.median(gaps):
+            return np.append(theta, theta[0] + 2 * np.pi), np.append(values, values[0])
+    return theta, values
+
+
+def plot_capability(caps: Mapping[str, "Capability"], failures: bool = True, title: Optional[str] = None,
+                    marks: Sequence[tuple[float, float, str]] = ()) -> plt.Figure:
+    """Capability envelopes on a polar plot with the bow up and starboard to the right
+    (directions the current flows toward, relative to the bow; radius the current speed
+    held, m/s). Each envelope in `caps` (label -> hauv.Capability) draws its intact
+    envelope (solid) and worst single failure (dashed, shaded); with `failures` and one
+    envelope, each thruster's failure too (thin). `marks`: (direction_deg, speed, label)
+    points, e.g. a scenario's current."""
+    if not caps:
+        raise ValueError("plot_capability needs at least one envelope")
+    fig = plt.figure(figsize=(7.5, 7.0), layout="constrained")
+    ax = fig.add_subplot(projection="polar")
+    ax.set_theta_zero_location("N")  # the bow
+    ax.set_theta_direction(-1)  # toward starboard, clockwise seen from above
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (label, cap) in enumerate(caps.items()):
+        color = colors[i % len(colors)]
+        name = f"{label}: " if len(caps) > 1 else ""
+        if failures and len(caps) == 1:
+            for k, row in enumerate(cap.speed_failed):
+                if not np.all(np.isnan(row)):
+                    ax.plot(*_closed(cap.directions_deg, row), lw=1.2, ls=(0, (1, 1.5)),
+                            color=colors[(k + 1) % len(colors)], label=f"thruster {k} failed")
+        theta, r = _closed(cap.directions_deg, cap.speed)
+        ax.plot(theta, r, lw=2.0, color=color, label=f"{name}intact")
+        worst = cap.worst_failure
+        if not np.all(np.isnan(worst)):
+            theta, r = _closed(cap.directions_deg, worst)
+            nothing = np.nanmax(worst) <= cap.tolerance
+            ax.plot(theta, r, lw=1.6, ls="--", color=color,
+                    label=f"{name}worst single failure" + (" (holds none)" if nothing else ""))
+            ax.fill(theta, r, color=color, alpha=0.12, lw=0)
+    for direction, speed, text in marks:
+        ax.plot([np.radians(direction)], [speed], marker="o", ls="none", color="k", ms=5)
+        ax.annotate(text, (np.radians(direction), speed), textcoords="offset points", xytext=(6, 4),
+                    fontsize="small")
+    ax.set_rlabel_position(180 + 22.5)
+    ax.set_xticks(np.radians(np.arange(0, 360, 45)))
+    ax.set_xticklabels(["bow 0°", "45°", "starboard 90°", "135°", "stern 180°", "225°", "port 270°", "315°"])
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g} m/s"))
+    ax.grid(alpha=0.4)
+    first = next(iter(caps.values()))
+    n = first.numbers
+    kind = "static (thrust limits)" if first.method == "static" else "time domain (Monte Carlo)"
+    default = (f"Capability envelope, {kind}: current speed held per direction it flows toward\n"
+               f"A, B, C, D = {n['A']:.2f}, {n['B']:.2f}, {n['C']:.2f}, {n['D']:.2f} m/s"
+               + (f" ({next(iter(caps))})" if len(caps) > 1 else "")
+               + (f", margin {first.margin:g}" if first.margin else ""))
+    ax.set_title(title or default, fontsize="medium", pad=18)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize="small")
+    return fig
+
+
 def save(fig: plt.Figure, path) -> None:
     """Write the figure as a PNG (120 dpi) and close it."""
     try:
@@ -635,4 +701,5 @@ def save(fig: plt.Figure, path) -> None:
 
 
 __all__ = ["plot_run", "plot_comparison", "plot_montecarlo", "plot_watch_circle", "plot_error_vs_factors", "save",
+           "plot_capability",
            "PANEL_GROUPS", "HULL_LENGTH", "HULL_WIDTH"]

@@ -1,0 +1,347 @@
+"""Capability envelopes: the strongest current a vehicle can hold its station in, per
+direction, intact and with each single thruster failed (docs/model.md §11).
+
+In the spirit of DP capability plots (DNV-ST-0111) with the ocean current in place of the
+wind: `method="static"` is Level 1, a static balance of the current's load on the vehicle
+at rest against what the thrusters can deliver; `method="simulate"` is Level 3, a Monte
+Carlo of the closed loop at each probed current.
+
+Directions are those the current flows toward, relative to the bow, measured from the bow
+toward starboard (body x toward body y), in degrees. With the vehicle at heading 0 this is
+also the current's earth-frame direction (from north toward east), as hauv.Current has it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+from ._validate import HauvTypeError, ParameterError, count, flag, instance, real
+from .control import Controller, SlidingMode
+from .current import Current
+from .faults import ThrusterFault
+from .thrusters import ThrusterLayout, allocate
+from .vehicle import Vehicle, VehicleParams
+
+METHODS = ("static", "simulate")
+ALLOCATIONS = ("exact", "clip")
+# DNV-ST-0111's capability numbers: A and C look within this of the bow.
+BOW_SECTOR_DEG = 30.0
+# Relative force mismatch below which the exact allocator's answer counts as delivering
+# the holding force (its solve is exact to rounding).
+FEASIBILITY_RTOL = 1e-9
+
+
+def holding_force(vehicle: Vehicle, speed: float, direction_deg: float) -> np.ndarray:
+    """The body force [X, Y, N] that keeps the vehicle at rest (nu = 0, heading 0) in a
+    current of `speed` m/s flowing toward `direction_deg` relative to the bow: with nu_r =
+    -nu_c the plant's M nu_dot = tau - C_A(nu_r) nu_r - D(nu_r) nu_r vanishes for tau =
+    C_A(nu_r) nu_r + D(nu_r) nu_r. Read off the plant itself: tau = -M nu_dot at tau = 0."""
+    a = math.radians(direction_deg)
+    nu_dot = vehicle.derivative(np.zeros(6), np.zeros(3), (speed * math.cos(a), speed * math.sin(a)))[3:]
+    return -vehicle.mass_matrix() @ nu_dot
+
+
+def _box(layout: ThrusterLayout, failed: Optional[int], margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each thruster's limits less the margin, and [0, 0] for a failed one."""
+    keep = 1.0 - margin
+    lo, hi = -keep * layout.reverse_max, keep * layout.forward_max
+    if failed is not None:
+        lo[failed] = hi[failed] = 0.0
+    return lo, hi
+
+
+def can_deliver(layout: ThrusterLayout, tau: np.ndarray, lo: np.ndarray, hi: np.ndarray, allocation: str,
+                weights=None) -> bool:
+    """Whether the thrusters within [lo, hi] deliver tau. "exact": some U in the box has
+    T U = tau (the exact allocator returns tau itself whenever one exists). "clip": the
+    weighted pseudo-inverse's U = T_W^+ tau already lies in the box, since clipping any
+    thruster bends the force away from tau and nothing redistributes it (as in a run with
+    allocation="clip", a failed thruster's share of T_W^+ tau is simply lost)."""
+    if allocation == "clip":
+        u = allocate(tau, layout, method="pinv", weights=weights)
+        slack = FEASIBILITY_RTOL * max(1.0, float(np.max(np.abs(u))))
+        return bool(np.all(u >= lo - slack) and np.all(u <= hi + slack))
+    u = allocate(tau, layout, method="exact", weights=weights, bounds=(lo, hi))
+    miss = np.max(np.abs(layout.matrix() @ u - tau))
+    return bool(miss <= FEASIBILITY_RTOL * max(1.0, float(np.max(np.abs(tau)))))
+
+
+def _largest_speed(holds, max_speed: float, tolerance: float, scan: int) -> float:
+    """The largest V in [0, max_speed] with holds(v) for every v up to V, to `tolerance`.
+
+    The holding force is not a ray in V (linear and quadratic drag point in different
+    directions off the axes), so feasibility need not be one interval in V: a coarse scan
+    of `scan` speeds finds the first speed that fails, and bisection then narrows the
+    step before it. max_speed itself is returned when every speed scanned holds."""
+    grid = np.linspace(0.0, max_speed, scan + 1)[1:]
+    lo = 0.0
+    for v in grid:
+        if not holds(float(v)):
+            hi = float(v)
+            break
+        lo = float(v)
+    else:
+        return max_speed
+    while hi - lo > tolerance:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if holds(mid) else (lo, mid)
+    return lo
+
+
+@dataclass(frozen=True)
+class Capability:
+    """A capability envelope: `speed` (K,) the strongest current held intact, per direction
+    (`directions_deg`, relative to the bow, toward starboard); `speed_failed` (N, K) the same
+    with thruster i dead (a row of NaN where that failure was not computed); `worst_failure`
+    (K,) the least over the computed failures. Speeds in m/s; a value equal to `max_speed`
+    means "at least this"."""
+
+    directions_deg: np.ndarray
+    speed: np.ndarray
+    speed_failed: np.ndarray
+    method: str
+    allocation: str
+    margin: float
+    max_speed: float
+    tolerance: float
+    vehicle: VehicleParams
+    thrusters: ThrusterLayout
+    options: dict = field(default_factory=dict)
+
+    @property
+    def worst_failure(self) -> np.ndarray:
+        rows = self.speed_failed[~np.all(np.isnan(self.speed_failed), axis=1)]
+        return rows.min(axis=0) if len(rows) else np.full(self.speed.shape, np.nan)
+
+    @property
+    def numbers(self) -> dict:
+        """DNV-ST-0111's capability numbers with current in place of wind, m/s: A the least
+        within +-30 deg of the bow intact, B the least over all directions intact, C and D
+        the same with the worst single failure. NaN where no direction (or no failure)
+        was computed for it."""
+        rel = (self.directions_deg + 180.0) % 360.0 - 180.0
+        bow = np.abs(rel) <= BOW_SECTOR_DEG + 1e-9
+
+        def least(v: np.ndarray, where: np.ndarray) -> float:
+            v = v[where]
+            return float(np.min(v)) if v.size and not np.all(np.isnan(v)) else math.nan
+
+        worst = self.worst_failure
+        everywhere = np.ones_like(bow)
+        return {"A": least(self.speed, bow), "B": least(self.speed, everywhere),
+                "C": least(worst, bow), "D": least(worst, everywhere)}
+
+    def format_numbers(self) -> str:
+        """One line: capability-L(A, B, C, D) = (..) m/s."""
+        n = self.numbers
+        return ("capability-L(A, B, C, D) = (" + ", ".join(f"{n[k]:.3f}" for k in "ABCD")
+                + f") m/s  [{self.method}, {self.allocation}, margin {self.margin:g}]")
+
+    def to_pandas(self):
+        """One row per direction: intact, each thruster failed, worst failure (m/s)."""
+        import pandas as pd
+
+        cols = {"speed_mps": self.speed}
+        cols.update({f"speed_failed_{i}_mps": row for i, row in enumerate(self.speed_failed)})
+        cols["worst_failure_mps"] = self.worst_failure
+        return pd.DataFrame(cols, index=pd.Index(self.directions_deg, name="direction_deg"))
+
+    def to_dict(self) -> dict:
+        """Plain numbers for JSON (NaN as None is the caller's business: see reproduce.json_safe)."""
+        return {
+            "method": self.method, "allocation": self.allocation, "margin": self.margin,
+            "max_speed_mps": self.max_speed, "tolerance_mps": self.tolerance, "options": self.options,
+            "numbers_mps": self.numbers, "directions_deg": self.directions_deg.tolist(),
+            "speed_mps": self.speed.tolist(), "speed_failed_mps": self.speed_failed.tolist(),
+            "worst_failure_mps": self.worst_failure.tolist(),
+        }
+
+    def plot(self, **kwargs):
+        """Polar plot: intact, each failure and the worst-failure envelope (hauv.plotting)."""
+        from .plotting import plot_capability
+
+        return plot_capability({self.allocation: self}, **kwargs)
+
+
+def _directions(directions_deg) -> np.ndarray:
+    if isinstance(directions_deg, (str, bytes)):
+        raise HauvTypeError("directions_deg must be a sequence of angles in degrees, got a string")
+    try:
+        seq = list(directions_deg)
+    except TypeError as exc:
+        raise HauvTypeError(f"directions_deg must be a sequence of angles in degrees, "
+                            f"got {type(directions_deg).__name__}") from exc
+    d = np.array([real("directions_deg", x) for x in seq], dtype=float)
+    if d.size == 0:
+        raise ParameterError("directions_deg is empty: give at least one direction")
+    if not np.all(np.isfinite(d)):
+        raise ParameterError(f"directions_deg = {d[~np.isfinite(d)][0]!r} is invalid: must be finite")
+    if np.any(np.abs(d) > 36000.0):
+        raise ParameterError("directions_deg is invalid: every direction must be within +-36000 deg")
+    return d
+
+
+def _failures(failed, n: int) -> list:
+    """Which single failures to compute: "all" (default), None (intact only) or one index."""
+    if failed is None:
+        return []
+    if isinstance(failed, str):
+        if failed != "all":
+            raise ParameterError(f"failed = {failed!r} is invalid: must be 'all', None or a thruster index")
+        return list(range(n))
+    return [count("failed", failed, 0, n - 1)]
+
+
+def capability(
+    vehicle: Optional[VehicleParams] = None,
+    thrusters: Optional[ThrusterLayout] = None,
+    directions_deg=range(0, 360, 10),
+    method: str = "static",
+    *,
+    allocation: str = "exact",
+    margin: float = 0.0,
+    max_speed: float = 3.0,
+    tolerance: Optional[float] = None,
+    failed="all",
+    weights=None,
+    controller: Optional[Controller] = None,
+    runs: int = 100,
+    radius: float = 1.0,
+    duration: float = 60.0,
+    dt: float = 0.01,
+    uncertainty: float = 0.35,
+    current: Optional[Current] = None,
+    seed: int = 0,
+    threads: Optional[int] = None,
+    progress: bool = False,
+) -> Capability:
+    """The capability envelope of a vehicle and its thrusters.
+
+    method "static": per direction, the largest current speed (to `tolerance`, default
+    1e-4 m/s, at most `max_speed`) whose holding force (see `holding_force`) the thrusters
+    deliver within their limits less `margin` (a fraction in [0, 1) of every limit held in
+    reserve), by the `allocation`'s rule ("exact": any force in the thrusters' reach;
+    "clip": only where the weighted pseudo-inverse needs no clipping).
+
+    method "simulate": per direction, the largest mean current speed (to `tolerance`,
+    default 0.01 m/s) at which a Monte Carlo of `runs` closed-loop runs (the `controller`,
+    default the sliding mode; `allocation`; +-`uncertainty`; a Gauss-Markov current with
+    `current`'s statistics, default the paper's, around that mean; the vehicle holding
+    heading 0 at the origin for `duration` s) keeps the 95th percentile of the maximum
+    position error within `radius` m. A diverged run counts as not holding. Every probe
+    uses the same `seed`, so the same seed gives the same envelope.
+
+    failed: "all" (every single failure, the default), None (intact only) or one thruster
+    index. A failed thruster is dead from the start and known to the allocator.
+    """
+    vehicle = VehicleParams() if vehicle is None else instance("vehicle", vehicle, VehicleParams,
+                                                               "a hauv.VehicleParams")
+    thrusters = ThrusterLayout() if thrusters is None else instance("thrusters", thrusters, ThrusterLayout,
+                                                                    "a hauv.ThrusterLayout")
+    directions = _directions(directions_deg)
+    if not isinstance(method, str):
+        raise HauvTypeError(f"method must be one of {METHODS}, got {type(method).__name__}")
+    if method not in METHODS:
+        raise ParameterError(f"method = {method!r} is invalid: must be one of {', '.join(METHODS)}")
+    if not isinstance(allocation, str):
+        raise HauvTypeError(f"allocation must be one of {ALLOCATIONS}, got {type(allocation).__name__}")
+    if allocation not in ALLOCATIONS:
+        raise ParameterError(f"allocation = {allocation!r} is invalid: must be one of {', '.join(ALLOCATIONS)}")
+    margin = real("margin", margin)
+    if not 0.0 <= margin < 1.0:
+        raise ParameterError(f"margin = {margin!r} is invalid: must be a fraction in [0, 1)")
+    max_speed = real("max_speed", max_speed)
+    if not (0.0 < max_speed <= 100.0):
+        raise ParameterError(f"max_speed = {max_speed!r} is invalid: must be in (0, 100] m/s")
+    default_tol = 1e-4 if method == "static" else 0.01
+    tolerance = default_tol if tolerance is None else real("tolerance", tolerance)
+    if not (0.0 < tolerance <= max_speed / 2):
+        raise ParameterError(f"tolerance = {tolerance!r} is invalid: must be in (0, max_speed / 2]")
+    failures = _failures(failed, len(thrusters))
+    progress = flag("progress", progress)
+
+    if method == "static":
+        holds_at = _static_probe(vehicle, thrusters, allocation, margin, weights)
+        options = {}
+        scan = 64
+    else:
+        holds_at, options = _simulated_probe(
+            vehicle, thrusters, allocation, margin, weights, controller, runs, radius, duration, dt,
+            uncertainty, current, seed, threads)
+        scan = 8
+
+    configurations = [None, *failures]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(configurations) * len(directions), unit="direction", desc=f"capability {method}")
+    speeds = {}
+    try:
+        for fail in configurations:
+            row = []
+            for d in directions:
+                row.append(_largest_speed(lambda v: holds_at(v, float(d), fail), max_speed, tolerance, scan))
+                if bar:
+                    bar.update()
+            speeds[fail] = np.array(row)
+    finally:
+        if bar:
+            bar.close()
+    failed_rows = np.full((len(thrusters), len(directions)), np.nan)
+    for i in failures:
+        failed_rows[i] = speeds[i]
+    return Capability(directions_deg=directions, speed=speeds[None], speed_failed=failed_rows, method=method,
+                      allocation=allocation, margin=margin, max_speed=max_speed, tolerance=tolerance,
+                      vehicle=vehicle, thrusters=thrusters, options=options)
+
+
+def _static_probe(vehicle, thrusters, allocation, margin, weights):
+    plant = Vehicle(vehicle)
+    boxes = {fail: _box(thrusters, fail, margin) for fail in [None, *range(len(thrusters))]}
+
+    def holds_at(v: float, d: float, fail: Optional[int]) -> bool:
+        lo, hi = boxes[fail]
+        return can_deliver(thrusters, holding_force(plant, v, d), lo, hi, allocation, weights)
+
+    return holds_at
+
+
+def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller, runs, radius, duration, dt,
+                     uncertainty, current, seed, threads):
+    from .montecarlo import monte_carlo
+    from .scenario import Scenario
+
+    controller = SlidingMode() if controller is None else controller
+    runs = count("runs", runs, 1)
+    radius = real("radius", radius)
+    if not (radius > 0.0 and math.isfinite(radius)):
+        raise ParameterError(f"radius = {radius!r} is invalid: must be finite and > 0 m")
+    template = Current.gauss_markov() if current is None else instance("current", current, Current, "a hauv.Current")
+    if margin:
+        # The margin derates every thruster in the time domain too.
+        keep = 1.0 - margin
+        thrusters = ThrusterLayout.from_thrusters(
+            [replace(t, forward_max=keep * t.forward_max, reverse_max=keep * t.reverse_max) for t in thrusters.thrusters])
+    base = Scenario(duration=duration, dt=dt, start=(0.0, 0.0, 0.0), target=(0.0, 0.0, 0.0),
+                    current=template, uncertainty=uncertainty, vehicle=vehicle, thrusters=thrusters)
+
+    def holds_at(v: float, d: float, fail: Optional[int]) -> bool:
+        # Bounds None follow the mean: the template's statistics around this probe's mean.
+        cur = replace(template, speed=v, direction_deg=d, speed_bounds=None, direction_bounds_deg=None)
+        faults = () if fail is None else (ThrusterFault(fail, at=0.0, remaining=0.0, known_after=0.0),)
+        res = monte_carlo(base.replace(current=cur, faults=faults), runs=runs, controller=controller,
+                          allocation=allocation, seed=seed, threads=threads, progress=False, weights=weights)
+        err = np.where(res.metrics["diverged"], np.inf, res.metrics["max_position_error_m"])
+        return bool(np.percentile(err, 95) <= radius)
+
+    options = {"runs": runs, "radius_m": radius, "duration_s": base.duration, "dt_s": base.dt,
+               "uncertainty": base.uncertainty, "seed": seed, "controller": type(controller).__name__}
+    return holds_at, options
+
+
+__all__ = ["Capability", "capability", "holding_force", "can_deliver", "METHODS"]
