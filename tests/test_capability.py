@@ -217,3 +217,19 @@ def test_cli_bad_options_are_errors(tmp_path, capsys, args, word):
     assert main(["capability", "--out", str(tmp_path), "--no-progress", *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and word in err
+
+
+def test_reproduce_puts_the_paper_currents_on_the_envelope():
+    """The least speed held over the relative directions each paper current sweeps through
+    in its turn (60 to -30 deg; 90 to -30 deg), from an envelope computed on just that arc."""
+    from hauv.reproduce import capability_on_paper_currents
+
+    _, out = capability_on_paper_currents()
+    for label, arc in (("simulation", np.arange(-30, 61, 5.0)), ("experiment", np.arange(-30, 91, 5.0))):
+        cap = capability(directions_deg=arc)
+        got = out[label]
+        assert got["least_held_intact_mps"] == cap.speed.min()
+        assert got["least_held_worst_failure_mps"] == cap.worst_failure.min()
+        assert got["share_of_intact"] == got["speed_mps"] / cap.speed.min()
+    # The paper's currents sit inside the intact envelope but beyond the worst failure's.
+    assert out["simulation"]["share_of_intact"] < 1 < out["simulation"]["share_of_worst_failure"]

@@ -153,7 +153,8 @@ def _panel_letters(fig) -> list[str]:
 def test_paper_figures_letter_their_panels_once_each(paper_figures, name):
     letters = _panel_letters(paper_figures[name])
     assert letters == list(string.ascii_lowercase[: len(letters)])  # unique, in reading order
-    assert len(letters) >= 2
+    # Every paper figure has several panels; the capability envelope is one polar panel.
+    assert len(letters) >= 2 or (name.startswith("capability") and len(paper_figures[name].axes) == 1)
 
 
 def test_a_run_with_every_panel_group_letters_each_panel_once():
@@ -197,7 +198,8 @@ def test_histogram_ticks_are_whole_runs(runs):
 # --- 6. the seed is in every paper figure's title -----------------------------------------
 
 
-@pytest.mark.parametrize("name", reproduce.FIGURES)
+# The static capability envelope draws nothing at random: it has no seed to name.
+@pytest.mark.parametrize("name", [f for f in reproduce.FIGURES if not f.startswith("capability")])
 def test_paper_figure_titles_name_the_seed(paper_figures, name):
     assert re.search(rf"\bseed {SEED}\b", paper_figures[name]._suptitle.get_text())
 

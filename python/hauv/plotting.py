@@ -687,7 +687,8 @@ def plot_capability(caps: Mapping[str, "Capability"], failures: bool = True, tit
                f"A, B, C, D = {n['A']:.2f}, {n['B']:.2f}, {n['C']:.2f}, {n['D']:.2f} m/s"
                + (f" ({next(iter(caps))})" if len(caps) > 1 else "")
                + (f", margin {first.margin:g}" if first.margin else ""))
-    ax.set_title(title or default, fontsize="medium", pad=18)
+    # The figure's title, not the panel's: one panel needs no letter.
+    fig.suptitle(title or default, fontsize="medium")
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize="small")
     return fig
 

@@ -53,7 +53,34 @@ PAPER_RUNS: tuple[PaperRun, ...] = (
 )
 
 FIGURES = ("fig05_current.png", "fig06_trajectory.png", "fig07_states.png", "fig08_forces.png",
-           "fig10_experiment_smc_vs_pd.png", "fig11_clip_vs_exact.png", "fig11b_failure_exact_vs_clip.png")
+           "fig10_experiment_smc_vs_pd.png", "fig11_clip_vs_exact.png", "fig11b_failure_exact_vs_clip.png",
+           "capability_paper_currents.png")
+
+# The paper's currents relative to the bow while the vehicle turns: (label, speed, relative
+# direction at the start and at the end of the turn), from Scenario.paper_simulation and
+# paper_experiment (current direction minus heading).
+PAPER_CURRENTS = (("simulation", 0.5, 60.0, 60.0 - 90.0), ("experiment", 0.514, 90.0, 90.0 - 120.0))
+
+
+@functools.lru_cache(maxsize=1)  # the figure and metrics.json share one computation
+def capability_on_paper_currents() -> tuple[Any, dict]:
+    """The paper vehicle's static envelope (exact allocation, every single failure) and, for
+    each of the paper's currents, the least speed the envelope holds over the relative
+    directions the current sweeps through during the turn, intact and with the worst
+    failure, and the current's share of it (above 1: not held there)."""
+    from .capability import capability
+
+    cap = capability(directions_deg=range(0, 360, 5))
+    rel = (cap.directions_deg + 180.0) % 360.0 - 180.0
+    out = {"numbers_mps": cap.numbers}
+    for label, speed, first, last in PAPER_CURRENTS:
+        lo, hi = sorted((first, last))
+        arc = (rel >= lo - 1e-9) & (rel <= hi + 1e-9)
+        intact, worst = float(cap.speed[arc].min()), float(cap.worst_failure[arc].min())
+        out[label] = {"speed_mps": speed, "relative_directions_deg": [first, last],
+                      "least_held_intact_mps": intact, "least_held_worst_failure_mps": worst,
+                      "share_of_intact": speed / intact, "share_of_worst_failure": speed / worst}
+    return cap, out
 
 
 def json_safe(obj: Any) -> Any:
@@ -93,6 +120,10 @@ def _figure_makers(runs: dict[tuple[str, str], Run]) -> list[tuple[str, Callable
     makers += [(name, functools.partial(plotting.plot_comparison, group_runs,
                                         title=f"{where}, seed {sim.seed}: {what}"))
                for name, (group_runs, where, what) in zip(FIGURES[4:], comparisons)]
+    marks = [(d, speed, f"{label} {speed:g} m/s" + (" (start)" if d == first else " (end of turn)"))
+             for label, speed, first, last in PAPER_CURRENTS for d in (first, last)]
+    makers.append((FIGURES[-1], lambda: plotting.plot_capability({"exact": capability_on_paper_currents()[0]},
+                                                                 marks=marks)))
     return makers
 
 
@@ -123,6 +154,7 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
     for (group, name), run in runs.items():
         metrics.setdefault(group, {})[name] = run.metrics
     metrics["seed"] = seed
+    metrics["capability"] = capability_on_paper_currents()[1]
     metrics = json_safe(metrics)
     metrics["paper_comparison"] = json_safe(paper.compare(metrics))
     write_json(out / "metrics.json", metrics)
