@@ -3,6 +3,7 @@ with messages that name the argument. Range checks live in the Rust core."""
 
 from __future__ import annotations
 
+import math
 from typing import Any, Optional
 
 import numpy as np
@@ -11,9 +12,10 @@ from ._errors import HauvError, HauvTypeError, ParameterError, ShapeError  # noq
 
 
 def real(name: str, value: Any) -> float:
-    """A real number as a float. Booleans, strings, complex numbers and other objects are
-    refused rather than converted (True is not 1.0 N, "100" is not 100 N)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+    """A real number as a float. Booleans, strings, complex numbers, times and other objects
+    are refused rather than converted (True is not 1.0 N, "100" is not 100 N)."""
+    if isinstance(value, (bool, np.bool_, np.timedelta64, np.datetime64)) or not isinstance(
+            value, (int, float, np.integer, np.floating)):
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be a real number, got {type(value).__name__}")
     try:
         return float(value)
@@ -102,6 +104,27 @@ def triple(name: str, value: Any) -> tuple[float, float, float]:
         arr = np.repeat(arr, 3)
     a = vector(name, arr, 3)
     return (float(a[0]), float(a[1]), float(a[2]))
+
+
+# The core's bound on angles (crates/hauv_core/src/error.rs, MAX_ANGLE): beyond it an angle's
+# floating-point spacing exceeds 1e-10 rad and its sine and cosine mean less and less.
+MAX_ANGLE_RAD = 1e6
+
+
+def angle_rad(name: str, value: float) -> float:
+    """A finite angle in radians within MAX_ANGLE_RAD."""
+    if not (math.isfinite(value) and abs(value) <= MAX_ANGLE_RAD):
+        raise ParameterError(f"{name} = {value!r} rad is invalid: angles must be finite with |angle| <= 1e6 rad "
+                             "(5.7e7 deg), where double-precision trigonometry still resolves 1e-10 rad")
+    return value
+
+
+def finite_result(name: str, value, inputs: str):
+    """value (a float or an array) if every entry is finite; an input so large that the
+    answer overflows is refused rather than answered with inf or NaN."""
+    if not np.all(np.isfinite(value)):
+        raise ParameterError(f"{name} overflowed for these {inputs}: they are too large for double precision")
+    return value
 
 
 def count(name: str, value: Any, minimum: int, maximum: Optional[int] = None) -> int:

@@ -32,11 +32,12 @@ limit` or `preset = "paper" | "bluerov2_heavy"`. Unknown keys, and values of the
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 from pathlib import Path
 from typing import Any, Mapping
 
-from ._hauv import HauvError
+from ._validate import HauvError, HauvTypeError, instance
 from .current import Current
 from .faults import ThrusterFault
 from .scenario import Scenario
@@ -49,9 +50,9 @@ else:  # pragma: no cover - exercised on Python < 3.11 only
     import tomli as tomllib
 
 
-class ConfigError(HauvError):
-    """A scenario file that cannot be read as a Scenario (unknown key, wrong type): a
-    hauv.HauvError (a ValueError) like every other invalid input."""
+class ConfigError(HauvError, ValueError):
+    """A scenario file that cannot be read as a Scenario (unknown key, wrong type, a path
+    that is not a readable file): a hauv.HauvError and a ValueError."""
 
 
 TOP_KEYS = ("duration", "dt", "start", "target", "uncertainty")
@@ -96,10 +97,14 @@ def _build(kind, kwargs: dict, where: str):
 def load(path) -> dict:
     """A scenario file as a dict whose keys are all known and whose values are numbers
     where numbers belong (ConfigError naming the file and key otherwise)."""
+    if isinstance(path, (bool, int, float)) or not isinstance(path, (str, bytes, os.PathLike)):
+        raise HauvTypeError(f"path must be a file name (str or os.PathLike), got {type(path).__name__}")
     source = str(path)
     try:
         with open(path, "rb") as f:
             data = tomllib.load(f)
+    except OSError as exc:  # missing, a directory, unreadable
+        raise ConfigError(f"path {source!r} cannot be read as a scenario file: {exc.strerror or exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:
@@ -135,7 +140,7 @@ def load(path) -> dict:
 
 def _preset(table: dict, presets: dict, where: str, source: str):
     name = table.get("preset", "paper")
-    if name not in presets:
+    if not isinstance(name, str) or name not in presets:
         raise ConfigError(f"{source}: {where} preset = {name!r} is unknown; allowed: {', '.join(map(repr, presets))}")
     return presets[name]()
 
@@ -144,6 +149,15 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
     """`base` changed by a loaded scenario file, then by `current` (fields of hauv.Current)
     and `overrides` (top-level scenario fields), in that order; `extra_faults` in overrides
     are added to the file's (or base's) faults."""
+    instance("base", base, Scenario, "a hauv.Scenario")
+    instance("config", config, Mapping, "a loaded scenario file (a mapping)")
+    for name in ("vehicle", "thrusters", "current"):
+        if name in config and not isinstance(config[name], Mapping):
+            raise ConfigError(f"{source}: {name!r} must be a table ([{name}]), got {config[name]!r}")
+    for name in ("thruster", "fault"):
+        if name in config and (not isinstance(config[name], (list, tuple))
+                               or not all(isinstance(t, Mapping) for t in config[name])):
+            raise ConfigError(f"{source}: {name!r} must be an array of tables ([[{name}]])")
     changes = {k: config[k] for k in TOP_KEYS if k in config}
     if "vehicle" in config:
         table = dict(config["vehicle"])
@@ -171,7 +185,10 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
     fields.update(config.get("current", {}))
     fields.update(current)
     changes["current"] = _build(Current, fields, f"the current ({source})")
-    extra_faults = tuple(overrides.pop("extra_faults", ()))
+    extra_faults = overrides.pop("extra_faults", ())
+    if not isinstance(extra_faults, (list, tuple)):
+        raise HauvTypeError(f"extra_faults must be a tuple of hauv.ThrusterFault, got {type(extra_faults).__name__}")
+    extra_faults = tuple(extra_faults)
     changes.update(overrides)
     if extra_faults:
         changes["faults"] = tuple(changes.get("faults", base.faults)) + extra_faults

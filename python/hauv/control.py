@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 
 from . import _hauv
-from ._validate import flag, triple, vector
+from ._validate import ParameterError, angle_rad, finite_result, flag, instance, triple, vector
 from .vehicle import VehicleParams
 
 
@@ -22,6 +22,13 @@ from .vehicle import VehicleParams
 def _bound(law: "_Law", vehicle: VehicleParams) -> "_hauv.ControlLaw":
     # Laws and parameters are frozen dataclasses, so they are hashable and a cache key.
     return _hauv.ControlLaw(law._spec(), vehicle.to_list())
+
+
+def _state_and_target(state, target) -> tuple[list, list]:
+    """The state and the target (heading deg -> rad) as the core takes them, both headings
+    within the angles double-precision trigonometry resolves."""
+    x, t = vector("state", state, 6).tolist(), vector("target", target, 3).tolist()
+    return [*x[:2], angle_rad("state heading psi", x[2]), *x[3:]], [t[0], t[1], angle_rad("target heading", math.radians(t[2]))]
 
 
 class _Law:
@@ -36,17 +43,17 @@ class _Law:
     def bind(self, vehicle: Optional[VehicleParams] = None) -> "_hauv.ControlLaw":
         """The law bound to a nominal model (default: the paper's vehicle). Cached: a
         caller's loop calls `force` every step, and binding validates the model each time."""
-        return _bound(self, vehicle or VehicleParams())
+        vehicle = VehicleParams() if vehicle is None else instance("vehicle", vehicle, VehicleParams,
+                                                                    "a hauv.VehicleParams or None")
+        return _bound(self, vehicle)
 
     def force(self, state, target=(0.0, 0.0, 0.0), current=(0.0, 0.0), vehicle: Optional[VehicleParams] = None) -> np.ndarray:
         """Commanded body force tau = [X, Y, N] for state [x, y, psi, u, v, r] (psi in rad),
         target (x m, y m, heading deg) and the measured earth-frame current (vx, vy) m/s."""
-        t = vector("target", target, 3)
-        return self.bind(vehicle).force(
-            vector("state", state, 6).tolist(),
-            [t[0], t[1], math.radians(t[2])],
-            vector("current", current, 2).tolist(),
-        )
+        law = self.bind(vehicle)
+        x, t = _state_and_target(state, target)
+        return finite_result("force", law.force(x, t, vector("current", current, 2).tolist()),
+                             "state, target and current")
 
 
 @dataclass(frozen=True)
@@ -79,8 +86,8 @@ class SlidingMode(_Law):
 
     def lyapunov(self, state, target=(0.0, 0.0, 0.0), vehicle: Optional[VehicleParams] = None) -> float:
         """V = 1/2 s^T M_E s of the stability proof (paper Eq. 48) on the nominal model."""
-        t = vector("target", target, 3)
-        return self.bind(vehicle).lyapunov(vector("state", state, 6).tolist(), [t[0], t[1], math.radians(t[2])])
+        law = self.bind(vehicle)
+        return finite_result("lyapunov", law.lyapunov(*_state_and_target(state, target)), "state and target")
 
 
 @dataclass(frozen=True)

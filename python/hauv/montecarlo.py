@@ -156,7 +156,9 @@ def monte_carlo(
         _check_client(client)
     seed = check_seed(seed)
     n_threads = 0 if threads is None else count("threads", threads, 1, MAX_THREADS)
-    every = 0 if keep_every is None else count("keep_every", keep_every, 1)
+    every = 0 if keep_every is None else count("keep_every", keep_every, 1, 2**63 - 1)
+    if chunk_size is not None:
+        chunk_size = count("chunk_size", chunk_size, 1, MAX_RUNS)
     kept_bytes = runs * (scenario.steps // every + 1) * 6 * 8 if every else 0
     if kept_bytes > MAX_KEPT_BYTES:
         raise ParameterError(

@@ -37,7 +37,10 @@ class Scenario:
             instance(name, getattr(self, name), kind, f"a hauv.{kind.__name__}")
         if isinstance(self.faults, (str, bytes, ThrusterFault)) or not hasattr(self.faults, "__iter__"):
             raise HauvTypeError(f"faults must be a sequence of hauv.ThrusterFault, got {type(self.faults).__name__}")
-        faults = tuple(self.faults)
+        try:
+            faults = tuple(self.faults)
+        except TypeError as exc:  # e.g. a 0-d array
+            raise HauvTypeError(f"faults must be a sequence of hauv.ThrusterFault, got {self.faults!r}") from exc
         for i, f in enumerate(faults):
             if not isinstance(f, ThrusterFault):
                 raise HauvTypeError(f"faults[{i}] must be a hauv.ThrusterFault, got {type(f).__name__}")

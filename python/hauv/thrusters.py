@@ -192,4 +192,7 @@ def allocate(tau, layout: ThrusterLayout | None = None, method: str = "exact", w
         except (TypeError, ValueError) as exc:
             raise _hauv.ShapeError(f"bounds must be a pair (lo, hi) of ({n},) arrays, got {bounds!r}") from exc
         lo, hi = vector("bounds lo", lo_, n).tolist(), vector("bounds hi", hi_, n).tolist()
+    if not isinstance(method, str):
+        raise HauvTypeError(f"method must be one of {', '.join(map(repr, ALLOCATION_METHODS))}, "
+                            f"got {type(method).__name__}")
     return _hauv.allocate(vector("tau", tau, 3).tolist(), layout._spec(), str(method), w, q, lo, hi)

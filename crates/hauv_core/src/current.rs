@@ -14,16 +14,25 @@ pub struct GaussMarkov {
     pub hi: f64,
 }
 
+/// The names a process's fields go by in errors: the mean, mu, sigma and the bounds (for
+/// the current: hauv.Current's field names, so the message names what the user wrote).
+pub struct ProcessNames {
+    pub mean: &'static str,
+    pub mu: &'static str,
+    pub sigma: &'static str,
+    pub bounds: &'static str,
+}
+
 impl GaussMarkov {
-    pub fn validate(&self, name: &'static str) -> Result<()> {
-        finite(name, self.mean)?;
-        positive("mu", self.mu)?;
-        check("sigma", self.sigma, |s| s >= 0.0, "must be finite and >= 0")?;
-        finite("lo", self.lo)?;
-        finite("hi", self.hi)?;
+    pub fn validate(&self, names: &ProcessNames) -> Result<()> {
+        finite(names.mean, self.mean)?;
+        positive(names.mu, self.mu)?;
+        check(names.sigma, self.sigma, |s| s >= 0.0, "must be finite and >= 0")?;
+        finite(names.bounds, self.lo)?;
+        finite(names.bounds, self.hi)?;
         if !(self.lo <= self.mean && self.mean <= self.hi) {
             return Err(HauvError::Parameter {
-                name: "bounds",
+                name: names.bounds,
                 value: format!("[{}, {}] around mean {}", self.lo, self.hi, self.mean),
                 allowed: "lo <= mean <= hi",
             });
@@ -100,12 +109,24 @@ impl CurrentModel {
 
     pub fn validate(&self) -> Result<()> {
         check("speed", self.speed.mean, |v| v >= 0.0, "current speed must be finite and >= 0")?;
-        self.speed.validate("speed")?;
-        check("speed lo", self.speed.lo, |v| v >= 0.0, "the lower speed bound must be >= 0")?;
-        self.direction.validate("direction")?;
-        angle("direction", self.direction.mean)?;
-        angle("direction bounds", self.direction.lo)?;
-        angle("direction bounds", self.direction.hi).map(|_| ())
+        self.speed.validate(&ProcessNames {
+            mean: "speed",
+            mu: "speed_mu",
+            sigma: "speed_sigma",
+            bounds: "speed_bounds",
+        })?;
+        check("speed_bounds", self.speed.lo, |v| v >= 0.0, "the lower speed bound must be >= 0")?;
+        // In radians here (the Python side converts from degrees).
+        let names = ProcessNames {
+            mean: "direction_deg",
+            mu: "direction_mu",
+            sigma: "direction_sigma_deg",
+            bounds: "direction_bounds_deg",
+        };
+        self.direction.validate(&names)?;
+        angle(names.mean, self.direction.mean)?;
+        angle(names.bounds, self.direction.lo)?;
+        angle(names.bounds, self.direction.hi).map(|_| ())
     }
 
     /// The per-run state, starting at the means (docs/model.md: each process starts at its mean).
@@ -228,7 +249,7 @@ mod tests {
     #[test]
     fn rejects_absurd_direction() {
         let far = CurrentModel::constant(0.5, 1e20);
-        assert!(far.validate().unwrap_err().to_string().starts_with("direction = 1e20"));
+        assert!(far.validate().unwrap_err().to_string().starts_with("direction_deg = 1e20"));
         assert!(CurrentModel::gauss_markov(0.5, -1e6 + 1.0).validate().is_ok());
     }
 }

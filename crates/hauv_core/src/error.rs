@@ -78,10 +78,8 @@ pub(crate) fn positive(name: &'static str, value: f64) -> Result<f64> {
 pub(crate) fn finite_slice(name: &'static str, values: &[f64]) -> Result<()> {
     match values.iter().find(|v| !v.is_finite()) {
         None => Ok(()),
-        Some(v) => Err(HauvError::Parameter {
-            name,
-            value: show(*v),
-            allowed: "every component must be finite",
-        }),
+        Some(v) => {
+            Err(HauvError::Parameter { name, value: show(*v), allowed: "every component must be finite" })
+        }
     }
 }

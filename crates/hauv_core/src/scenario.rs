@@ -68,7 +68,12 @@ impl Scenario {
         if self.steps() > MAX_STEPS {
             return Err(HauvError::Parameter {
                 name: "duration / dt",
-                value: format!("{} / {} = {}", show(self.duration), show(self.dt), show(self.duration / self.dt)),
+                value: format!(
+                    "{} / {} = {}",
+                    show(self.duration),
+                    show(self.dt),
+                    show(self.duration / self.dt)
+                ),
                 allowed: "a run must have at most 1e9 steps",
             });
         }

@@ -290,6 +290,8 @@ impl ClosedLoop {
             o.start(&x0);
         }
         let mut interrupted = false;
+        // Which lanes left their bounds (at any step, the last one included).
+        let mut blew_up = [false; LANES];
         for k in 0..n {
             if k % POLL_STEPS == POLL_STEPS - 1 && !obs.iter_mut().all(|o| o.keep_going()) {
                 interrupted = true;
@@ -341,6 +343,7 @@ impl ClosedLoop {
             for i in 0..LANES {
                 if alive[i] && bounded & (1 << i) == 0 {
                     alive[i] = false;
+                    blew_up[i] = true;
                     steps[i] = k + 1;
                     set_lane(&mut next, i, &rest);
                 }
@@ -356,7 +359,7 @@ impl ClosedLoop {
         }
         (0..runs)
             .map(|i| {
-                let diverged = (steps[i] < n && !(interrupted && alive[i])) || plants[i].is_err();
+                let diverged = blew_up[i] || plants[i].is_err();
                 RunSummary {
                     metrics: if diverged || interrupted { Metrics::nan() } else { acc.finish(i) },
                     factors: factors[i],
@@ -462,6 +465,7 @@ mod tests {
     use super::*;
     use crate::control::{Pd, SlidingMode};
     use crate::current::CurrentModel;
+    use crate::params::VehicleParams;
 
     fn closed_loop(sc: Scenario, ctrl: ControllerSpec, method: AllocationMethod) -> ClosedLoop {
         ClosedLoop::with_method(sc, ctrl, method).unwrap()
@@ -485,6 +489,35 @@ mod tests {
     }
 
     #[test]
+    fn a_run_that_blows_up_in_its_last_step_is_diverged() {
+        // The light BlueROV2 at dt = 0.3 s: explicit RK4 cannot follow it, and the state
+        // leaves its bounds in the first step, which is also the last of a 1-step run.
+        let sc = Scenario {
+            duration: 0.3,
+            dt: 0.3,
+            // hauv.VehicleParams.bluerov2_heavy()
+            vehicle: VehicleParams::from_array(&[
+                13.5, 0.37, 0.0, 0.0, -6.3567, -7.1206, 0.0, 0.0, -0.2215, -13.7, 0.0, 0.0, -141.0, -217.0,
+                -1.5,
+            ])
+            .unwrap(),
+            start: Vector3::new(1.0, 0.0, 0.0),
+            target: Vector3::zeros(),
+            uncertainty: 0.0,
+            ..Scenario::paper_simulation()
+        };
+        for steps in 1..=3 {
+            let cl = closed_loop(
+                Scenario { duration: 0.3 * steps as f64, ..sc },
+                ControllerSpec::SlidingMode(SlidingMode::paper()),
+                AllocationMethod::Exact,
+            );
+            let r = cl.run(0, &mut ());
+            assert!(r.diverged && r.metrics.max_position_error_m.is_nan(), "{steps} steps: {r:?}");
+        }
+    }
+
+    #[test]
     fn an_observer_stops_a_run_at_a_poll() {
         /// Says stop at its second poll.
         struct StopAtSecondPoll(usize);
@@ -502,7 +535,11 @@ mod tests {
         assert_eq!(r.steps, 2 * POLL_STEPS - 1);
         assert!(r.metrics.max_position_error_m.is_nan());
         let full = cl.run(1, &mut ());
-        assert!(!full.interrupted && full.steps == 3 * POLL_STEPS && full.metrics.max_position_error_m.is_finite());
+        assert!(
+            !full.interrupted
+                && full.steps == 3 * POLL_STEPS
+                && full.metrics.max_position_error_m.is_finite()
+        );
     }
 
     #[test]
