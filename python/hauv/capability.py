@@ -209,13 +209,13 @@ def capability(
     failed="all",
     weights=None,
     controller: Optional[Controller] = None,
-    runs: int = 100,
-    radius: float = 1.0,
-    duration: float = 60.0,
-    dt: float = 0.01,
-    uncertainty: float = 0.35,
+    runs: Optional[int] = None,
+    radius: Optional[float] = None,
+    duration: Optional[float] = None,
+    dt: Optional[float] = None,
+    uncertainty: Optional[float] = None,
     current: Optional[Current] = None,
-    seed: int = 0,
+    seed: Optional[int] = None,
     threads: Optional[int] = None,
     progress: bool = False,
 ) -> Capability:
@@ -237,6 +237,10 @@ def capability(
 
     failed: "all" (every single failure, the default), None (intact only) or one thruster
     index. A failed thruster is dead from the start and known to the allocator.
+
+    The time-domain options default to runs 100, radius 1 m, duration 60 s, dt 0.01 s,
+    uncertainty 0.35, the paper's current statistics and seed 0; given with
+    method="static", which does not use them, they are refused.
     """
     vehicle = VehicleParams() if vehicle is None else instance("vehicle", vehicle, VehicleParams,
                                                                "a hauv.VehicleParams")
@@ -264,14 +268,21 @@ def capability(
     failures = _failures(failed, len(thrusters))
     progress = flag("progress", progress)
 
+    simulate_only = dict(controller=controller, runs=runs, radius=radius, duration=duration, dt=dt,
+                         uncertainty=uncertainty, current=current, seed=seed, threads=threads)
     if method == "static":
+        given = [name for name, value in simulate_only.items() if value is not None]
+        if given:
+            raise ParameterError(f"{given[0]} = {simulate_only[given[0]]!r} is invalid with method='static': "
+                                 f"{', '.join(given)} belong to method='simulate'")
         holds_at = _static_probe(vehicle, thrusters, allocation, margin, weights)
         options = {}
         scan = 64
     else:
-        holds_at, options = _simulated_probe(
-            vehicle, thrusters, allocation, margin, weights, controller, runs, radius, duration, dt,
-            uncertainty, current, seed, threads)
+        defaults = dict(runs=100, radius=1.0, duration=60.0, dt=0.01, uncertainty=0.35, seed=0)
+        chosen = {k: (defaults[k] if simulate_only[k] is None else simulate_only[k]) for k in defaults}
+        holds_at, options = _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller,
+                                             current=current, threads=threads, **chosen)
         scan = 8
 
     configurations = [None, *failures]
@@ -316,7 +327,8 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
     from .montecarlo import monte_carlo
     from .scenario import Scenario
 
-    controller = SlidingMode() if controller is None else controller
+    controller = SlidingMode() if controller is None else instance("controller", controller, Controller,
+                                                                   "hauv.SlidingMode or hauv.PD")
     runs = count("runs", runs, 1)
     radius = real("radius", radius)
     if not (radius > 0.0 and math.isfinite(radius)):

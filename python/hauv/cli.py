@@ -12,6 +12,7 @@ import dataclasses
 import functools
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -403,7 +404,7 @@ def cmd_capability(args: argparse.Namespace) -> int:
 
     sc = _capability_vehicle(args)
     if args.method == "static":
-        for name in ("controller", "runs", "radius", "duration", "seed", "threads"):
+        for name in ("controller", "allocation", "runs", "radius", "duration", "seed", "threads"):
             if getattr(args, name) is not None:
                 raise UsageError(f"--{name} applies to --method simulate only")
     if args.direction_step <= 0 or args.direction_step > 180:
@@ -422,8 +423,9 @@ def cmd_capability(args: argparse.Namespace) -> int:
     else:
         controller = PD() if args.controller == "pd" else SlidingMode()
         runs = 100 if args.runs is None else args.runs
-        caps = {args.allocation: capability(
-            allocation=args.allocation, controller=controller, runs=runs,
+        allocation = args.allocation or "exact"
+        caps = {allocation: capability(
+            allocation=allocation, controller=controller, runs=runs,
             radius=1.0 if args.radius is None else args.radius,
             duration=60.0 if args.duration is None else args.duration, dt=sc.dt, uncertainty=sc.uncertainty,
             current=sc.current, seed=0 if args.seed is None else args.seed, threads=args.threads, **common)}
@@ -473,7 +475,8 @@ def _add_capability(sub) -> None:
                    help="single failures to compute: all (default), none, or one thruster index")
     g = p.add_argument_group("simulate only")
     g.add_argument("--controller", choices=("smc", "pd"), help="default smc")
-    g.add_argument("--allocation", choices=("exact", "clip"), default="exact", help="default %(default)s")
+    g.add_argument("--allocation", choices=("exact", "clip"),
+                   help="default exact (static computes both)")
     g.add_argument("--runs", type=int, help="Monte Carlo runs per probe (default 100)")
     g.add_argument("--radius", type=float, metavar="M", help="p95 of the max position error allowed (default 1)")
     g.add_argument("--duration", type=float, metavar="S", help="run length (default 60)")
@@ -559,8 +562,18 @@ def add_subcommands(sub) -> None:
     _add_capability(sub)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, taking "-1e-05" for a number as it takes "-1.5": its own matcher of
+    negative numbers knows no exponents and reads "--target 0 0 -1e-05" as a missing value
+    followed by an option. (A private attribute; subparsers are made of this class too.)"""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hauv",
         description="Station keeping of a hovering AUV under ocean current and model uncertainty "
                     "(sliding-mode vs PD control, saturation-aware thrust allocation). "

@@ -10,7 +10,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from . import _hauv
-from ._validate import real
+from ._validate import HauvTypeError, real
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,10 @@ class Current:
         for name in ("speed_bounds", "direction_bounds_deg"):
             if getattr(self, name) is None:
                 continue
-            b = tuple(real(name, x) for x in getattr(self, name))
+            value = getattr(self, name)
+            if not isinstance(value, (tuple, list, np.ndarray)):
+                raise HauvTypeError(f"{name} must be a pair (lo, hi) or None, got {type(value).__name__}")
+            b = tuple(real(name, x) for x in np.asarray(value, dtype=object).ravel())
             if len(b) != 2:
                 raise _hauv.ShapeError(f"{name} must be (lo, hi), got {b}")
             object.__setattr__(self, name, b)
