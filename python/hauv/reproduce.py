@@ -120,8 +120,13 @@ def _figure_makers(runs: dict[tuple[str, str], Run]) -> list[tuple[str, Callable
     makers += [(name, functools.partial(plotting.plot_comparison, group_runs,
                                         title=f"{where}, seed {sim.seed}: {what}"))
                for name, (group_runs, where, what) in zip(FIGURES[4:], comparisons)]
-    marks = [(d, speed, f"{label} {speed:g} m/s" + (" (start)" if d == first else " (end of turn)"))
-             for label, speed, first, last in PAPER_CURRENTS for d in (first, last)]
+    # One mark per point: both turns end with the current at -30 deg, 0.5 and 0.514 m/s.
+    points: dict = {}
+    for label, speed, first, last in PAPER_CURRENTS:
+        points.setdefault(first, []).append((label, speed, "start"))
+        points.setdefault(last, []).append((label, speed, "end of turn"))
+    marks = [(d, max(s for _, s, _ in at), " / ".join(f"{label} {s:g} m/s" for label, s, _ in at) + f" ({at[0][2]})")
+             for d, at in points.items()]
     makers.append((FIGURES[-1], lambda: plotting.plot_capability({"exact": capability_on_paper_currents()[0]},
                                                                  marks=marks)))
     return makers
