@@ -270,6 +270,17 @@ def capability(
 
     simulate_only = dict(controller=controller, runs=runs, radius=radius, duration=duration, dt=dt,
                          uncertainty=uncertainty, current=current, seed=seed, threads=threads)
+    # Kinds first, whatever the method: a wrong kind is a TypeError, not an unused option.
+    for name, kind, what in (("controller", Controller, "hauv.SlidingMode or hauv.PD"),
+                             ("current", Current, "a hauv.Current")):
+        if simulate_only[name] is not None:
+            instance(name, simulate_only[name], kind, what)
+    for name in ("runs", "seed", "threads"):
+        if simulate_only[name] is not None:
+            count(name, simulate_only[name], 0)
+    for name in ("radius", "duration", "dt", "uncertainty"):
+        if simulate_only[name] is not None:
+            real(name, simulate_only[name])
     if method == "static":
         given = [name for name, value in simulate_only.items() if value is not None]
         if given:

@@ -259,6 +259,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     check_controller_options(args, [args.controller])
+    if args.out is None and args.format is not None:
+        raise UsageError("--format applies to the files --out writes: give --out DIR too")
     scenario, controller = scenario_from_args(args), controller_from_args(args)
     out = None if args.out is None else output_dir(args.out)
     run = simulate(scenario, controller, allocation=args.allocation, seed=args.seed)
@@ -270,9 +272,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .plotting import plot_run, save
     from .reproduce import write_json
 
-    table = out / f"run.{args.format}"
+    fmt = args.format or "csv"
+    table = out / f"run.{fmt}"
     df = run.to_pandas()
-    if args.format == "csv":
+    if fmt == "csv":
         df.to_csv(table)
     else:
         df.to_parquet(table)
@@ -407,7 +410,7 @@ def cmd_capability(args: argparse.Namespace) -> int:
         for name in ("controller", "allocation", "runs", "radius", "duration", "seed", "threads"):
             if getattr(args, name) is not None:
                 raise UsageError(f"--{name} applies to --method simulate only")
-    if args.direction_step <= 0 or args.direction_step > 180:
+    if not 0 < args.direction_step <= 180:  # also refuses NaN
         raise UsageError(f"--direction-step {args.direction_step:g} is invalid: must be in (0, 180] deg")
     out = output_dir(args.out)
     common = dict(vehicle=sc.vehicle, thrusters=sc.thrusters, directions_deg=np.arange(0.0, 360.0, args.direction_step),
@@ -549,8 +552,8 @@ def _add_simulate(sub) -> None:
     g = p.add_argument_group("run and output")
     add_seed_option(g)
     g.add_argument("--out", metavar="DIR", help="directory for run.csv/run.parquet, metrics.json and run.png")
-    g.add_argument("--format", choices=("csv", "parquet"), default="csv",
-                   help="format of the time series (one row per sample; default %(default)s)")
+    g.add_argument("--format", choices=("csv", "parquet"),
+                   help="format of the time series (one row per sample; default csv)")
     p.set_defaults(func=cmd_simulate)
 
 

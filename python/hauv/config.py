@@ -151,6 +151,8 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
     are added to the file's (or base's) faults."""
     instance("base", base, Scenario, "a hauv.Scenario")
     instance("config", config, Mapping, "a loaded scenario file (a mapping)")
+    instance("current", current, (Mapping, tuple), "a mapping of hauv.Current fields")
+    current = dict(current)
     for name in ("vehicle", "thrusters", "current"):
         if name in config and not isinstance(config[name], Mapping):
             raise ConfigError(f"{source}: {name!r} must be a table ([{name}]), got {config[name]!r}")

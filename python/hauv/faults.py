@@ -6,6 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
+import numpy as np
+
 from . import _hauv
 from ._validate import HauvTypeError, index, optional_real, real
 
@@ -46,6 +48,8 @@ class RandomFault:
 
     def __post_init__(self) -> None:
         try:
+            if not isinstance(self.at, (tuple, list, np.ndarray)):
+                raise TypeError
             lo, hi = self.at
         except (TypeError, ValueError) as exc:
             raise HauvTypeError(f"at = {self.at!r} is invalid: must be a pair (lo, hi) of times in s") from exc

@@ -268,6 +268,8 @@ def compare(
     instance("controllers", controllers, Mapping, "a mapping of names to controllers, e.g. {'smc': hauv.SlidingMode()}")
     if not controllers:
         raise ParameterError("controllers must name at least one controller")
+    for name, c in controllers.items():
+        instance(f"controllers[{name!r}]", c, Controller, "hauv.SlidingMode or hauv.PD")
     return Comparison(
         (name, monte_carlo(scenario, runs=runs, controller=c, seed=seed, **kwargs)) for name, c in controllers.items()
     )

@@ -66,7 +66,7 @@ class Scenario:
         file's keys, tables [current], [vehicle], [thrusters] and arrays [[thruster]], [[fault]]."""
         from . import config
 
-        return config.apply(base or cls(), config.load(path), str(path))
+        return config.apply(cls() if base is None else base, config.load(path), str(path))
 
     @property
     def steps(self) -> int:

@@ -10,7 +10,7 @@ from typing import Iterable, Optional
 import numpy as np
 
 from . import _hauv
-from ._validate import HauvTypeError, optional_real, real, vector
+from ._validate import HauvTypeError, _real_array, optional_real, real, vector
 
 ALLOCATION_METHODS = ("pinv", "clip", "exact")
 
@@ -93,9 +93,12 @@ class ThrusterLayout:
         if thrusters is not None:
             if any(v is not None for v in symmetric):
                 raise HauvTypeError("give either thrusters= or the symmetric layout's theta_deg, d_f, d_s, limit, not both")
-            if isinstance(thrusters, (str, bytes, Thruster)) or not hasattr(thrusters, "__iter__"):
+            if isinstance(thrusters, (str, bytes, Thruster, dict)) or not hasattr(thrusters, "__iter__"):
                 raise HauvTypeError(f"thrusters must be a sequence of hauv.Thruster, got {type(thrusters).__name__}")
-            ts = tuple(thrusters)
+            try:
+                ts = tuple(thrusters)
+            except TypeError as exc:  # e.g. a 0-d array
+                raise HauvTypeError(f"thrusters must be a sequence of hauv.Thruster, got {thrusters!r}") from exc
             for i, t in enumerate(ts):
                 if not isinstance(t, Thruster):
                     raise HauvTypeError(f"thrusters[{i}] must be a hauv.Thruster, got {type(t).__name__}")
@@ -115,6 +118,9 @@ class ThrusterLayout:
 
     @classmethod
     def from_thrusters(cls, thrusters: Iterable[Thruster]) -> "ThrusterLayout":
+        """A layout of 3 to 8 hauv.Thruster."""
+        if thrusters is None:
+            raise HauvTypeError("thrusters must be a sequence of 3 to 8 hauv.Thruster, got None")
         return cls(thrusters=thrusters)
 
     @classmethod
@@ -187,11 +193,12 @@ def allocate(tau, layout: ThrusterLayout | None = None, method: str = "exact", w
     q = None if priority is None else vector("priority", priority, 3).tolist()
     lo = hi = None
     if bounds is not None:
-        try:
-            lo_, hi_ = bounds
-        except (TypeError, ValueError) as exc:
-            raise _hauv.ShapeError(f"bounds must be a pair (lo, hi) of ({n},) arrays, got {bounds!r}") from exc
-        lo, hi = vector("bounds lo", lo_, n).tolist(), vector("bounds hi", hi_, n).tolist()
+        if not isinstance(bounds, (tuple, list, np.ndarray)):
+            raise HauvTypeError(f"bounds must be a pair (lo, hi) of ({n},) arrays, got {type(bounds).__name__}")
+        box = _real_array("bounds", bounds)  # refuses complex, boolean and string entries first
+        if box.shape != (2, n):
+            raise _hauv.ShapeError(f"bounds must be a pair (lo, hi) of ({n},) arrays, got shape {box.shape}")
+        lo, hi = vector("bounds lo", box[0], n).tolist(), vector("bounds hi", box[1], n).tolist()
     if not isinstance(method, str):
         raise HauvTypeError(f"method must be one of {', '.join(map(repr, ALLOCATION_METHODS))}, "
                             f"got {type(method).__name__}")

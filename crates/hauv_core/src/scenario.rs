@@ -81,6 +81,17 @@ impl Scenario {
         finite_slice("target", self.target.as_slice())?;
         angle("start heading", self.start.z)?;
         angle("target heading", self.target.z)?;
+        for (name, p) in [("start", &self.start), ("target", &self.target)] {
+            check(name, p.x.abs().max(p.y.abs()), |d| d <= MAX_POSITION_M, "positions must be within 1e4 m of the origin (the simulator's frame is local; a run beyond it counts as diverged)")?;
+        }
+        for f in self.faults.as_slice() {
+            check(
+                "fault at",
+                f.at,
+                |at| at < self.duration,
+                "a failure must come before the run ends (at < duration): a later one would never act",
+            )?;
+        }
         check("uncertainty", self.uncertainty, |u| (0.0..1.0).contains(&u), "must be in [0, 1)")?;
         self.current.validate()?;
         self.vehicle.validate()?;
@@ -98,6 +109,9 @@ impl Scenario {
 pub fn steps(duration: f64, dt: f64) -> usize {
     (duration / dt).round().max(1.0) as usize
 }
+
+/// The simulator's frame is local: the kernel counts a run beyond this as diverged.
+pub const MAX_POSITION_M: f64 = 1e4;
 
 /// A bound that keeps a typo in dt from asking for an endless run.
 const MAX_STEPS: usize = 1_000_000_000;
@@ -131,6 +145,9 @@ mod tests {
         let far = Vector3::new(0.0, 0.0, 1e20);
         assert!(err(Scenario { target: far, ..base }).starts_with("target heading = 1e20"));
         assert!(err(Scenario { start: far, ..base }).starts_with("start heading"));
+        assert!(err(Scenario { target: Vector3::new(2e4, 0.0, 0.0), ..base }).starts_with("target = 20000"));
+        let late = crate::faults::ThrusterFault { thruster: 0, at: 60.0, remaining: 0.0, known_after: None };
+        assert!(err(Scenario { faults: crate::faults::Faults::new(&[late]).unwrap(), ..base }).starts_with("fault at"));
         let ok = Vector3::new(0.0, 0.0, -1e6);
         assert!(Scenario { target: ok, ..base }.validate().is_ok());
     }

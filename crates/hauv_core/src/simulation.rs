@@ -20,7 +20,7 @@ use rand_distr::{Distribution, StandardUniform};
 use simba::simd::{SimdBool, SimdValue};
 
 /// A state leaving these bounds counts as diverged: no station-keeping run gets near them.
-const MAX_POSITION_M: f64 = 1e4;
+use crate::scenario::MAX_POSITION_M;
 const MAX_SPEED: f64 = 100.0;
 
 /// Runs `$body` with `$n` bound to the thruster count as a constant, so the kernel is

@@ -20,6 +20,15 @@ use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
 /// run (per SIMD lane in a pack), starts from `init` and is stepped by `update` once per
 /// control step, after allocation, with what the step commanded and what the allocator could
 /// give. Memoryless laws use `()` and the defaults.
+/// Bounds on gains that keep every commanded force finite for every state the kernel lets
+/// a run reach (positions within 1e4 m, speeds within 100 m/s): a larger gain answers with
+/// an infinite force, which no thruster can follow and no metric can report.
+pub const MAX_GAIN: f64 = 1e9;
+/// The same for Lambda (1/s), which enters squared.
+pub const MAX_BANDWIDTH: f64 = 1e6;
+/// The narrowest boundary layer: s / phi stays finite.
+pub const MIN_LAYER: f64 = 1e-9;
+
 pub trait Controller {
     /// Generic over the lane type so one law serves one vehicle or a pack of them.
     type State<T: Real>: Copy;

@@ -1,6 +1,6 @@
 //! The PD baseline (paper Sec. IV-B; docs/model.md §7).
 
-use super::{tracking_error, Controller};
+use super::{tracking_error, Controller, MAX_GAIN};
 use crate::dynamics::Plant;
 use crate::error::{check, Result};
 use crate::lanes::Real;
@@ -23,10 +23,10 @@ impl Default for Pd {
 impl Pd {
     pub fn new(kp: [f64; 3], kd: [f64; 3]) -> Result<Self> {
         for v in kp {
-            check("kp", v, |x| x > 0.0, "every gain must be finite and > 0")?;
+            check("kp", v, |x| x > 0.0 && x <= MAX_GAIN, "every gain must be in (0, 1e9]")?;
         }
         for v in kd {
-            check("kd", v, |x| x >= 0.0, "every gain must be finite and >= 0")?;
+            check("kd", v, |x| (0.0..=MAX_GAIN).contains(&x), "every gain must be in [0, 1e9]")?;
         }
         Ok(Self { kp: kp.into(), kd: kd.into() })
     }

@@ -1,7 +1,7 @@
 //! Sliding-mode station keeping with a boundary layer (paper Eqs. 37-47), in the body-frame
 //! form of docs/model.md §7.
 
-use super::{tracking_error, Controller};
+use super::{tracking_error, Controller, MAX_BANDWIDTH, MAX_GAIN, MIN_LAYER};
 use crate::dynamics::{Plant, Vehicle};
 use crate::error::{check, Result};
 use crate::kinematics::{yaw_cross, Heading};
@@ -35,13 +35,23 @@ pub struct SlidingState<T> {
 impl SlidingMode {
     pub fn new(lam: [f64; 3], beta: [f64; 3], phi: [f64; 3], current_feedforward: bool) -> Result<Self> {
         for v in lam {
-            check("lam", v, |x| x > 0.0, "every component of Lambda must be finite and > 0")?;
+            check(
+                "lam",
+                v,
+                |x| x > 0.0 && x <= MAX_BANDWIDTH,
+                "every component of Lambda must be in (0, 1e6] 1/s",
+            )?;
         }
         for v in beta {
-            check("beta", v, |x| x >= 0.0, "every component of beta must be finite and >= 0")?;
+            check(
+                "beta",
+                v,
+                |x| (0.0..=MAX_GAIN).contains(&x),
+                "every component of beta must be in [0, 1e9]",
+            )?;
         }
         for v in phi {
-            check("phi", v, |x| x > 0.0, "every boundary-layer width must be finite and > 0")?;
+            check("phi", v, |x| x >= MIN_LAYER, "every boundary-layer width must be finite and >= 1e-9")?;
         }
         Ok(Self { lam: lam.into(), beta: beta.into(), phi: phi.into(), current_feedforward })
     }
