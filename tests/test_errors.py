@@ -51,6 +51,13 @@ nan, inf = math.nan, math.inf
         (lambda: hauv.simulate(allocation="best"), "allocation"),
         (lambda: hauv.simulate(seed=-1), "seed"),
         (lambda: hauv.run_seed(0, 2**64), "index"),
+        # Bounds that keep every answer finite and every option acting.
+        (lambda: hauv.PD(kp=(1e10, 1, 1)), "kp"),
+        (lambda: hauv.SlidingMode(lam=(1e7, 7, 10)), "lam"),
+        (lambda: hauv.SlidingMode(phi=1e-12), "phi"),
+        (lambda: hauv.Scenario(target=(2e4, 0, 0)), "target"),
+        (lambda: hauv.Scenario(duration=5.0, faults=(hauv.ThrusterFault(0, at=5.0),)), "fault at"),
+        (lambda: hauv.allocate([1, 0, 0], bounds=([0] * 4,)), "bounds"),
         (lambda: hauv.Scenario(target=(0, 0, 1e20)), "target heading"),
         (lambda: hauv.Current.constant(direction_deg=-1e20), "direction"),
     ],
@@ -83,6 +90,13 @@ SHORT = hauv.Scenario(duration=0.1)
         (lambda: hauv.monte_carlo(SHORT, runs=2, progress="no"), "progress"),
         (lambda: hauv.compare(SHORT, [hauv.PD()], runs=2), "controllers"),
         (lambda: hauv.run_seed(0, 1.0), "index"),
+        (lambda: hauv.allocate([1, 0, 0], bounds=np.zeros(3, complex)), "bounds"),
+        (lambda: hauv.allocate([1, 0, 0], method=5), "method"),
+        (lambda: hauv.ThrusterLayout.from_thrusters(None), "thrusters"),
+        (lambda: hauv.RandomFault(at={0.1: 0, 0.2: 0}), "at"),
+        (lambda: hauv.compare(SHORT, {"a": None}, runs=2), "controllers"),
+        (lambda: hauv.SlidingMode().force(np.zeros(6), vehicle=0), "vehicle"),
+        (lambda: hauv.Scenario.from_toml("x.toml", base=0), "base"),
     ],
 )
 def test_wrong_kind_raises_type_error_naming_it(make, name):

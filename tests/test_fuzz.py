@@ -366,6 +366,11 @@ def kind_of(value, k: K) -> str:
         if is_int(value):
             return "ok" if 0 <= int(value) < k.n else "value"
         return "grey" if is_grey(value) else "type"
+    if b == "only":  # a parameter that does not apply: only its default is accepted
+        d = k.choices[0]
+        if d is None:
+            return "ok" if value is None else "value"
+        return "ok" if is_real(value) and as_float(value) == float(d) else "value"
     if b == "mapping":
         # () is apply's default for `current`: an empty sequence is "nothing" too.
         empty = isinstance(value, (list, tuple)) and len(value) == 0
@@ -497,7 +502,7 @@ def check_run(run, scenario, controller, allocation, seed, caught, weights=None,
     assert np.all(np.abs(run.factors - 1.0) <= u + 1e-12), "factors outside [1-u, 1+u]"
     # Methods work on every run, diverged or not.
     pe, he, df = run.position_error(), run.heading_error_deg(), run.to_pandas()
-    assert np.array_equal(run.heading_deg, np.degrees(run.state[:, 2]))
+    assert np.array_equal(run.heading_deg, np.degrees(run.state[:, 2]), equal_nan=True)
     assert pe.shape == (k,) and he.shape == (k,) and len(df) == k
     assert df.shape[1] == 6 + 3 + 2 * N + 2
     if run.diverged:
@@ -828,6 +833,8 @@ def odd(k: K):
              "smc", ("pd",), {"a": hauv.SlidingMode(), "b": None}]))
     elif b in ("inst", "mapping"):
         near = st.sampled_from(HAUV_OBJECTS)
+    elif b == "only":
+        near = st.one_of(st.just(k.choices[0]), floats_any, ints_any, st.sampled_from(HAUV_OBJECTS))
     else:
         near = ANY
     return st.one_of(near, ANY)
@@ -988,8 +995,12 @@ def check_controller(ctrl, kw, caught) -> None:
     fields_match(ctrl, kw, kinds)
     if "current_feedforward" in kw:
         assert ctrl.current_feedforward is bool(kw["current_feedforward"])
-    f = ctrl.force(np.zeros(6), (0.1, -0.2, 10.0), (0.1, 0.2))
-    assert f.shape == (3,) and finite(f), f"{ctrl!r}.force(zeros(6), (0.1, -0.2, 10), (0.1, 0.2)) = {f}: not finite"
+    def finite_force(f, caught):
+        assert f.shape == (3,) and finite(f), f"{ctrl!r}.force(zeros(6), (0.1, -0.2, 10), (0.1, 0.2)) = {f}: not finite"
+
+    # An accepted gain so large that every force overflows: the refusal must name the gain.
+    check_rule(lambda: ctrl.force(np.zeros(6), (0.1, -0.2, 10.0), (0.1, 0.2)), list(kw), sanity=finite_force,
+               label=f"{type(ctrl).__name__}.force")
     hash(ctrl)
     simulate_ok(TINY, ctrl, names=list(kw), label="simulate(controller)")
 
@@ -1001,6 +1012,15 @@ def check_force(f, kw, caught) -> None:
     ref = kw["law"].force(kw["state"], (t[0], t[1], reduced(t[2])), kw.get("current", (0.0, 0.0)), kw.get("vehicle"))
     assert np.allclose(f, ref, rtol=1e-6, atol=1e-6), \
         f"force for target heading {t[2]} deg is {f}, for the same heading {reduced(t[2])} deg {ref}"
+
+
+def check_bound_law(law, kw) -> None:
+    """SlidingMode.bind(vehicle): the core's law (state, target with heading in rad, current),
+    the same forces as SlidingMode.force on that vehicle."""
+    state, target = [0.1, -0.2, 0.3, 0.0, 0.1, 0.0], (0.5, 0.0, 30.0)
+    got = law.force(state, [target[0], target[1], math.radians(target[2])], [0.1, 0.0])
+    want = hauv.SlidingMode().force(state, target, (0.1, 0.0), kw.get("vehicle"))
+    assert np.allclose(got, want), (got, want)
 
 
 def check_lyapunov(v, kw, caught) -> None:
@@ -1170,16 +1190,18 @@ def check_capability(cap, kw, caught) -> None:
             f"directions {d.tolist()} give {cap.speed}, the same angles mod 360 {ref.speed}"
 
 
+CAPABILITY_SIMULATE_ONLY = {"controller": None, "runs": 100, "radius": 1.0, "duration": 60.0, "dt": 0.01,
+                            "uncertainty": 0.35, "current": None, "seed": 0, "threads": None}
+
+
 def capability_kinds(kw):
     n = len(kw["thrusters"]) if isinstance(kw.get("thrusters"), hauv.ThrusterLayout) else 4
     return {"vehicle": INST(hauv.VehicleParams, optional=True), "thrusters": INST(hauv.ThrusterLayout, optional=True),
             "directions_deg": K("dirs"), "method": K("choice", choices=("static", "simulate")),
             "allocation": K("choice", choices=("exact", "clip")), "margin": REAL, "max_speed": REAL,
             "tolerance": OPT_REAL, "failed": K("failed", n=n), "weights": VEC(n, optional=True), "progress": BOOL,
-            # simulate only: with method="static" a value of the wrong kind must still be refused
-            "runs": INT(1), "radius": REAL, "duration": REAL, "dt": REAL, "uncertainty": REAL,
-            "current": INST(hauv.Current, optional=True), "seed": SEED, "threads": INT(1, 1024, optional=True),
-            "controller": INST(Controller, optional=True)}
+            # method="simulate" only: with "static" anything but the default would be ignored
+            **{name: K("only", choices=(default,)) for name, default in CAPABILITY_SIMULATE_ONLY.items()}}
 
 
 @st.composite
@@ -1238,7 +1260,8 @@ ENTRIES: dict[str, Entry] = {
         else None, aliases={"thrusters": ("rank", "thruster")}),
     "allocate": Entry(lambda kw: hauv.allocate(**kw), allocate_args(), allocate_kinds,
                       lambda U, kw, c: check_allocation(U, kw), aliases={"layout": ("weights", "bounds")}),
-    "Current": Entry(lambda kw: hauv.Current(**kw), current_kwargs(), _lift(CURRENT_KINDS), check_current),
+    "Current": Entry(lambda kw: hauv.Current(**kw), current_kwargs(), _lift(CURRENT_KINDS), check_current,
+                     aliases={"speed": ("speed_bounds",), "direction_deg": ("direction_bounds_deg",)}),
     "Current.constant": Entry(lambda kw: hauv.Current.constant(**kw),
                               st.fixed_dictionaries({"speed": fl(0, 1), "direction_deg": heading}),
                               _lift({"speed": REAL, "direction_deg": REAL}), check_constant_current),
@@ -1267,9 +1290,7 @@ ENTRIES: dict[str, Entry] = {
     "SlidingMode.bind": Entry(lambda kw: hauv.SlidingMode().bind(**kw),
                               st.fixed_dictionaries({"vehicle": st.none() | st.sampled_from(VEHICLES)}),
                               _lift({"vehicle": INST(hauv.VehicleParams, optional=True)}),
-                              lambda law, kw, c: check_force(law.force(np.zeros(6), (0.0, 0.0, 30.0)),
-                                                             {"law": hauv.SlidingMode(), "state": np.zeros(6),
-                                                              "target": (0.0, 0.0, 30.0), "vehicle": kw["vehicle"]}, c)),
+                              lambda law, kw, c: check_bound_law(law, kw)),
     "Scenario": Entry(lambda kw: hauv.Scenario(**kw), scenario_kwargs(), _lift(SCENARIO_KINDS), check_scenario,
                       aliases=SCENARIO_ALIASES),
     "Scenario.replace": Entry(lambda kw: kw["base"].replace(**{k: v for k, v in kw.items() if k != "base"}),
@@ -1519,7 +1540,8 @@ def key_aliases(key) -> tuple:
         return ("mass matrix",)
     if key == "thruster":
         return ("fault", "thrusters")
-    return ()
+    # A mean outside its bounds: the error may name either.
+    return {"speed": ("speed_bounds",), "direction_deg": ("direction_bounds_deg",)}.get(key, ())
 
 
 def _toml_path(text: str) -> Path:
@@ -1655,7 +1677,7 @@ def test_config_apply(data):
         value = data.draw(odd(CURRENT_KINDS[name]), label=name)
         kw["current"], param, verdict = {name: value}, name, kind_of(value, CURRENT_KINDS[name])
     aliases = {"extra_faults": ("fault",), "faults": ("fault",), "thrusters": ("fault", "thruster")}.get(param, ()) \
-        + (key_aliases(param) if which == "inside" else ())
+        + (key_aliases(param) if which in ("inside", "current_value") else ())
     base, config, source, current = kw.pop("base"), kw.pop("config"), kw.pop("source"), kw.pop("current")
     check_rule(lambda: hconfig.apply(base, config, source, current, **kw), param, aliases=aliases,
                wrong_kind=verdict == "type", must_refuse=verdict in ("type", "value"),
@@ -2233,8 +2255,9 @@ KNOWN = [
     ("Scenario.from_toml(path, base=0)", lambda: hauv.Scenario.from_toml(_toml_path("duration = 1.0\n"), base=0),
      "base", True),
     ("config.apply('x', {}, 'src')", lambda: hconfig.apply("x", {}, "src"), "base", True),
-    ("config.apply(TINY, {'vehicle': 5}, 'src')", lambda: hconfig.apply(TINY, {"vehicle": 5}, "src"), "vehicle", True),
-    ("config.apply(TINY, {'current': 5}, 'src')", lambda: hconfig.apply(TINY, {"current": 5}, "src"), "current", True),
+    # (the contents of a scenario mapping are judged as file content: any HauvError naming the key)
+    ("config.apply(TINY, {'vehicle': 5}, 'src')", lambda: hconfig.apply(TINY, {"vehicle": 5}, "src"), "vehicle", False),
+    ("config.apply(TINY, {'current': 5}, 'src')", lambda: hconfig.apply(TINY, {"current": 5}, "src"), "current", False),
     ("config.apply(TINY, {}, 'src', extra_faults=5)", lambda: hconfig.apply(TINY, {}, "src", extra_faults=5), "fault",
      True),
     ("simulate(allocation=np.array(['exact']))", lambda: hauv.simulate(TINY, allocation=np.array(["exact"])),
@@ -2278,15 +2301,20 @@ KNOWN = [
     ("Scenario(faults=np.array(0.0))", lambda: _scenario(faults=np.array(0.0)), "faults", True),
     ("Current.constant(speed=1.7976931348623157e308)", lambda: hauv.Current.constant(speed=1.7976931348623157e308),
      "speed", False),
-    ("capability(runs='many')", lambda: hauv.capability(directions_deg=[0.0], failed=None, runs="many"), "runs", True),
+    # Options of method="simulate" given to "static": refused (any HauvError), not ignored.
+    ("capability(runs='many')", lambda: hauv.capability(directions_deg=[0.0], failed=None, runs="many"), "runs", False),
     ("capability(controller='pd')", lambda: hauv.capability(directions_deg=[0.0], failed=None, controller="pd"),
-     "controller", True),
+     "controller", False),
     ("capability(dt=nan)", lambda: hauv.capability(directions_deg=[0.0], failed=None, dt=NAN), "dt", False),
     ("SlidingMode().force(zeros(6), target=(0, 0, 1e20))",
      lambda: hauv.SlidingMode().force(np.zeros(6), target=(0.0, 0.0, 1e20)), "target", False),
     ("SlidingMode().force(zeros(6), current=(1e300, 0))",
      lambda: hauv.SlidingMode().force(np.zeros(6), current=(1e300, 0.0)), "current", False),
     ("SlidingMode().lyapunov([1e200]*6)", lambda: hauv.SlidingMode().lyapunov([1e200] * 6), "state", False),
+    ("allocate([0,0,0], bounds=3)", lambda: hauv.allocate([0.0, 0.0, 0.0], bounds=3), "bounds", True),
+    ("run_seed(0, np.timedelta64(1, 's'))", lambda: hauv.run_seed(0, np.timedelta64(1, "s")), "index", True),
+    ("simulate(TINY, PD(kd=1.7976931348623157e308))",
+     lambda: hauv.simulate(TINY, hauv.PD(kd=1.7976931348623157e308)), ("kd", "controller"), False),
     ("simulate(Scenario(target=(1e300, 0, 0)))", lambda: hauv.simulate(_scenario(target=(1e300, 0.0, 0.0))), "target",
      False),
     ("simulate(TINY, PD(kp=1.7976931348623157e308))",
@@ -2298,6 +2326,7 @@ NAN_FROM_FINITE = {"Vehicle().derivative([1e200]*6, zeros(3))", "PD().force([1e3
 
 REFUSED_OR_CORRECT = {"Scenario(target=(0,0,1e20))", "Current(direction_deg=1e20)", *NAN_FROM_FINITE,
                       "SlidingMode().force(zeros(6), target=(0, 0, 1e20))", "simulate(TINY, PD(kp=1.7976931348623157e308))",
+                      "simulate(TINY, PD(kd=1.7976931348623157e308))",
                       "simulate(Scenario(target=(1e300, 0, 0)))"}
 
 

@@ -66,7 +66,8 @@ class Scenario:
         file's keys, tables [current], [vehicle], [thrusters] and arrays [[thruster]], [[fault]]."""
         from . import config
 
-        return config.apply(cls() if base is None else base, config.load(path), str(path))
+        base = cls() if base is None else instance("base", base, Scenario, "a hauv.Scenario or None")
+        return config.apply(base, config.load(path), str(path))
 
     @property
     def steps(self) -> int:
