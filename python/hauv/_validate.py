@@ -11,10 +11,14 @@ import numpy as np
 from ._errors import HauvError, HauvTypeError, ParameterError, ShapeError  # noqa: F401  (re-exported)
 
 
+# numpy counts booleans and time spans among its integers; neither is a number of ours.
+_NOT_NUMBERS = (bool, np.bool_, np.timedelta64, np.datetime64)
+
+
 def real(name: str, value: Any) -> float:
     """A real number as a float. Booleans, strings, complex numbers, times and other objects
     are refused rather than converted (True is not 1.0 N, "100" is not 100 N)."""
-    if isinstance(value, (bool, np.bool_, np.timedelta64, np.datetime64)) or not isinstance(
+    if isinstance(value, _NOT_NUMBERS) or not isinstance(
             value, (int, float, np.integer, np.floating)):
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be a real number, got {type(value).__name__}")
     try:
@@ -44,7 +48,7 @@ def optional_real(name: str, value: Any) -> Optional[float]:
 
 def index(name: str, value: Any) -> int:
     """A whole number (not a bool, not a float that happens to be whole)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+    if isinstance(value, _NOT_NUMBERS) or not isinstance(value, (int, np.integer)):
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be an integer, got {type(value).__name__}")
     if not 0 <= int(value) < 2**32:
         raise ParameterError(f"{name} = {value!r} is invalid: must be an index >= 0")
@@ -131,7 +135,7 @@ def count(name: str, value: Any, minimum: int, maximum: Optional[int] = None) ->
     """A whole number in [minimum, maximum]: a HauvTypeError for another kind of value
     (a bool, a float, a string), a ParameterError for one out of range."""
     allowed = f"an integer >= {minimum}" if maximum is None else f"an integer in [{minimum}, {maximum}]"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+    if isinstance(value, _NOT_NUMBERS) or not isinstance(value, (int, np.integer)):
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be {allowed}, got {type(value).__name__}")
     if int(value) < minimum or (maximum is not None and int(value) > maximum):
         raise ParameterError(f"{name} = {value!r} is invalid: must be {allowed}")
@@ -139,7 +143,7 @@ def count(name: str, value: Any, minimum: int, maximum: Optional[int] = None) ->
 
 
 def seed(value: Any) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+    if isinstance(value, _NOT_NUMBERS) or not isinstance(value, (int, np.integer)):
         raise HauvTypeError(f"seed = {value!r} is invalid: must be an integer in [0, 2**64), got {type(value).__name__}")
     v = int(value)
     if not 0 <= v < 2**64:
