@@ -13,15 +13,17 @@ vel = st.floats(-1, 1)
 ang = st.floats(-math.pi, math.pi)
 
 
-def _sliding_terms(state, psi_d, lam, phi, beta, nu_c, p: hauv.VehicleParams):
-    """docs/model.md's closed form of the proof, in numpy: s = e_dot + Lambda e, sigma = R^T s and
+def _sliding_terms(state, psi_d, lam, phi, beta, nu_c, p: hauv.VehicleParams, z=None):
+    """docs/model.md's closed form of the proof, in numpy: s = e_dot + Lambda e (offset-free,
+    with the integral z: s = e_dot + 2 Lambda e + Lambda^2 z), sigma = R^T s and
     -sigma^T D(nu_r) sigma - s^T beta sat(s / phi)."""
     x, y, psi, u, v, r = state
     c, sn = math.cos(psi), math.sin(psi)
     R = np.array([[c, -sn, 0], [sn, c, 0], [0, 0, 1.0]])
     e = np.array([-x, -y, (psi_d - psi + math.pi) % (2 * math.pi) - math.pi])
     nu = np.array([u, v, r])
-    s = -R @ nu + np.asarray(lam) * e
+    lam = np.asarray(lam)
+    s = -R @ nu + (lam * e if z is None else 2 * lam * e + lam**2 * np.asarray(z))
     sigma = R.T @ s
     ur, vr, _ = nu - nu_c
     D = np.diag([-p.x_u - p.x_uu * abs(ur), -p.y_v - p.y_vv * abs(vr), -p.n_r - p.n_rr * abs(r)])
@@ -31,8 +33,10 @@ def _sliding_terms(state, psi_d, lam, phi, beta, nu_c, p: hauv.VehicleParams):
 
 @given(pos, pos, ang, vel, vel, vel, ang, st.floats(0, 1), ang,
        st.lists(st.floats(0.5, 20), min_size=3, max_size=3), st.lists(st.floats(0.5, 50), min_size=3, max_size=3),
-       st.lists(st.floats(0.01, 1.0), min_size=3, max_size=3))
-def test_lyapunov_derivative_is_the_proofs_closed_form(x, y, psi, u, v, r, psi_d, speed, direction, lam, beta, phi):
+       st.lists(st.floats(0.01, 1.0), min_size=3, max_size=3),
+       st.none() | st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3))
+def test_lyapunov_derivative_is_the_proofs_closed_form(x, y, psi, u, v, r, psi_d, speed, direction, lam, beta, phi,
+                                                      integral):
     """With the exact model and current, along the closed loop
     V_dot = -sigma^T D(nu_r) sigma - s^T beta sat(s / phi) (docs/model.md), to rounding. dV/dt by
     a central difference of V along the plant's own derivative; the right-hand side in numpy.
@@ -40,22 +44,30 @@ def test_lyapunov_derivative_is_the_proofs_closed_form(x, y, psi, u, v, r, psi_d
     e_psi = (psi_d - psi + math.pi) % (2 * math.pi) - math.pi
     assume(abs(e_psi) < 3.0)  # away from the heading wrap, where e jumps by 2 pi
     p = hauv.VehicleParams(y_rdot=1.5, n_vdot=1.5, x_g=0.03)  # symmetric M, so V is a true energy
-    smc = hauv.SlidingMode(lam=lam, beta=beta, phi=phi)
+    # The offset-free law (an integral z given) moves z with the state: z_dot = e.
+    smc = hauv.SlidingMode(lam=lam, beta=beta, phi=phi, offset_free=integral is not None)
     plant = hauv.Vehicle(p)
     state = np.array([x, y, psi, u, v, r])
     target = (0.0, 0.0, math.degrees(psi_d))
     current = (speed * math.cos(direction), speed * math.sin(direction))
-    tau = smc.force(state, target, current, vehicle=p)
+    z = np.zeros(3) if integral is None else np.asarray(integral)
+    e = np.array([-x, -y, e_psi])
+    z_dot = np.zeros(3) if integral is None else e
+    tau = smc.force(state, target, current, vehicle=p, integral=z)
     xdot = plant.derivative(state, tau, current)
     h = 1e-6
-    v_dot = (smc.lyapunov(state + h * xdot, target, vehicle=p) - smc.lyapunov(state - h * xdot, target, vehicle=p)) / (2 * h)
+
+    def V(sign):
+        return smc.lyapunov(state + sign * h * xdot, target, vehicle=p, integral=z + sign * h * z_dot)
+
+    v_dot = (V(1) - V(-1)) / (2 * h)
     c, sn = math.cos(psi), math.sin(psi)
     nu_c = np.array([c * current[0] + sn * current[1], -sn * current[0] + c * current[1], 0.0])
-    damping, robust = _sliding_terms(state, psi_d, lam, phi, beta, nu_c, p)
+    damping, robust = _sliding_terms(state, psi_d, lam, phi, beta, nu_c, p, integral)
     scale = 1.0 + abs(damping) + abs(robust)
     assert abs(v_dot - (damping + robust)) <= 1e-5 * scale, (v_dot, damping, robust)
     assert damping + robust <= 0.0
-    assert smc.lyapunov(state, target, vehicle=p) >= 0  # V is positive definite (M symmetric part > 0)
+    assert smc.lyapunov(state, target, vehicle=p, integral=z) >= 0  # V is positive definite (M symmetric part > 0)
 
 
 def test_pd_is_a_body_frame_spring_damper():
@@ -73,3 +85,41 @@ def test_smc_at_rest_on_station_commands_the_current_drag_only_with_feedforward(
     np.testing.assert_allclose(
         hauv.SlidingMode(current_feedforward=False).force(np.zeros(6), (0, 0, 0), vc), 0.0, atol=1e-12
     )
+
+
+@given(pos, pos, ang, ang, st.lists(st.floats(-1, 1), min_size=3, max_size=3), st.floats(0.001, 0.1))
+def test_integral_steps_by_the_tracking_error_and_holds_when_saturated(x, y, psi, psi_d, z, dt):
+    smc = hauv.SlidingMode(offset_free=True)
+    state, target = [x, y, psi, 0.1, -0.2, 0.05], (0.5, -0.5, math.degrees(psi_d))
+    e = np.array([0.5 - x, -0.5 - y, (psi_d - psi + math.pi) % (2 * math.pi) - math.pi])
+    np.testing.assert_allclose(smc.integrate(z, state, target, dt), np.asarray(z) + dt * e, atol=1e-12)
+    np.testing.assert_array_equal(smc.integrate(z, state, target, dt, saturated=True), z)
+    np.testing.assert_array_equal(hauv.SlidingMode().integrate(z, state, target, dt), z)  # the paper's law has none
+
+
+def test_offset_free_run_is_the_documented_own_loop():
+    """The kernel steps the integral as SlidingMode.integrate says: rebuilding z along a run
+    (held on steps whose allocated force missed the command) gives back every commanded tau."""
+    smc = hauv.SlidingMode(current_feedforward=False, offset_free=True)
+    sc = hauv.Scenario.paper_experiment().replace(duration=8.0, uncertainty=0.0)
+    run = hauv.simulate(sc, smc, seed=1)
+    T = sc.thrusters.matrix()
+    z, held = np.zeros(3), 0
+    for k in range(len(run.tau)):
+        np.testing.assert_allclose(smc.force(run.state[k], sc.target, integral=z), run.tau[k], rtol=1e-9, atol=1e-9)
+        miss = np.abs(T @ run.thrust[k] - run.tau[k]) > 1e-6 * (1 + np.abs(run.tau[k]))
+        held += bool(miss.any())
+        z = smc.integrate(z, run.state[k], sc.target, sc.dt, saturated=bool(miss.any()))
+    assert 0 < held < len(run.tau)  # both branches of the anti-windup were taken
+
+
+def test_offset_free_sliding_mode_removes_the_offset_of_an_unmeasured_current():
+    """The paper's experiment (+-35 %, unmeasured current), 200 runs: the plain SMC keeps a
+    steady offset in its boundary layer; the offset-free law meets the issue's targets."""
+    sc = hauv.Scenario.paper_experiment()
+    plain, of = (hauv.monte_carlo(sc, runs=200, controller=hauv.SlidingMode(current_feedforward=False, offset_free=o),
+                                  seed=0, progress=False).summary() for o in (False, True))
+    assert plain["final_position_error_m"]["p95"] > 0.15  # the offset this law removes
+    assert of["final_position_error_m"]["p95"] < 0.03 and of["rms_position_error_m"]["p95"] < 0.05
+    assert of["max_heading_error_deg"]["p95"] < 1.0 and of["failure_rate"] == 0.0
+    assert of["max_thrust_n"]["max"] <= 100.0

@@ -703,13 +703,14 @@ def current_kwargs(draw):
 currents = current_kwargs().map(lambda kw: hauv.Current(**kw))
 
 
-def fault_kwargs(n):
-    return st.fixed_dictionaries({"thruster": st.integers(0, n - 1), "at": fl(0, 1), "remaining": fl(0, 0.99),
-                                  "known_after": st.none() | fl(0, 1)})
+def fault_kwargs(n, before=0.2):
+    """A failure before `before` s (a failure at or after the end of a run is refused)."""
+    return st.fixed_dictionaries({"thruster": st.integers(0, n - 1), "at": fl(0, 0.9 * before),
+                                  "remaining": fl(0, 0.99), "known_after": st.none() | fl(0, 1)})
 
 
-def faults_for(n):
-    return fault_kwargs(n).map(lambda kw: hauv.ThrusterFault(**kw))
+def faults_for(n, before=0.2):
+    return fault_kwargs(n, before).map(lambda kw: hauv.ThrusterFault(**kw))
 
 
 @st.composite
@@ -717,9 +718,10 @@ def scenario_kwargs(draw):
     layout = draw(layouts)
     # Large steps make light vehicles (the BlueROV2) diverge: the runs must say so.
     dt = draw(st.sampled_from([0.02, 0.05, 0.1, 0.2, 0.3]))
-    return {"duration": draw(fl(max(0.2, dt), 0.6)), "dt": dt, "start": draw(pose), "target": draw(pose),
+    duration = draw(fl(max(0.2, dt), 0.6))
+    return {"duration": duration, "dt": dt, "start": draw(pose), "target": draw(pose),
             "current": draw(currents), "uncertainty": draw(fl(0, 0.6)), "vehicle": draw(st.sampled_from(VEHICLES)),
-            "thrusters": layout, "faults": tuple(draw(st.lists(faults_for(len(layout)), max_size=2)))}
+            "thrusters": layout, "faults": tuple(draw(st.lists(faults_for(len(layout), duration), max_size=2)))}
 
 
 scenarios = scenario_kwargs().map(lambda kw: hauv.Scenario(**kw))
@@ -979,7 +981,9 @@ def check_fault(f, kw, caught) -> None:
     assert type(f.thruster) is int and f.thruster == int(kw["thruster"])
     fields_match(f, kw, {"at": REAL, "remaining": REAL, "known_after": OPT_REAL})
     if f.thruster < 4:
-        simulate_ok(TINY.replace(faults=(f,)), names=list(kw) + ["fault"], label="simulate(fault)")
+        s = check_rule(lambda: TINY.replace(faults=(f,)), list(kw) + ["fault"], label="Scenario(faults=(fault,))")
+        if not isinstance(s, Refused):
+            simulate_ok(s, names=list(kw) + ["fault"], label="simulate(fault)")
 
 
 def check_random_fault(rf, kw, caught) -> None:
@@ -1269,7 +1273,7 @@ ENTRIES: dict[str, Entry] = {
                                   st.fixed_dictionaries({"speed": fl(0, 1), "direction_deg": heading,
                                                          "speed_sigma": fl(0, 0.1)}),
                                   _lift({"speed": REAL, "direction_deg": REAL, "speed_sigma": REAL}), check_current),
-    "ThrusterFault": Entry(lambda kw: hauv.ThrusterFault(**kw), fault_kwargs(4),
+    "ThrusterFault": Entry(lambda kw: hauv.ThrusterFault(**kw), fault_kwargs(4, TINY.duration),
                            _lift({"thruster": INT(0), "at": REAL, "remaining": REAL, "known_after": OPT_REAL}),
                            check_fault),
     "RandomFault": Entry(lambda kw: hauv.RandomFault(**kw),
@@ -1471,7 +1475,8 @@ def toml_docs(draw):
     if draw(st.booleans()):
         faults = []
         for _ in range(draw(st.integers(1, 2))):
-            f = {"thruster": draw(st.integers(0, n - 1)), "at": draw(fl(0, 1))}
+            # before 0.3 s: the CLI run below is 0.3 s long
+            f = {"thruster": draw(st.integers(0, n - 1)), "at": draw(fl(0, 0.25))}
             if draw(st.booleans()):
                 f["remaining"] = draw(fl(0, 0.99))
             if draw(st.booleans()):
@@ -1845,7 +1850,7 @@ def cli_scenario_args(draw, montecarlo=False):
     if draw(st.booleans()):
         opts["--allocation"] = [draw(st.sampled_from(hauv.ALLOCATION_METHODS))]
     if draw(st.integers(0, 2)) == 0:
-        opts["--fault"] = [[str(draw(st.integers(0, 3))), fmt(draw(fl(0, 0.2)))]
+        opts["--fault"] = [[str(draw(st.integers(0, 3))), fmt(draw(fl(0, 0.15)))]
                            for _ in range(draw(st.integers(1, 2)))]
     if "--fault" in opts or (montecarlo and draw(st.booleans())):
         if montecarlo and "--fault" not in opts:
@@ -2311,6 +2316,7 @@ KNOWN = [
     ("SlidingMode().force(zeros(6), current=(1e300, 0))",
      lambda: hauv.SlidingMode().force(np.zeros(6), current=(1e300, 0.0)), "current", False),
     ("SlidingMode().lyapunov([1e200]*6)", lambda: hauv.SlidingMode().lyapunov([1e200] * 6), "state", False),
+    ("Scenario(faults={})", lambda: _scenario(faults={}), "faults", True),
     ("allocate([0,0,0], bounds=3)", lambda: hauv.allocate([0.0, 0.0, 0.0], bounds=3), "bounds", True),
     ("run_seed(0, np.timedelta64(1, 's'))", lambda: hauv.run_seed(0, np.timedelta64(1, "s")), "index", True),
     ("simulate(TINY, PD(kd=1.7976931348623157e308))",

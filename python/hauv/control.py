@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 
 from . import _hauv
-from ._validate import ParameterError, angle_rad, finite_result, flag, instance, triple, vector
+from ._validate import ParameterError, angle_rad, finite_result, flag, instance, real, triple, vector
 from .vehicle import VehicleParams
 
 
@@ -47,13 +47,17 @@ class _Law:
                                                                     "a hauv.VehicleParams or None")
         return _bound(self, vehicle)
 
-    def force(self, state, target=(0.0, 0.0, 0.0), current=(0.0, 0.0), vehicle: Optional[VehicleParams] = None) -> np.ndarray:
+    def force(self, state, target=(0.0, 0.0, 0.0), current=(0.0, 0.0), vehicle: Optional[VehicleParams] = None,
+              integral=None) -> np.ndarray:
         """Commanded body force tau = [X, Y, N] for state [x, y, psi, u, v, r] (psi in rad),
-        target (x m, y m, heading deg) and the measured earth-frame current (vx, vy) m/s."""
+        target (x m, y m, heading deg) and the measured earth-frame current (vx, vy) m/s.
+        integral: the offset-free sliding mode's state z (see SlidingMode.integrate;
+        default zeros, the state it starts from)."""
         law = self.bind(vehicle)
         x, t = _state_and_target(state, target)
-        return finite_result("force", law.force(x, t, vector("current", current, 2).tolist()),
-                             "state, target and current")
+        z = None if integral is None else vector("integral", integral, 3).tolist()
+        return finite_result("force", law.force(x, t, vector("current", current, 2).tolist(), z),
+                             "state, target, current and integral")
 
 
 @dataclass(frozen=True)
@@ -62,17 +66,31 @@ class SlidingMode(_Law):
 
     tau = M^ nu_ref_dot + C_RB^(nu) nu_ref + C_A^(nu_r^) nu_ref_r + D^(nu_r^) nu_ref_r + R^T beta sat(s / phi),
     s = e_dot + Lambda e. With `current_feedforward=False` the controller assumes still water.
+
+    `offset_free=True` uses the integral sliding surface s = e_dot + 2 Lambda e + Lambda^2 z
+    with z = int e dt, which removes the steady offset an unmeasured, slowly varying current
+    leaves inside the boundary layer. Why it is stable: V = 1/2 s^T M_E s obeys the same
+    V_dot = -sigma^T D sigma - s^T beta sat(s/phi) as the paper's law (only eta_r_dot and
+    its derivative change, consistently), so s reaches and stays in the boundary layer; on
+    s = 0 each axis obeys z'' + 2 Lambda z' + Lambda^2 z = 0 (both poles at -Lambda), and at
+    rest inside the layer e = z' = 0 whatever constant force z then balances. Anti-windup:
+    z holds on steps whose force the allocator could not deliver (conditional integration).
+    In a run z lives per run in the kernel and starts at zero; in your own loop keep it
+    yourself: z = law.integrate(z, state, target, dt, saturated) after each step, z = zeros
+    to reset, and pass it as force(..., integral=z).
     """
 
     lam: tuple = (7.0, 7.0, 10.0)
     beta: tuple = (0.5, 0.5, 0.5)
     phi: tuple = (0.1, 0.1, 0.1)
     current_feedforward: bool = True
+    offset_free: bool = False
 
     def __post_init__(self) -> None:
         for name in ("lam", "beta", "phi"):
             object.__setattr__(self, name, triple(name, getattr(self, name)))
         object.__setattr__(self, "current_feedforward", flag("current_feedforward", self.current_feedforward))
+        object.__setattr__(self, "offset_free", flag("offset_free", self.offset_free))
         self._validate()
 
     def _spec(self) -> dict:
@@ -82,12 +100,28 @@ class SlidingMode(_Law):
             "beta": list(self.beta),
             "phi": list(self.phi),
             "current_feedforward": self.current_feedforward,
+            "offset_free": self.offset_free,
         }
 
-    def lyapunov(self, state, target=(0.0, 0.0, 0.0), vehicle: Optional[VehicleParams] = None) -> float:
-        """V = 1/2 s^T M_E s of the stability proof (paper Eq. 48) on the nominal model."""
+    def lyapunov(self, state, target=(0.0, 0.0, 0.0), vehicle: Optional[VehicleParams] = None,
+                 integral=None) -> float:
+        """V = 1/2 s^T M_E s of the stability proof (paper Eq. 48) on `vehicle`'s model
+        (default the nominal one); integral: the offset-free law's z."""
         law = self.bind(vehicle)
-        return finite_result("lyapunov", law.lyapunov(*_state_and_target(state, target)), "state and target")
+        z = None if integral is None else vector("integral", integral, 3).tolist()
+        return finite_result("lyapunov", law.lyapunov(*_state_and_target(state, target), z),
+                             "state, target and integral")
+
+    def integrate(self, integral, state, target=(0.0, 0.0, 0.0), dt: float = 0.01, saturated: bool = False) -> np.ndarray:
+        """The offset-free law's state after one control step of dt s at `state`: z + e dt,
+        or z itself if `saturated` (the thrusters could not deliver the step's force). For
+        the paper's law (offset_free=False) z stays as it is."""
+        d = real("dt", dt)
+        if not (d > 0.0 and math.isfinite(d)):
+            raise ParameterError(f"dt = {dt!r} is invalid: must be finite and > 0")
+        x, t = _state_and_target(state, target)
+        z = vector("integral", integral, 3).tolist()
+        return np.array(self.bind().integrate(z, x, t, d, flag("saturated", saturated)))
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ class Scenario:
         object.__setattr__(self, "target", tuple(vector("target", self.target, 3).tolist()))
         for name, kind in (("current", Current), ("vehicle", VehicleParams), ("thrusters", ThrusterLayout)):
             instance(name, getattr(self, name), kind, f"a hauv.{kind.__name__}")
-        if isinstance(self.faults, (str, bytes, ThrusterFault)) or not hasattr(self.faults, "__iter__"):
+        if isinstance(self.faults, (str, bytes, ThrusterFault, dict)) or not hasattr(self.faults, "__iter__"):
             raise HauvTypeError(f"faults must be a sequence of hauv.ThrusterFault, got {type(self.faults).__name__}")
         try:
             faults = tuple(self.faults)

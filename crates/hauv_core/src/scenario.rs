@@ -147,7 +147,8 @@ mod tests {
         assert!(err(Scenario { start: far, ..base }).starts_with("start heading"));
         assert!(err(Scenario { target: Vector3::new(2e4, 0.0, 0.0), ..base }).starts_with("target = 20000"));
         let late = crate::faults::ThrusterFault { thruster: 0, at: 60.0, remaining: 0.0, known_after: None };
-        assert!(err(Scenario { faults: crate::faults::Faults::new(&[late]).unwrap(), ..base }).starts_with("fault at"));
+        assert!(err(Scenario { faults: crate::faults::Faults::new(&[late]).unwrap(), ..base })
+            .starts_with("fault at"));
         let ok = Vector3::new(0.0, 0.0, -1e6);
         assert!(Scenario { target: ok, ..base }.validate().is_ok());
     }

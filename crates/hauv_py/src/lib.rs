@@ -62,27 +62,67 @@ impl ControlLaw {
         Ok(Self { law: spec::controller(&controller)?, model: convert::vehicle(&params)? })
     }
 
+    /// The law's force; `integral` is the sliding mode's z (its state; zeros if None).
+    #[pyo3(signature = (state, target, current, integral=None))]
     fn force<'py>(
         &self,
         py: Python<'py>,
         state: Vec<f64>,
         target: Vec<f64>,
         current: Vec<f64>,
+        integral: Option<Vec<f64>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        use hauv_core::Controller;
         let s = fixed::<6>("state", &state)?;
         let target = vector3("target", &target)?;
         let c = fixed::<2>("current", &current)?;
-        let tau = self.law.force_once(self.model.plant(), &s.into(), &target, &c.into());
+        let tau = match (&self.law, integral) {
+            (ControllerSpec::SlidingMode(law), Some(z)) => {
+                law.force(self.model.plant(), &vector3("integral", &z)?, &s.into(), &target, &c.into())
+            }
+            _ => self.law.force_once(self.model.plant(), &s.into(), &target, &c.into()),
+        };
         Ok(Array1::from_iter(tau.iter().copied()).into_pyarray(py))
     }
 
     /// `V = 1/2 sigma^T M^ sigma` of the SMC proof (Eq. 48); `None` for other laws.
-    fn lyapunov(&self, state: Vec<f64>, target: Vec<f64>) -> PyResult<Option<f64>> {
+    #[pyo3(signature = (state, target, integral=None))]
+    fn lyapunov(
+        &self,
+        state: Vec<f64>,
+        target: Vec<f64>,
+        integral: Option<Vec<f64>>,
+    ) -> PyResult<Option<f64>> {
+        let s = fixed::<6>("state", &state)?;
+        let target = vector3("target", &target)?;
+        let z = match integral {
+            Some(z) => vector3("integral", &z)?,
+            None => hauv_core::nalgebra::Vector3::zeros(),
+        };
+        Ok(match &self.law {
+            ControllerSpec::SlidingMode(c) => Some(c.lyapunov(&self.model, &s.into(), &target, &z)),
+            ControllerSpec::Pd(_) => None,
+        })
+    }
+
+    /// The sliding mode's integral after one step of `dt` (held where `saturated`); the
+    /// integral unchanged for laws without one.
+    fn integrate(
+        &self,
+        integral: Vec<f64>,
+        state: Vec<f64>,
+        target: Vec<f64>,
+        dt: f64,
+        saturated: bool,
+    ) -> PyResult<Vec<f64>> {
+        let z = vector3("integral", &integral)?;
         let s = fixed::<6>("state", &state)?;
         let target = vector3("target", &target)?;
         Ok(match &self.law {
-            ControllerSpec::SlidingMode(c) => Some(c.lyapunov(&self.model, &s.into(), &target)),
-            ControllerSpec::Pd(_) => None,
+            ControllerSpec::SlidingMode(c) => {
+                c.integrate(&z, &s.into(), &target, dt, saturated).iter().copied().collect()
+            }
+            ControllerSpec::Pd(_) => integral,
         })
     }
 }

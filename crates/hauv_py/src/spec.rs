@@ -142,6 +142,8 @@ pub struct LawSpec {
     #[pyo3(default)]
     current_feedforward: Option<bool>,
     #[pyo3(default)]
+    offset_free: Option<bool>,
+    #[pyo3(default)]
     kp: Option<[f64; 3]>,
     #[pyo3(default)]
     kd: Option<[f64; 3]>,
@@ -164,7 +166,8 @@ pub fn controller(c: &LawSpec) -> PyResult<ControllerSpec> {
                 gains("phi", c.phi)?,
                 c.current_feedforward.unwrap_or(true),
             )
-            .map_err(to_py)?,
+            .map_err(to_py)?
+            .with_offset_free(c.offset_free.unwrap_or(false)),
         )),
         "pd" => Ok(ControllerSpec::Pd(Pd::new(gains("kp", c.kp)?, gains("kd", c.kd)?).map_err(to_py)?)),
         other => Err(to_py(hauv_core::HauvError::Choice {

@@ -12,14 +12,6 @@ use crate::kinematics::{wrap_angle, Heading};
 use crate::lanes::Real;
 use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
 
-/// A control law: the commanded body-frame force `tau` for a state, a constant target
-/// `eta_d = [x_d, y_d, psi_d]` and the measured earth-frame current, evaluated on the
-/// controller's nominal model `model` (the plant the law believes in, not the true one).
-///
-/// A law may carry state from step to step (an integral, an observer): `State` lives per
-/// run (per SIMD lane in a pack), starts from `init` and is stepped by `update` once per
-/// control step, after allocation, with what the step commanded and what the allocator could
-/// give. Memoryless laws use `()` and the defaults.
 /// Bounds on gains that keep every commanded force finite for every state the kernel lets
 /// a run reach (positions within 1e4 m, speeds within 100 m/s): a larger gain answers with
 /// an infinite force, which no thruster can follow and no metric can report.
@@ -29,6 +21,14 @@ pub const MAX_BANDWIDTH: f64 = 1e6;
 /// The narrowest boundary layer: s / phi stays finite.
 pub const MIN_LAYER: f64 = 1e-9;
 
+/// A control law: the commanded body-frame force `tau` for a state, a constant target
+/// `eta_d = [x_d, y_d, psi_d]` and the measured earth-frame current, evaluated on the
+/// controller's nominal model `model` (the plant the law believes in, not the true one).
+///
+/// A law may carry state from step to step (an integral, an observer): `State` lives per
+/// run (per SIMD lane in a pack), starts from `init` and is stepped by `update` once per
+/// control step, after allocation, with what the step commanded and what the allocator could
+/// give. Memoryless laws use `()` and the defaults.
 pub trait Controller {
     /// Generic over the lane type so one law serves one vehicle or a pack of them.
     type State<T: Real>: Copy;

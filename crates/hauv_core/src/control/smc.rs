@@ -1,7 +1,7 @@
 //! Sliding-mode station keeping with a boundary layer (paper Eqs. 37-47), in the body-frame
 //! form of docs/model.md §7.
 
-use super::{tracking_error, Controller, MAX_BANDWIDTH, MAX_GAIN, MIN_LAYER};
+use super::{tracking_error, ControlStep, Controller, MAX_BANDWIDTH, MAX_GAIN, MIN_LAYER};
 use crate::dynamics::{Plant, Vehicle};
 use crate::error::{check, Result};
 use crate::kinematics::{yaw_cross, Heading};
@@ -19,7 +19,15 @@ pub struct SlidingMode {
     /// Use the measured current as the disturbance estimate F^_dis; without it the
     /// controller assumes still water (the paper's experiment).
     pub current_feedforward: bool,
+    /// The integral sliding surface `s = e_dot + 2 Lambda e + Lambda^2 z`, `z = int e dt`,
+    /// which removes the steady offset an unmeasured, slowly varying current leaves
+    /// (docs/model.md §7). Off: the paper's `s = e_dot + Lambda e`.
+    pub offset_free: bool,
 }
+
+/// Relative mismatch between the allocated and the commanded force beyond which a step
+/// counts as saturated and the integral of the offset-free law holds (anti-windup).
+pub const SATURATED_RTOL: f64 = 1e-6;
 
 /// The sliding variables at one state: `s = e_dot + Lambda e` (Eq. 39) and the body-frame
 /// reference velocity and acceleration it defines.
@@ -53,7 +61,18 @@ impl SlidingMode {
         for v in phi {
             check("phi", v, |x| x >= MIN_LAYER, "every boundary-layer width must be finite and >= 1e-9")?;
         }
-        Ok(Self { lam: lam.into(), beta: beta.into(), phi: phi.into(), current_feedforward })
+        Ok(Self {
+            lam: lam.into(),
+            beta: beta.into(),
+            phi: phi.into(),
+            current_feedforward,
+            offset_free: false,
+        })
+    }
+
+    /// The same law with the integral sliding surface on or off.
+    pub fn with_offset_free(self, offset_free: bool) -> Self {
+        Self { offset_free, ..self }
     }
 
     /// The paper's gains on the paper's vehicle, with current feed-forward.
@@ -63,35 +82,97 @@ impl SlidingMode {
             beta: Vector3::repeat(0.5),
             phi: Vector3::repeat(0.1),
             current_feedforward: true,
+            offset_free: false,
         }
     }
 
-    /// `s`, `nu_ref = R^T eta_r_dot` and `nu_ref_dot = R^T eta_r_ddot - S(r) nu_ref` with
-    /// `eta_r_dot = Lambda e`, `eta_r_ddot = Lambda e_dot` for a constant target.
+    /// `s`, `nu_ref = R^T eta_r_dot` and `nu_ref_dot = R^T eta_r_ddot - S(r) nu_ref` for a
+    /// constant target, with `eta_r_dot = Lambda e`, `eta_r_ddot = Lambda e_dot`, or with the
+    /// offset-free surface `eta_r_dot = 2 Lambda e + Lambda^2 z`, `eta_r_ddot = 2 Lambda e_dot
+    /// + Lambda^2 e` (z, the integral of e, is ignored by the paper's surface).
     #[inline(always)]
-    pub fn sliding_state<T: Real>(&self, state: &Vector6<T>, target: &Vector3<T>) -> SlidingState<T> {
+    pub fn sliding_state<T: Real>(
+        &self,
+        state: &Vector6<T>,
+        target: &Vector3<T>,
+        z: &Vector3<T>,
+    ) -> SlidingState<T> {
         let (e, e_dot, heading) = tracking_error(state, target);
         let lam = self.lam.map(T::splat);
-        let eta_r_dot = lam.component_mul(&e);
+        let (eta_r_dot, eta_r_ddot) = if self.offset_free {
+            // On s = 0 each axis obeys z'' + 2 Lambda z' + Lambda^2 z = 0 (z' = e): both
+            // poles at -Lambda, and at rest e = 0 whatever constant force z balances.
+            let lam2 = lam.component_mul(&lam);
+            let twice = |v: Vector3<T>| v.map(|x| x + x);
+            (
+                twice(lam.component_mul(&e)) + lam2.component_mul(z),
+                twice(lam.component_mul(&e_dot)) + lam2.component_mul(&e),
+            )
+        } else {
+            (lam.component_mul(&e), lam.component_mul(&e_dot))
+        };
         let nu_ref = heading.to_body(&eta_r_dot);
-        let nu_ref_dot = heading.to_body(&lam.component_mul(&e_dot)) - yaw_cross(state[5], &nu_ref);
+        let nu_ref_dot = heading.to_body(&eta_r_ddot) - yaw_cross(state[5], &nu_ref);
         SlidingState { s: e_dot + eta_r_dot, heading, nu_ref, nu_ref_dot }
     }
 
     /// The Lyapunov function of the proof, `V = 1/2 s^T M_E s = 1/2 sigma^T M sigma` with
-    /// `sigma = R^T s = nu_ref - nu` (Eq. 48), using the controller's model M^.
-    pub fn lyapunov(&self, model: &Vehicle, state: &Vector6<f64>, target: &Vector3<f64>) -> f64 {
-        let ss = self.sliding_state(state, target);
+    /// `sigma = R^T s = nu_ref - nu` (Eq. 48), using `model`'s M; `z` is the offset-free
+    /// law's integral (ignored otherwise).
+    pub fn lyapunov(
+        &self,
+        model: &Vehicle,
+        state: &Vector6<f64>,
+        target: &Vector3<f64>,
+        z: &Vector3<f64>,
+    ) -> f64 {
+        let ss = self.sliding_state(state, target, z);
         let nu = Vector3::new(state[3], state[4], state[5]);
         model.kinetic_energy(&(ss.nu_ref - nu))
+    }
+
+    /// One step of the offset-free law's integral: `z + e dt` where `hold` is false, `z`
+    /// where it is true (a step whose force the thrusters could not deliver: conditional
+    /// integration, so z cannot wind up against the limits). The paper's law keeps z = 0.
+    #[inline(always)]
+    pub fn integrate<T: Real>(
+        &self,
+        z: &Vector3<T>,
+        state: &Vector6<T>,
+        target: &Vector3<T>,
+        dt: f64,
+        hold: T::SimdBool,
+    ) -> Vector3<T> {
+        if !self.offset_free {
+            return *z;
+        }
+        let (e, _, _) = tracking_error(state, target);
+        let dt = T::splat(dt);
+        Vector3::from_fn(|i, _| z[i].select(hold, z[i] + e[i] * dt))
     }
 }
 
 impl Controller for SlidingMode {
-    type State<T: Real> = ();
+    /// The integral z of the tracking error (zero, and never stepped, for the paper's law).
+    type State<T: Real> = Vector3<T>;
 
     #[inline(always)]
-    fn init<T: Real>(&self) {}
+    fn init<T: Real>(&self) -> Vector3<T> {
+        Vector3::zeros()
+    }
+
+    #[inline(always)]
+    fn update<T: Real, const N: usize>(&self, z: &mut Vector3<T>, step: &ControlStep<'_, T, N>) {
+        if !self.offset_free {
+            return;
+        }
+        let (cmd, miss) = (step.commanded, step.allocated() - step.commanded);
+        let tol = |i: usize| T::splat(SATURATED_RTOL) * (T::one() + cmd[i].simd_abs());
+        let hold = miss[0].simd_abs().simd_gt(tol(0))
+            | miss[1].simd_abs().simd_gt(tol(1))
+            | miss[2].simd_abs().simd_gt(tol(2));
+        *z = self.integrate(z, step.state, step.target, step.dt, hold);
+    }
 
     /// `tau = M^ nu_ref_dot + C_RB^(nu) nu_ref + C_A^(nu_r^) nu_ref_r + D^(nu_r^) nu_ref_r
     ///        + R^T beta sat(s / phi)` (Eq. 46 in the body frame; docs/model.md §10 readings 6 and 7).
@@ -99,12 +180,12 @@ impl Controller for SlidingMode {
     fn force<T: Real>(
         &self,
         m: &Plant<T>,
-        _memory: &(),
+        z: &Vector3<T>,
         state: &Vector6<T>,
         target: &Vector3<T>,
         vc_ef: &Vector2<T>,
     ) -> Vector3<T> {
-        let ss = self.sliding_state(state, target);
+        let ss = self.sliding_state(state, target, z);
         let nu = Vector3::new(state[3], state[4], state[5]);
         let nu_c = if self.current_feedforward {
             ss.heading.to_body(&Vector3::new(vc_ef.x, vc_ef.y, T::zero()))
@@ -146,10 +227,13 @@ mod tests {
             x in -2.0..2.0f64, y in -2.0..2.0f64, psi in -3.1..3.1f64,
             u in -1.0..1.0f64, v in -1.0..1.0f64, r in -1.0..1.0f64,
             psi_d in -3.1..3.1f64, speed in 0.0..1.0f64, dir in -3.1..3.1f64,
-            ff in proptest::bool::ANY,
+            ff in proptest::bool::ANY, offset_free in proptest::bool::ANY,
+            zx in -0.5..0.5f64, zy in -0.5..0.5f64, zpsi in -0.5..0.5f64,
         ) {
             let veh = offset_cg_vehicle();
-            let mut smc = SlidingMode::paper();
+            // The offset-free law's integral z moves with the state: z_dot = e.
+            let z = Vector3::new(zx, zy, zpsi);
+            let mut smc = SlidingMode::paper().with_offset_free(offset_free);
             let speed = if ff { speed } else { 0.0 }; // without feed-forward the model is exact only in still water
             smc.current_feedforward = ff;
             let vc = Vector2::new(speed * dir.cos(), speed * dir.sin());
@@ -158,12 +242,13 @@ mod tests {
             // Stay away from the heading-error wrap, where e jumps by 2 pi.
             let e_psi = crate::kinematics::wrap_angle(psi_d - psi);
             prop_assume!(e_psi.abs() < 3.0);
-            let tau = smc.force(veh.plant(), &(), &state, &target, &vc);
+            let tau = smc.force(veh.plant(), &z, &state, &target, &vc);
             let xdot = veh.derivative(&state, &tau, &vc);
             let h = 1e-6;
-            let vdot_fd = (smc.lyapunov(&veh, &(state + xdot * h), &target)
-                         - smc.lyapunov(&veh, &(state - xdot * h), &target)) / (2.0 * h);
-            let ss = smc.sliding_state(&state, &target);
+            let zdot = if offset_free { crate::control::tracking_error(&state, &target).0 } else { Vector3::zeros() };
+            let vdot_fd = (smc.lyapunov(&veh, &(state + xdot * h), &target, &(z + zdot * h))
+                         - smc.lyapunov(&veh, &(state - xdot * h), &target, &(z - zdot * h))) / (2.0 * h);
+            let ss = smc.sliding_state(&state, &target, &z);
             let nu = Vector3::new(u, v, r);
             let sigma = ss.nu_ref - nu;
             let nu_r = nu - current_in_body(psi, &vc);
@@ -181,7 +266,7 @@ mod tests {
         let smc = SlidingMode::paper();
         let vc = Vector2::new(0.3, 0.0);
         let state = Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let tau = smc.force(Vehicle::paper().plant(), &(), &state, &Vector3::zeros(), &vc);
+        let tau = smc.force(Vehicle::paper().plant(), &Vector3::zeros(), &state, &Vector3::zeros(), &vc);
         // nu_r = nu_ref_r = -nu_c = (-0.3, 0, 0): the current drags the vehicle along +x with
         // (72 + 227.18 * 0.3) * 0.3 N, and D^ nu_ref_r commands exactly that against it.
         let drag = (72.0 + 227.18 * 0.3) * 0.3;
