@@ -87,6 +87,8 @@ def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: b
         g.add_argument("--controller", choices=CONTROLLERS, default="smc", help=controller_help)
     g.add_argument("--no-feedforward", action="store_true",
                    help="SMC: do not use the measured current (as in the paper's experiment)")
+    g.add_argument("--offset-free", action="store_true",
+                   help="SMC: integral sliding surface, no steady offset under an unmeasured current")
     g.add_argument("--lam", type=float, nargs=3, metavar=("A", "B", "C"),
                    help="SMC sliding-surface slopes Lambda, 1/s (paper: 7 7 10)")
     g.add_argument("--beta", type=float, nargs=3, metavar=("A", "B", "C"),
@@ -176,11 +178,12 @@ def controller_from_args(args: argparse.Namespace, kind: Optional[str] = None):
 
     if (kind or args.controller) == "pd":
         return PD(**given("kp", "kd"))
-    return SlidingMode(current_feedforward=not args.no_feedforward, **given("lam", "beta", "phi"))
+    return SlidingMode(current_feedforward=not args.no_feedforward, offset_free=args.offset_free,
+                       **given("lam", "beta", "phi"))
 
 
 # The options each controller reads; given for a controller not run, they would be ignored.
-_CONTROLLER_OPTIONS = {"smc": ("lam", "beta", "phi", "no_feedforward"), "pd": ("kp", "kd")}
+_CONTROLLER_OPTIONS = {"smc": ("lam", "beta", "phi", "no_feedforward", "offset_free"), "pd": ("kp", "kd")}
 
 
 def check_controller_options(args: argparse.Namespace, kinds) -> None:

@@ -48,6 +48,9 @@ PAPER_RUNS: tuple[PaperRun, ...] = (
     PaperRun("experiment", "pd", "experiment, PD", Scenario.paper_experiment, PD, "exact"),
     PaperRun("experiment", "smc_clip", "experiment, SMC, clip allocation", Scenario.paper_experiment,
              lambda: SlidingMode(current_feedforward=False), "clip"),
+    # Beyond the paper: the same experiment with the offset-free (integral) sliding surface.
+    PaperRun("experiment", "smc_offset_free", "experiment, offset-free SMC", Scenario.paper_experiment,
+             lambda: SlidingMode(current_feedforward=False, offset_free=True), "exact"),
     PaperRun("failure", "exact", "simulation, thruster 2 dead at 10 s, exact", failure_scenario, SlidingMode, "exact"),
     PaperRun("failure", "clip", "simulation, thruster 2 dead at 10 s, clip", failure_scenario, SlidingMode, "clip"),
 )
@@ -109,8 +112,8 @@ def _figure_makers(runs: dict[tuple[str, str], Run]) -> list[tuple[str, Callable
               for name, group in zip(FIGURES[:4], plotting.PANEL_GROUPS)]
     # (runs, scenario, what is compared); every title names the seed, as the ones above do.
     comparisons = (
-        ({"SMC": smc, "PD": runs["experiment", "pd"]},
-         "Experiment scenario (cf. Fig. 10)", "SMC without current feed-forward vs PD"),
+        ({"SMC": smc, "PD": runs["experiment", "pd"], "offset-free SMC (hauv)": runs["experiment", "smc_offset_free"]},
+         "Experiment scenario (cf. Fig. 10)", "SMC without current feed-forward vs PD, and hauv's offset-free SMC"),
         ({"saturation-aware allocation (exact)": smc, "per-thruster clipping (clip)": runs["experiment", "smc_clip"]},
          "Experiment scenario (cf. Fig. 11)", "SMC with exact vs clip allocation"),
         ({"exact allocation": runs["failure", "exact"], "per-thruster clipping (clip)": runs["failure", "clip"]},
