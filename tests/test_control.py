@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
@@ -123,3 +124,35 @@ def test_offset_free_sliding_mode_removes_the_offset_of_an_unmeasured_current():
     assert of["final_position_error_m"]["p95"] < 0.03 and of["rms_position_error_m"]["p95"] < 0.05
     assert of["max_heading_error_deg"]["p95"] < 1.0 and of["failure_rate"] == 0.0
     assert of["max_thrust_n"]["max"] <= 100.0
+
+
+@pytest.mark.parametrize("offset_free", [False, True])
+@pytest.mark.parametrize("start", [(0.5, -0.3, 0.0), (-1.0, 2.0, 170.0), (0.0, 0.0, -60.0)])
+def test_lyapunov_never_rises_along_unsaturated_runs(offset_free, start):
+    """The nominal plant (no uncertainty), a constant current fed forward, thrusters too strong
+    to saturate, pinv allocation: V falls from every sample to the next, up to rounding.
+    (The force is held over each step, so a fast law can see V rise within a step: the
+    offset-free law from 80 deg off its heading rises by 6e-5 V(0) at t = 0.13 s with
+    dt = 0.01 s, and not at all with dt = 0.005 s, the step used here.)"""
+    sc = hauv.Scenario(duration=20.0, dt=0.005, uncertainty=0.0, current=hauv.Current.constant(0.5, 60.0), start=start,
+                       target=(0.0, 0.0, 90.0), thrusters=hauv.ThrusterLayout(limit=1e6))
+    law = hauv.SlidingMode(offset_free=offset_free)
+    run = hauv.simulate(sc, law, allocation="pinv")
+    assert run.metrics["saturated_fraction"] == 0.0
+    V = law.lyapunov_along(run)
+    assert V[-1] < 1e-9 * V[0]
+    assert np.diff(V).max() <= 1e-12 * V[0]
+
+
+def test_lyapunov_rises_only_where_the_thrusters_saturate():
+    """With the paper's 100 N thrusters and a 1.2 m/s current from astern, beyond what they
+    can hold (1.09 m/s, see hauv.capability), V rises: and every rise falls on a step where
+    some thruster delivered its limit."""
+    sc = hauv.Scenario(duration=20.0, uncertainty=0.0, current=hauv.Current.constant(1.2, 0.0),
+                       start=(0.5, -0.3, 0.0), target=(0.0, 0.0, 90.0))
+    law = hauv.SlidingMode(offset_free=True)
+    run = hauv.simulate(sc, law, allocation="exact")
+    V = law.lyapunov_along(run)
+    rises = np.flatnonzero(np.diff(V) > 1e-12 * V[0])
+    at_limit = np.any(np.abs(run.thrust_actual) >= 100.0 * (1 - 1e-9), axis=1)
+    assert rises.size > 0 and np.all(at_limit[rises]), run.t[rises[~at_limit[rises]]]

@@ -2317,6 +2317,8 @@ KNOWN = [
      lambda: hauv.SlidingMode().force(np.zeros(6), current=(1e300, 0.0)), "current", False),
     ("SlidingMode().lyapunov([1e200]*6)", lambda: hauv.SlidingMode().lyapunov([1e200] * 6), "state", False),
     ("Scenario(faults={})", lambda: _scenario(faults={}), "faults", True),
+    ("allocate([1,0,0], bounds=(np.full(4, -50+3j), [50.0]*4))",
+     lambda: hauv.allocate([1.0, 0.0, 0.0], bounds=(np.full(4, -50 + 3j), [50.0] * 4)), "bounds", True),
     ("allocate([0,0,0], bounds=3)", lambda: hauv.allocate([0.0, 0.0, 0.0], bounds=3), "bounds", True),
     ("run_seed(0, np.timedelta64(1, 's'))", lambda: hauv.run_seed(0, np.timedelta64(1, "s")), "index", True),
     ("simulate(TINY, PD(kd=1.7976931348623157e308))",

@@ -82,7 +82,8 @@ def _real_array(name: str, value: Any) -> np.ndarray:
         # numpy absorbs a boolean among integers ([1, True, 3] is an int array): look at each.
         for x in _leaves(value):
             real(name, x)
-    elif raw.dtype.kind not in "iuf":
+    # Arrays nested in a list are not leaves: their dtype speaks for them (a complex one too).
+    if raw.dtype.kind not in "iufO":
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be real numbers, got {raw.dtype} values")
     try:
         return raw.astype(float)

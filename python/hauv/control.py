@@ -112,6 +112,27 @@ class SlidingMode(_Law):
         return finite_result("lyapunov", law.lyapunov(*_state_and_target(state, target), z),
                              "state, target and integral")
 
+    def lyapunov_along(self, run, vehicle: Optional[VehicleParams] = None) -> np.ndarray:
+        """V = 1/2 s^T M_E s at every sample of a hauv.Run of this law (n + 1,), on
+        `vehicle`'s M (default the run's nominal vehicle; give the true plant's to follow
+        the proof's V). The offset-free law's integral is replayed from the run as the
+        kernel stepped it (held on steps whose allocated force missed the command)."""
+        from .simulation import Run
+
+        instance("run", run, Run, "a hauv.Run")
+        if run.controller != self:
+            raise ParameterError(f"run was made by {run.controller!r}, not by this law")
+        vehicle = run.scenario.vehicle if vehicle is None else vehicle
+        sc, T = run.scenario, run.scenario.thrusters.matrix()
+        z, out = np.zeros(3), np.empty(len(run.state))
+        for k, x in enumerate(run.state):
+            out[k] = self.lyapunov(x, sc.target, vehicle=vehicle, integral=z)
+            if self.offset_free and k < len(run.tau):
+                tau = run.tau[k]
+                missed = bool(np.any(np.abs(T @ run.thrust[k] - tau) > 1e-6 * (1 + np.abs(tau))))
+                z = self.integrate(z, x, sc.target, sc.dt, saturated=missed)
+        return out
+
     def integrate(self, integral, state, target=(0.0, 0.0, 0.0), dt: float = 0.01, saturated: bool = False) -> np.ndarray:
         """The offset-free law's state after one control step of dt s at `state`: z + e dt,
         or z itself if `saturated` (the thrusters could not deliver the step's force). For
