@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 import hauv
-from hauv.capability import capability, holding_force
+from hauv.envelopes import capability, holding_force
 
 P = hauv.VehicleParams()
 
@@ -165,20 +165,28 @@ def test_wrong_kinds_are_type_errors_naming_the_field(kwargs, word):
     assert isinstance(info.value, hauv.HauvError)
 
 
-@given(st.floats(0, 360))
-def test_clip_envelope_is_where_the_pseudo_inverse_needs_no_clipping(direction):
-    """numpy's pseudo-inverse of T: within the limits just below the reported clip speed,
-    beyond them just above. With a thruster dead its share of T^+ tau is lost, so clipping
-    holds no current at all unless that share happens to vanish."""
+@given(st.floats(0, 360), st.sampled_from([None, 0, 1, 2, 3]))
+def test_clip_envelope_is_where_the_clipped_pseudo_inverse_holds(direction, failed):
+    """numpy's pseudo-inverse of T: intact, T^+ tau within the limits just below the reported
+    clip speed and beyond them just above. With a thruster dead, the loop settles on the
+    command whose clipped T^+ delivers tau: U = P T^+ (T P T^+)^-1 tau (P zeroes the dead
+    thruster), which with three thrusters left is the only U giving tau, so clip holds what
+    exact holds."""
     lay, v = hauv.ThrusterLayout.paper(), hauv.Vehicle()
-    cap = capability(directions_deg=[direction], allocation="clip")
-    speed, pinv = cap.speed[0], np.linalg.pinv(lay.matrix())
-    assert np.all(np.abs(pinv @ holding_force(v, speed * (1 - 1e-3), direction)) <= 100.0)
-    assert np.any(np.abs(pinv @ holding_force(v, speed + 5e-4, direction)) > 100.0)
-    for i in range(4):
-        share = (pinv @ holding_force(v, 0.01, direction))[i]
-        if abs(share) > 1e-6:
-            assert cap.speed_failed[i, 0] <= cap.tolerance
+    cap = capability(directions_deg=[direction], allocation="clip", failed=failed)
+    speed = cap.speed[0] if failed is None else cap.speed_failed[failed, 0]
+    T, pinv, P = lay.matrix(), np.linalg.pinv(lay.matrix()), np.eye(4)
+    if failed is not None:
+        P[failed, failed] = 0.0
+
+    def thrusts(s):
+        return P @ pinv @ np.linalg.solve(T @ P @ pinv, holding_force(v, s, direction))
+
+    assert np.all(np.abs(thrusts(speed * (1 - 1e-3))) <= 100.0)
+    assert np.any(np.abs(thrusts(speed + 5e-4)) > 100.0)
+    if failed is not None:
+        exact = capability(directions_deg=[direction], failed=failed).speed_failed[failed, 0]
+        assert speed == pytest.approx(exact, abs=2 * cap.tolerance)
 
 
 def test_cli_writes_the_envelopes_and_prints_the_numbers(tmp_path, capsys):

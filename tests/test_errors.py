@@ -55,7 +55,7 @@ nan, inf = math.nan, math.inf
         (lambda: hauv.PD(kp=(1e10, 1, 1)), "kp"),
         (lambda: hauv.SlidingMode(lam=(1e7, 7, 10)), "lam"),
         (lambda: hauv.SlidingMode(phi=1e-12), "phi"),
-        (lambda: hauv.Scenario(target=(2e4, 0, 0)), "target"),
+        (lambda: hauv.Scenario(target=(2e3, 0, 0)), "target"),
         (lambda: hauv.Scenario(duration=5.0, faults=(hauv.ThrusterFault(0, at=5.0),)), "fault at"),
         (lambda: hauv.allocate([1, 0, 0], bounds=([0] * 4,)), "bounds"),
         (lambda: hauv.Scenario(target=(0, 0, 1e20)), "target heading"),

@@ -1179,7 +1179,10 @@ def check_capability(cap, kw, caught) -> None:
     rows = range(N) if isinstance(failed, str) else ([] if failed is None else [int(failed)])
     for i in range(N):
         if i in rows:
-            assert finite(cap.speed_failed[i]) and np.all(cap.speed_failed[i] <= cap.speed + 2 * cap.tolerance), \
+            # Only exact allocation is monotone: clipping's intact pseudo-inverse can saturate a
+            # thruster that the one solution left after a failure spares.
+            assert finite(cap.speed_failed[i]) and (
+                cap.allocation != "exact" or np.all(cap.speed_failed[i] <= cap.speed + 2 * cap.tolerance)), \
                 f"thruster {i} failed holds more ({cap.speed_failed[i]}) than intact ({cap.speed})"
         else:
             assert np.all(np.isnan(cap.speed_failed[i]))

@@ -275,6 +275,5 @@ def test_capability_plot_has_the_bow_up_starboard_right_and_the_envelopes_data()
     plt.close(fig)
     fig = plot_capability({"exact": cap, "clip": clip}, failures=False)
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert legend == ["exact: intact", "exact: worst single failure", "clip: intact",
-                      "clip: worst single failure (holds none)"]
+    assert legend == ["exact: intact", "exact: worst single failure", "clip: intact", "clip: worst single failure"]
     plt.close(fig)

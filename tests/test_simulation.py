@@ -150,29 +150,37 @@ def test_steps_follow_the_cores_one_rounding_rule():
 @pytest.mark.skipif(not hasattr(__import__("signal"), "SIGINT") or __import__("sys").platform == "win32",
                     reason="POSIX signals")
 def test_ctrl_c_stops_a_long_simulation():
-    """The core polls Python's signal handlers while it runs: SIGINT during a 2e7-step run
-    (about 10 s) raises KeyboardInterrupt out of simulate within moments, not at its end."""
+    """The core polls Python's signal handlers while it runs: SIGINT one second into a run
+    raises KeyboardInterrupt out of simulate at once, not at its end. The run's length is
+    set from this machine's speed (a 1e6-step run timed first) to last about 20 s, so the
+    test does not depend on how fast the machine is."""
     import signal
     import subprocess
     import sys
     import time
 
     code = ("import sys, time, hauv\n"
-            "sc = hauv.Scenario(duration=20000.0, dt=0.001)\n"
-            "print('ready', flush=True)\n"
+            "t = time.monotonic()\n"
+            "hauv.simulate(hauv.Scenario(duration=1000.0, dt=0.001), hauv.PD())\n"
+            "per_step = (time.monotonic() - t) / 1e6\n"
+            "steps = min(int(20.0 / per_step), 25_000_000)\n"
+            "sc = hauv.Scenario(duration=steps * 0.001, dt=0.001)\n"
+            "print('ready', steps * per_step, flush=True)\n"
             "t = time.monotonic()\n"
             "try:\n"
             "    hauv.simulate(sc, hauv.PD())\n"
             "except KeyboardInterrupt:\n"
             "    print('interrupted after', time.monotonic() - t, flush=True)\n")
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-    assert p.stdout.readline().strip() == "ready"
+    ready = p.stdout.readline().split()
+    assert ready[0] == "ready"
+    expected = float(ready[1])
     time.sleep(1.0)
     p.send_signal(signal.SIGINT)
-    out, _ = p.communicate(timeout=120)
+    out, _ = p.communicate(timeout=300)
     assert p.returncode == 0 and out.startswith("interrupted after"), out
-    # A run that ignored the signal would have finished its ~10 s before raising.
-    assert float(out.split()[-1]) < 5.0, out
+    # A run that ignored the signal would have gone on to its end (about `expected` s).
+    assert float(out.split()[-1]) < 0.5 * expected, (out, expected)
 
 
 def test_run_repr_is_a_short_summary_of_its_own_numbers():

@@ -10,7 +10,7 @@ from ._errors import ChoiceError, HauvError, HauvTypeError, ModelError, Paramete
 from .control import PD, SlidingMode
 from .current import Current
 from .faults import RandomFault, ThrusterFault
-from .capability import Capability, capability
+from .envelopes import Capability, capability
 from .montecarlo import Comparison, MonteCarloResult, compare, monte_carlo, run_seed
 from .scenario import Scenario
 from .simulation import METRIC_NAMES, Run, simulate

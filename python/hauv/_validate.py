@@ -124,6 +124,14 @@ def angle_rad(name: str, value: float) -> float:
     return value
 
 
+def angle_deg(name: str, value: float) -> float:
+    """A finite angle in degrees within the core's bound (MAX_ANGLE_RAD), named in degrees."""
+    if not (math.isfinite(value) and abs(math.radians(value)) <= MAX_ANGLE_RAD):
+        raise ParameterError(f"{name} = {value!r} deg is invalid: angles must be finite with |angle| <= 5.7e7 deg "
+                             "(1e6 rad), where double-precision trigonometry still resolves 1e-10 rad")
+    return value
+
+
 def finite_result(name: str, value, inputs: str):
     """value (a float or an array) if every entry is finite; an input so large that the
     answer overflows is refused rather than answered with inf or NaN."""

@@ -404,7 +404,7 @@ def _failed_option(value: str):
 
 
 def cmd_capability(args: argparse.Namespace) -> int:
-    from .capability import capability
+    from .envelopes import capability
     from .plotting import plot_capability, save
     from .reproduce import json_safe, write_json
 
@@ -413,8 +413,8 @@ def cmd_capability(args: argparse.Namespace) -> int:
         for name in ("controller", "allocation", "runs", "radius", "duration", "seed", "threads"):
             if getattr(args, name) is not None:
                 raise UsageError(f"--{name} applies to --method simulate only")
-    if not 0 < args.direction_step <= 180:  # also refuses NaN
-        raise UsageError(f"--direction-step {args.direction_step:g} is invalid: must be in (0, 180] deg")
+    if not 0.1 <= args.direction_step <= 180:  # also refuses NaN
+        raise UsageError(f"--direction-step {args.direction_step:g} is invalid: must be in [0.1, 180] deg")
     out = output_dir(args.out)
     common = dict(vehicle=sc.vehicle, thrusters=sc.thrusters, directions_deg=np.arange(0.0, 360.0, args.direction_step),
                   method=args.method, margin=args.margin, failed=_failed_option(args.failed), progress=not args.no_progress)

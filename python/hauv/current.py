@@ -10,7 +10,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from . import _hauv
-from ._validate import HauvTypeError, real
+from ._validate import HauvTypeError, ParameterError, angle_deg, real
 
 
 @dataclass(frozen=True)
@@ -40,10 +40,19 @@ class Current:
             value = getattr(self, name)
             if not isinstance(value, (tuple, list, np.ndarray)):
                 raise HauvTypeError(f"{name} must be a pair (lo, hi) or None, got {type(value).__name__}")
-            b = tuple(real(name, x) for x in np.asarray(value, dtype=object).ravel())
-            if len(b) != 2:
-                raise _hauv.ShapeError(f"{name} must be (lo, hi), got {b}")
-            object.__setattr__(self, name, b)
+            if np.ndim(np.asarray(value, dtype=object)) != 1 or len(value) != 2:
+                raise _hauv.ShapeError(f"{name} must be a pair (lo, hi), got {value!r}")
+            object.__setattr__(self, name, tuple(real(name, x) for x in value))
+        # The angles here, in the degrees given (the core would name them in radians).
+        for name, value in (("direction_deg", self.direction_deg), *(
+                ("direction_bounds_deg", b) for b in (self.direction_bounds_deg or ()))):
+            angle_deg(name, value)
+        if not (self.direction_sigma_deg >= 0.0 and math.isfinite(self.direction_sigma_deg)):
+            raise ParameterError(f"direction_sigma_deg = {self.direction_sigma_deg!r} is invalid: must be finite and >= 0")
+        lo, hi = self.direction_range_deg
+        if not lo <= self.direction_deg <= hi:
+            raise ParameterError(f"direction_bounds_deg = ({lo!r}, {hi!r}) is invalid: must hold the mean "
+                                 f"direction_deg = {self.direction_deg!r} (lo <= mean <= hi)")
         _hauv.check_current(self._spec())
 
     @classmethod

@@ -32,7 +32,7 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 from matplotlib.text import OffsetFrom  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 
-from .capability import Capability  # noqa: E402, F401  (annotations)
+from .envelopes import Capability  # noqa: E402
 from .montecarlo import MonteCarloResult  # noqa: E402
 from .simulation import METRIC_NAMES, Run  # noqa: E402
 from .vehicle import FACTOR_NAMES  # noqa: E402
@@ -647,8 +647,18 @@ def plot_capability(caps: Mapping[str, "Capability"], failures: bool = True, tit
     envelope (solid) and worst single failure (dashed, shaded); with `failures` and one
     envelope, each thruster's failure too (thin). `marks`: (direction_deg, speed, label)
     points, e.g. a scenario's current."""
+    from collections.abc import Mapping as _Mapping
+
+    from ._validate import HauvTypeError, ParameterError, flag, real
+
+    if not isinstance(caps, _Mapping) or not all(isinstance(c, Capability) for c in caps.values()):
+        raise HauvTypeError(f"caps must map labels to hauv.Capability, got {type(caps).__name__}")
     if not caps:
-        raise ValueError("plot_capability needs at least one envelope")
+        raise ParameterError("caps is empty: plot_capability needs at least one envelope")
+    failures = flag("failures", failures)
+    if isinstance(marks, (str, bytes)) or not all(isinstance(m, (tuple, list)) and len(m) == 3 for m in marks):
+        raise HauvTypeError("marks must be a sequence of (direction_deg, speed, label) triples")
+    marks = [(real("marks direction", d), real("marks speed", v), str(t)) for d, v, t in marks]
     fig = plt.figure(figsize=(7.5, 7.0), layout="constrained")
     ax = fig.add_subplot(projection="polar")
     ax.set_theta_zero_location("N")  # the bow

@@ -71,7 +71,7 @@ def capability_on_paper_currents() -> tuple[Any, dict]:
     each of the paper's currents, the least speed the envelope holds over the relative
     directions the current sweeps through during the turn, intact and with the worst
     failure, and the current's share of it (above 1: not held there)."""
-    from .capability import capability
+    from .envelopes import capability
 
     cap = capability(directions_deg=range(0, 360, 5))
     rel = (cap.directions_deg + 180.0) % 360.0 - 180.0

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from . import _hauv
-from ._validate import HauvTypeError, instance, real, vector
+from ._validate import HauvTypeError, angle_deg, instance, real, vector
 from .current import Current
 from .faults import ThrusterFault
 from .thrusters import ThrusterLayout
@@ -33,6 +33,8 @@ class Scenario:
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", tuple(vector("start", self.start, 3).tolist()))
         object.__setattr__(self, "target", tuple(vector("target", self.target, 3).tolist()))
+        angle_deg("start heading", self.start[2])
+        angle_deg("target heading", self.target[2])
         for name, kind in (("current", Current), ("vehicle", VehicleParams), ("thrusters", ThrusterLayout)):
             instance(name, getattr(self, name), kind, f"a hauv.{kind.__name__}")
         if isinstance(self.faults, (str, bytes, ThrusterFault, dict)) or not hasattr(self.faults, "__iter__"):

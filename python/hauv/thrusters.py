@@ -10,7 +10,7 @@ from typing import Iterable, Optional
 import numpy as np
 
 from . import _hauv
-from ._validate import HauvTypeError, _real_array, optional_real, real, vector
+from ._validate import HauvTypeError, _real_array, angle_deg, optional_real, real, vector
 
 ALLOCATION_METHODS = ("pinv", "clip", "exact")
 
@@ -39,6 +39,7 @@ class Thruster:
         for name in ("x", "y", "angle_deg", "forward_max", "reverse_max", "time_constant"):
             object.__setattr__(self, name, real(name, getattr(self, name)))
         object.__setattr__(self, "rate_limit", optional_real("rate_limit", self.rate_limit))
+        angle_deg("angle_deg", self.angle_deg)
         _hauv.check_thruster(self._spec())
 
     def column(self) -> np.ndarray:

@@ -82,7 +82,7 @@ impl Scenario {
         angle("start heading", self.start.z)?;
         angle("target heading", self.target.z)?;
         for (name, p) in [("start", &self.start), ("target", &self.target)] {
-            check(name, p.x.abs().max(p.y.abs()), |d| d <= MAX_POSITION_M, "positions must be within 1e4 m of the origin (the simulator's frame is local; a run beyond it counts as diverged)")?;
+            check(name, p.x.abs().max(p.y.abs()), |d| d <= MAX_STATION_M, "positions must be within 1e3 m of the origin (the simulator's frame is local; a run beyond 1e4 m counts as diverged)")?;
         }
         for f in self.faults.as_slice() {
             check(
@@ -112,6 +112,8 @@ pub fn steps(duration: f64, dt: f64) -> usize {
 
 /// The simulator's frame is local: the kernel counts a run beyond this as diverged.
 pub const MAX_POSITION_M: f64 = 1e4;
+/// Start and target lie well inside it, so that no run is cut short by the frame itself.
+pub const MAX_STATION_M: f64 = 1e3;
 
 /// A bound that keeps a typo in dt from asking for an endless run.
 const MAX_STEPS: usize = 1_000_000_000;
@@ -145,7 +147,7 @@ mod tests {
         let far = Vector3::new(0.0, 0.0, 1e20);
         assert!(err(Scenario { target: far, ..base }).starts_with("target heading = 1e20"));
         assert!(err(Scenario { start: far, ..base }).starts_with("start heading"));
-        assert!(err(Scenario { target: Vector3::new(2e4, 0.0, 0.0), ..base }).starts_with("target = 20000"));
+        assert!(err(Scenario { target: Vector3::new(2e3, 0.0, 0.0), ..base }).starts_with("target = 2000"));
         let late = crate::faults::ThrusterFault { thruster: 0, at: 60.0, remaining: 0.0, known_after: None };
         assert!(err(Scenario { faults: crate::faults::Faults::new(&[late]).unwrap(), ..base })
             .starts_with("fault at"));

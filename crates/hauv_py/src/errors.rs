@@ -1,6 +1,7 @@
-//! Core errors as Python exceptions. The classes live in `hauv._errors` (Python), where each
-//! is a `HauvError` and also a `ValueError`; Python classes because an exception class with
-//! two bases (hauv's own and Python's) cannot be declared with pyo3's `create_exception!`.
+//! Core errors as Python exceptions. The classes live in `hauv._errors` (Python): each the
+//! core raises is a `HauvError` and also a `ValueError` (the core checks values; wrong kinds
+//! are refused in Python as `HauvTypeError`). Python classes, because an exception class
+//! with two bases cannot be declared with pyo3's `create_exception!`.
 
 use hauv_core::HauvError as CoreError;
 use pyo3::exceptions::PyValueError;

@@ -19,7 +19,7 @@ from typing import Optional
 
 import numpy as np
 
-from ._validate import HauvTypeError, ParameterError, count, flag, instance, real
+from ._validate import HauvTypeError, ParameterError, angle_rad, count, flag, instance, real
 from .control import Controller, SlidingMode
 from .current import Current
 from .faults import ThrusterFault
@@ -33,6 +33,8 @@ BOW_SECTOR_DEG = 30.0
 # Relative force mismatch below which the exact allocator's answer counts as delivering
 # the holding force (its solve is exact to rounding).
 FEASIBILITY_RTOL = 1e-9
+# More directions than this is a typo (0.1 deg steps give 3600).
+MAX_DIRECTIONS = 3600
 
 
 def holding_force(vehicle: Vehicle, speed: float, direction_deg: float) -> np.ndarray:
@@ -40,7 +42,11 @@ def holding_force(vehicle: Vehicle, speed: float, direction_deg: float) -> np.nd
     current of `speed` m/s flowing toward `direction_deg` relative to the bow: with nu_r =
     -nu_c the plant's M nu_dot = tau - C_A(nu_r) nu_r - D(nu_r) nu_r vanishes for tau =
     C_A(nu_r) nu_r + D(nu_r) nu_r. Read off the plant itself: tau = -M nu_dot at tau = 0."""
-    a = math.radians(direction_deg)
+    instance("vehicle", vehicle, Vehicle, "a hauv.Vehicle")
+    speed = real("speed", speed)
+    if not (speed >= 0.0 and math.isfinite(speed)):
+        raise ParameterError(f"speed = {speed!r} is invalid: must be finite and >= 0 m/s")
+    a = angle_rad("direction_deg", math.radians(real("direction_deg", direction_deg)))
     nu_dot = vehicle.derivative(np.zeros(6), np.zeros(3), (speed * math.cos(a), speed * math.sin(a)))[3:]
     return -vehicle.mass_matrix() @ nu_dot
 
@@ -54,15 +60,36 @@ def _box(layout: ThrusterLayout, failed: Optional[int], margin: float) -> tuple[
     return lo, hi
 
 
+def clip_thrusts(layout: ThrusterLayout, tau: np.ndarray, dead: np.ndarray, weights=None) -> Optional[np.ndarray]:
+    """The thrusts with which clipping holds tau in steady state, or None if none does.
+
+    The allocator clips T_W^+ tau' (T_W^+ the weighted pseudo-inverse of the whole layout;
+    a dead thruster's share is lost, nothing is redistributed) and a controller's feedback
+    raises its command tau' until the thrusters deliver tau: T P T_W^+ tau' = tau, with P
+    zeroing the dead thrusters. Where T P T_W^+ is invertible this gives one command, and
+    its thrusts U = P T_W^+ (T P T_W^+)^-1 tau; intact, U = T_W^+ tau itself."""
+    pinv = np.column_stack([allocate(e, layout, method="pinv", weights=weights) for e in np.eye(3)])
+    keep = np.diag((~np.asarray(dead, dtype=bool)).astype(float))
+    loop = layout.matrix() @ keep @ pinv
+    if np.linalg.cond(loop) > 1e12:
+        return None
+    return keep @ pinv @ np.linalg.solve(loop, tau)
+
+
 def can_deliver(layout: ThrusterLayout, tau: np.ndarray, lo: np.ndarray, hi: np.ndarray, allocation: str,
-                weights=None) -> bool:
-    """Whether the thrusters within [lo, hi] deliver tau. "exact": some U in the box has
-    T U = tau (the exact allocator returns tau itself whenever one exists). "clip": the
-    weighted pseudo-inverse's U = T_W^+ tau already lies in the box, since clipping any
-    thruster bends the force away from tau and nothing redistributes it (as in a run with
-    allocation="clip", a failed thruster's share of T_W^+ tau is simply lost)."""
+                weights=None, dead=None) -> bool:
+    """Whether the thrusters within [lo, hi] deliver tau in steady state. "exact": some U in
+    the box has T U = tau (the exact allocator returns tau itself whenever one exists).
+    "clip": the thrusts clipping settles on (`clip_thrusts`; `dead` marks failed
+    thrusters, default those with lo = hi = 0) already lie in the box, since clipping
+    them further bends the force away from tau."""
+    if not isinstance(allocation, str) or allocation not in ALLOCATIONS:
+        raise ParameterError(f"allocation = {allocation!r} is invalid: must be one of {', '.join(ALLOCATIONS)}")
     if allocation == "clip":
-        u = allocate(tau, layout, method="pinv", weights=weights)
+        dead = (np.asarray(lo) == 0.0) & (np.asarray(hi) == 0.0) if dead is None else dead
+        u = clip_thrusts(layout, tau, dead, weights)
+        if u is None:
+            return bool(np.all(tau == 0.0))
         slack = FEASIBILITY_RTOL * max(1.0, float(np.max(np.abs(u))))
         return bool(np.all(u >= lo - slack) and np.all(u <= hi + slack))
     u = allocate(tau, layout, method="exact", weights=weights, bounds=(lo, hi))
@@ -86,7 +113,10 @@ def _largest_speed(holds, max_speed: float, tolerance: float, scan: int) -> floa
         lo = float(v)
     else:
         return max_speed
-    while hi - lo > tolerance:
+    # The iteration cap only matters if tolerance is near the spacing of doubles at V.
+    for _ in range(200):
+        if hi - lo <= tolerance:
+            break
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if holds(mid) else (lo, mid)
     return lo
@@ -138,8 +168,12 @@ class Capability:
     def format_numbers(self) -> str:
         """One line: capability-L(A, B, C, D) = (..) m/s."""
         n = self.numbers
-        return ("capability-L(A, B, C, D) = (" + ", ".join(f"{n[k]:.3f}" for k in "ABCD")
-                + f") m/s  [{self.method}, {self.allocation}, margin {self.margin:g}]")
+        # ">=" marks a number at max_speed: every speed probed held, so the limit is higher.
+        shown = [(">=" if n[k] >= self.max_speed else "") + f"{n[k]:.3f}" for k in "ABCD"]
+        computed = int(np.sum(~np.all(np.isnan(self.speed_failed), axis=1)))
+        failures = "" if computed in (0, len(self.speed_failed)) else f", C and D over {computed} failure(s) only"
+        return (f"capability-L(A, B, C, D) = ({', '.join(shown)}) m/s  "
+                f"[{self.method}, {self.allocation}, margin {self.margin:g}{failures}]")
 
     def to_pandas(self):
         """One row per direction: intact, each thruster failed, worst failure (m/s)."""
@@ -168,8 +202,8 @@ class Capability:
 
 
 def _directions(directions_deg) -> np.ndarray:
-    if isinstance(directions_deg, (str, bytes)):
-        raise HauvTypeError("directions_deg must be a sequence of angles in degrees, got a string")
+    if isinstance(directions_deg, (str, bytes, dict, set, frozenset)):
+        raise HauvTypeError(f"directions_deg must be a sequence of angles in degrees, got {type(directions_deg).__name__}")
     try:
         seq = list(directions_deg)
     except TypeError as exc:
@@ -182,6 +216,8 @@ def _directions(directions_deg) -> np.ndarray:
         raise ParameterError(f"directions_deg = {d[~np.isfinite(d)][0]!r} is invalid: must be finite")
     if np.any(np.abs(d) > 36000.0):
         raise ParameterError("directions_deg is invalid: every direction must be within +-36000 deg")
+    if d.size > MAX_DIRECTIONS:
+        raise ParameterError(f"directions_deg has {d.size} directions: at most {MAX_DIRECTIONS}")
     return d
 
 
@@ -263,8 +299,8 @@ def capability(
         raise ParameterError(f"max_speed = {max_speed!r} is invalid: must be in (0, 100] m/s")
     default_tol = 1e-4 if method == "static" else 0.01
     tolerance = default_tol if tolerance is None else real("tolerance", tolerance)
-    if not (0.0 < tolerance <= max_speed / 2):
-        raise ParameterError(f"tolerance = {tolerance!r} is invalid: must be in (0, max_speed / 2]")
+    if not (1e-9 <= tolerance <= max_speed / 2):
+        raise ParameterError(f"tolerance = {tolerance!r} is invalid: must be in [1e-9, max_speed / 2] m/s")
     failures = _failures(failed, len(thrusters))
     progress = flag("progress", progress)
 
@@ -328,7 +364,8 @@ def _static_probe(vehicle, thrusters, allocation, margin, weights):
 
     def holds_at(v: float, d: float, fail: Optional[int]) -> bool:
         lo, hi = boxes[fail]
-        return can_deliver(thrusters, holding_force(plant, v, d), lo, hi, allocation, weights)
+        dead = np.arange(len(thrusters)) == fail
+        return can_deliver(thrusters, holding_force(plant, v, d), lo, hi, allocation, weights, dead)
 
     return holds_at
 
@@ -359,7 +396,9 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
         faults = () if fail is None else (ThrusterFault(fail, at=0.0, remaining=0.0, known_after=0.0),)
         res = monte_carlo(base.replace(current=cur, faults=faults), runs=runs, controller=controller,
                           allocation=allocation, seed=seed, threads=threads, progress=False, weights=weights)
-        err = np.where(res.metrics["diverged"], np.inf, res.metrics["max_position_error_m"])
+        # A diverged run holds nothing: the largest double, not inf, so that the percentile's
+        # interpolation never meets inf * 0.
+        err = np.where(res.metrics["diverged"], np.finfo(float).max, res.metrics["max_position_error_m"])
         return bool(np.percentile(err, 95) <= radius)
 
     options = {"runs": runs, "radius_m": radius, "duration_s": base.duration, "dt_s": base.dt,
@@ -367,4 +406,4 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
     return holds_at, options
 
 
-__all__ = ["Capability", "capability", "holding_force", "can_deliver", "METHODS"]
+__all__ = ["Capability", "capability", "holding_force", "can_deliver", "clip_thrusts", "METHODS"]
