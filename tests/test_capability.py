@@ -103,6 +103,12 @@ def test_numbers_follow_their_definitions():
     df = cap.to_pandas()
     assert list(df.columns) == ["speed_mps", *(f"speed_failed_{i}_mps" for i in range(4)), "worst_failure_mps"]
     assert "capability-L(A, B, C, D) = (" in cap.format_numbers()
+    # The bow sector wraps round 0: 330-350 deg count in A as -30..-10 do.
+    wrapped = capability(directions_deg=np.arange(0, 360, 5.0))
+    bow = (wrapped.directions_deg <= 30) | (wrapped.directions_deg >= 330)
+    assert wrapped.numbers["A"] == wrapped.speed[bow].min() and wrapped.numbers["C"] == wrapped.worst_failure[bow].min()
+    # A number at max_speed is marked as a lower bound.
+    assert capability(directions_deg=[0.0], max_speed=0.5).format_numbers().startswith("capability-L(A, B, C, D) = (>=0.500")
 
 
 def test_time_domain_envelope_is_self_consistent():

@@ -32,6 +32,7 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 from matplotlib.text import OffsetFrom  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 
+from ._validate import HauvTypeError, ParameterError  # noqa: E402
 from .envelopes import Capability  # noqa: E402
 from .montecarlo import MonteCarloResult  # noqa: E402
 from .simulation import METRIC_NAMES, Run  # noqa: E402
@@ -279,9 +280,11 @@ def plot_run(run: Run, hull: bool = True, title: Optional[str] = None,
     """A figure of one run: any of the panel groups "current" (Fig. 5), "trajectory"
     (Fig. 6; with `hull`, the hull drawn at several times), "states" (Fig. 7) and
     "forces" (Fig. 8), stacked in the order given."""
+    if isinstance(panels, (str, bytes)):
+        raise HauvTypeError(f"panels must be a sequence of group names, e.g. ({panels!r},), got a string")
     unknown = [p for p in panels if p not in _GROUPS]
     if unknown or not panels:
-        raise ValueError(f"unknown panel group(s) {unknown}; allowed: {', '.join(PANEL_GROUPS)}")
+        raise ParameterError(f"unknown panel group(s) {unknown}; allowed: {', '.join(PANEL_GROUPS)}")
     heights = [_GROUPS[p][1] for p in panels]
     fig = plt.figure(figsize=(17, 3.9 * sum(heights) + 0.5), layout="constrained")
     subfigs = np.atleast_1d(fig.subfigures(len(panels), 1, height_ratios=heights))
@@ -299,7 +302,7 @@ def plot_comparison(runs: Mapping[str, Run], title: Optional[str] = None) -> plt
     """Several runs overlaid (e.g. SMC vs PD, clip vs exact allocation): heading with its
     target, 2-D trajectory, position error and the largest thruster force |U| with the limit."""
     if not runs:
-        raise ValueError("plot_comparison needs at least one run")
+        raise ParameterError("plot_comparison needs at least one run")
     fig, ax = plt.subplot_mosaic([["psi", "epsi"], ["xy", "err"], ["u", "u"]], figsize=(14, 13),
                                  layout="constrained", height_ratios=[1, 1.2, 0.8])
     times = {k: r.t for k, r in runs.items()}
@@ -347,7 +350,7 @@ def _metric_label(metric: str) -> str:
 
 def _check_metric(metric: str) -> None:
     if metric not in METRIC_NAMES:
-        raise ValueError(f"unknown metric {metric!r}; allowed: {', '.join(METRIC_NAMES)}")
+        raise ParameterError(f"unknown metric {metric!r}; allowed: {', '.join(METRIC_NAMES)}")
 
 
 def _sweep_results(results, what: str) -> dict:
@@ -355,7 +358,7 @@ def _sweep_results(results, what: str) -> dict:
     if isinstance(results, MonteCarloResult):
         return {type(results.controller).__name__: results}
     if not results:
-        raise ValueError(f"{what} needs at least one Monte Carlo result")
+        raise ParameterError(f"{what} needs at least one Monte Carlo result")
     return dict(results)
 
 
@@ -593,7 +596,7 @@ def plot_error_vs_fault(result: MonteCarloResult, metric: str = "max_position_er
     failed (coloured by the thruster). Diverged runs are marked as red ticks."""
     _check_metric(metric)
     if result.fault_thruster is None:
-        raise ValueError("plot_error_vs_fault needs a Monte Carlo run with random_fault=hauv.RandomFault(...)")
+        raise ParameterError("plot_error_vs_fault needs a Monte Carlo run with random_fault=hauv.RandomFault(...)")
     ok, div = ~result.metrics["diverged"], result.metrics["diverged"]
     y, which, when = result.metrics[metric], result.fault_thruster, result.fault_at
     n = len(result.scenario.thrusters)
@@ -649,7 +652,7 @@ def plot_capability(caps: Mapping[str, "Capability"], failures: bool = True, tit
     points, e.g. a scenario's current."""
     from collections.abc import Mapping as _Mapping
 
-    from ._validate import HauvTypeError, ParameterError, flag, real
+    from ._validate import flag, real
 
     if not isinstance(caps, _Mapping) or not all(isinstance(c, Capability) for c in caps.values()):
         raise HauvTypeError(f"caps must map labels to hauv.Capability, got {type(caps).__name__}")
