@@ -1197,8 +1197,9 @@ def check_capability(cap, kw, caught) -> None:
             f"directions {d.tolist()} give {cap.speed}, the same angles mod 360 {ref.speed}"
 
 
-CAPABILITY_SIMULATE_ONLY = {"controller": None, "runs": 100, "radius": 1.0, "duration": 60.0, "dt": 0.01,
-                            "uncertainty": 0.35, "current": None, "seed": 0, "threads": None}
+# Their defaults are None (the method picks the values): with "static" any other is refused.
+CAPABILITY_SIMULATE_ONLY = dict.fromkeys(("controller", "runs", "radius", "duration", "dt", "uncertainty", "current",
+                                          "seed", "threads"))
 
 
 def capability_kinds(kw):

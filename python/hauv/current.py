@@ -10,7 +10,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from . import _hauv
-from ._validate import HauvTypeError, ParameterError, angle_deg, real
+from ._validate import HauvTypeError, ParameterError, _real_array, angle_deg, real
 
 
 @dataclass(frozen=True)
@@ -40,9 +40,10 @@ class Current:
             value = getattr(self, name)
             if not isinstance(value, (tuple, list, np.ndarray)):
                 raise HauvTypeError(f"{name} must be a pair (lo, hi) or None, got {type(value).__name__}")
-            if np.ndim(np.asarray(value, dtype=object)) != 1 or len(value) != 2:
+            pair = _real_array(name, value)  # the kinds first: complex or boolean entries are a TypeError
+            if pair.shape != (2,):
                 raise _hauv.ShapeError(f"{name} must be a pair (lo, hi), got {value!r}")
-            object.__setattr__(self, name, tuple(real(name, x) for x in value))
+            object.__setattr__(self, name, (float(pair[0]), float(pair[1])))
         # The angles here, in the degrees given (the core would name them in radians).
         for name, value in (("direction_deg", self.direction_deg), *(
                 ("direction_bounds_deg", b) for b in (self.direction_bounds_deg or ()))):

@@ -107,6 +107,8 @@ class ThrusterLayout:
             defaults = (30.0, 0.2, 0.3, 100.0)  # docs/model.md: the paper's angle and limit, reading 4's offsets
             theta_deg, d_f, d_s, limit = (d if v is None else real(n, v)
                                           for v, d, n in zip(symmetric, defaults, ("theta_deg", "d_f", "d_s", "limit")))
+            # The rear thrusters point at 180 deg -+ theta: the bound on angles applies to those too.
+            angle_deg("theta_deg", abs(theta_deg) + 180.0)
             _hauv.check_symmetric_layout(theta_deg, d_f, d_s, limit)
             ts = _symmetric(theta_deg, d_f, d_s, limit)
         object.__setattr__(self, "thrusters", ts)
