@@ -1224,6 +1224,23 @@ def capability_args(draw):
             "progress": False}
 
 
+def _replace_args(t):
+    """A valid Scenario.replace call: one field (thrusters and faults together) from another
+    scenario. A failure must come before the run ends, so faults that a shorter duration
+    would leave after the end are dropped (from the new faults, or the base's)."""
+    base, other, field = t
+    if field in ("thrusters", "faults"):
+        end = base.duration
+        return {"base": base, "thrusters": other["thrusters"],
+                "faults": tuple(f for f in other["faults"] if f.at < end)}
+    if field == "duration":  # at least one step, and the base's failures within the run
+        duration = max(other["duration"], base.dt)
+        return {"base": base.replace(faults=tuple(f for f in base.faults if f.at < duration)), "duration": duration}
+    if field == "dt" and other["dt"] > base.duration:  # a step no longer than the run
+        base = base.replace(duration=other["dt"])
+    return {"base": base, field: other[field]}
+
+
 def expensive_capability(name, value):
     """method="simulate" runs a Monte Carlo per probe: minutes, not a bug to find here."""
     return name == "method" and isinstance(value, str) and value == "simulate"
@@ -1303,8 +1320,7 @@ ENTRIES: dict[str, Entry] = {
                       aliases=SCENARIO_ALIASES),
     "Scenario.replace": Entry(lambda kw: kw["base"].replace(**{k: v for k, v in kw.items() if k != "base"}),
                               st.tuples(scenarios, scenario_kwargs(), st.sampled_from(sorted(SCENARIO_KINDS))).map(
-                                  lambda t: {"base": t[0], **({k: t[1][k] for k in ("thrusters", "faults")}
-                                                              if t[2] in ("thrusters", "faults") else {t[2]: t[1][t[2]]})}),
+                                  _replace_args),
                               lambda kw: {k: v for k, v in SCENARIO_KINDS.items() if k in kw or k in ("dt", "target")},
                               lambda s, kw, c: check_scenario(s, {k: v for k, v in kw.items() if k != "base"}, c),
                               aliases=SCENARIO_ALIASES),
