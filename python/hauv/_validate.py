@@ -74,6 +74,10 @@ def _real_array(name: str, value: Any) -> np.ndarray:
     "100" into 100.0, drop an imaginary part, or count nanoseconds)."""
     if isinstance(value, (str, bytes)):
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be real numbers, got a string")
+    if isinstance(value, (list, tuple)):
+        # The kinds first: numpy would call a dict among numbers a ragged shape.
+        for x in _leaves(value):
+            real(name, x)
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError) as exc:  # ragged nesting

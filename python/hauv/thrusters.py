@@ -108,7 +108,7 @@ class ThrusterLayout:
             theta_deg, d_f, d_s, limit = (d if v is None else real(n, v)
                                           for v, d, n in zip(symmetric, defaults, ("theta_deg", "d_f", "d_s", "limit")))
             # The rear thrusters point at 180 deg -+ theta: the bound on angles applies to those too.
-            angle_deg("theta_deg", abs(theta_deg) + 180.0)
+            angle_deg("theta_deg", abs(theta_deg) + 181.0)  # a degree spare for rounding
             _hauv.check_symmetric_layout(theta_deg, d_f, d_s, limit)
             ts = _symmetric(theta_deg, d_f, d_s, limit)
         object.__setattr__(self, "thrusters", ts)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _hauv
-from ._validate import finite_result, instance, real, vector
+from ._validate import angle_rad, finite_result, instance, real, vector
 
 PARAM_NAMES: tuple[str, ...] = tuple(_hauv.PARAM_NAMES)
 FACTOR_NAMES: tuple[str, ...] = tuple(_hauv.FACTOR_NAMES)
@@ -96,8 +96,10 @@ class Vehicle:
     def derivative(self, state, tau, current=(0.0, 0.0)) -> np.ndarray:
         """d/dt of the state [x, y, psi, u, v, r] (m, rad, m/s, rad/s) under the body-frame
         force tau = [X, Y, N] (N, N, N m) and the earth-frame current (vx, vy) in m/s."""
+        x = vector("state", state, 6).tolist()
+        angle_rad("state heading psi", x[2])
         return finite_result("derivative", self._plant.derivative(
-            vector("state", state, 6).tolist(),
+            x,
             vector("tau", tau, 3).tolist(),
             vector("current", current, 2).tolist(),
         ), "state, tau and current")
