@@ -74,16 +74,17 @@ def _real_array(name: str, value: Any) -> np.ndarray:
     "100" into 100.0, drop an imaginary part, or count nanoseconds)."""
     if isinstance(value, (str, bytes)):
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be real numbers, got a string")
-    if isinstance(value, (list, tuple)):
-        # The kinds first: numpy would call a dict among numbers a ragged shape.
+    # Each leaf of a list, before numpy reads it: numpy absorbs a boolean among integers
+    # ([1, True, 3] is an int array) and calls a dict among numbers a ragged shape.
+    nested = isinstance(value, (list, tuple))
+    if nested:
         for x in _leaves(value):
             real(name, x)
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError) as exc:  # ragged nesting
         raise ShapeError(f"{name} = {value!r} is invalid: must be an array of real numbers") from exc
-    if raw.dtype.kind == "O" or isinstance(value, (list, tuple)):
-        # numpy absorbs a boolean among integers ([1, True, 3] is an int array): look at each.
+    if raw.dtype.kind == "O" and not nested:  # an object array, or an object that is no number
         for x in _leaves(value):
             real(name, x)
     # Arrays nested in a list are not leaves: their dtype speaks for them (a complex one too).
