@@ -32,7 +32,7 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 from matplotlib.text import OffsetFrom  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 
-from ._validate import HauvTypeError, ParameterError  # noqa: E402
+from ._validate import HauvTypeError, ParameterError, flag, real  # noqa: E402
 from .envelopes import Capability  # noqa: E402
 from .montecarlo import MonteCarloResult  # noqa: E402
 from .simulation import METRIC_NAMES, Run  # noqa: E402
@@ -650,11 +650,7 @@ def plot_capability(caps: Mapping[str, "Capability"], failures: bool = True, tit
     envelope (solid) and worst single failure (dashed, shaded); with `failures` and one
     envelope, each thruster's failure too (thin). `marks`: (direction_deg, speed, label)
     points, e.g. a scenario's current."""
-    from collections.abc import Mapping as _Mapping
-
-    from ._validate import flag, real
-
-    if not isinstance(caps, _Mapping) or not all(isinstance(c, Capability) for c in caps.values()):
+    if not isinstance(caps, Mapping) or not all(isinstance(c, Capability) for c in caps.values()):
         raise HauvTypeError(f"caps must map labels to hauv.Capability, got {type(caps).__name__}")
     if not caps:
         raise ParameterError("caps is empty: plot_capability needs at least one envelope")
