@@ -14,6 +14,7 @@ __all__ = [
     "METRIC_NAMES",
     "ModelError",
     "PARAM_NAMES",
+    "SATURATED_RTOL",
     "ParameterError",
     "Plant",
     "ShapeError",
@@ -34,6 +35,7 @@ __all__ = [
 FACTOR_NAMES: list[str]
 METRIC_NAMES: list[str]
 PARAM_NAMES: list[str]
+SATURATED_RTOL: float
 
 from ._errors import ChoiceError as ChoiceError
 from ._errors import HauvError as HauvError

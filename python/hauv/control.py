@@ -129,7 +129,8 @@ class SlidingMode(_Law):
             out[k] = self.lyapunov(x, sc.target, vehicle=vehicle, integral=z)
             if self.offset_free and k < len(run.tau):
                 tau = run.tau[k]
-                missed = bool(np.any(np.abs(T @ run.thrust[k] - tau) > 1e-6 * (1 + np.abs(tau))))
+                # The kernel's test of a step it could not deliver (the core's SATURATED_RTOL).
+                missed = bool(np.any(np.abs(T @ run.thrust[k] - tau) > _hauv.SATURATED_RTOL * (1 + np.abs(tau))))
                 z = self.integrate(z, x, sc.target, sc.dt, saturated=missed)
         return out
 

@@ -403,6 +403,7 @@ fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FACTOR_NAMES", hauv_core::FACTOR_NAMES.to_vec())?;
     m.add("METRIC_NAMES", METRIC_NAMES.to_vec())?;
     m.add("PARAM_NAMES", hauv_core::params::PARAM_NAMES.to_vec())?;
+    m.add("SATURATED_RTOL", hauv_core::control::smc::SATURATED_RTOL)?;
     errors::register(m)?;
     Ok(())
 }
