@@ -8,7 +8,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from ._errors import HauvError, HauvTypeError, ParameterError, ShapeError  # noqa: F401  (re-exported)
+from ._errors import ChoiceError, HauvError, HauvTypeError, ParameterError, ShapeError  # noqa: F401  (re-exported)
 
 
 # numpy counts booleans and time spans among its integers; neither is a number of ours.
@@ -39,6 +39,17 @@ def instance(name: str, value: Any, kind, what: str):
     naming `name` and what belongs there (`what`, e.g. "a hauv.Scenario")."""
     if not isinstance(value, kind):
         raise HauvTypeError(f"{name} must be {what}, got {type(value).__name__}")
+    return value
+
+
+def choice(name: str, value: Any, allowed) -> str:
+    """`value` if it is one of the names `allowed`: a HauvTypeError for a value that is no
+    string, a ChoiceError for a string that is not one of them."""
+    shown = ", ".join(map(repr, allowed))
+    if not isinstance(value, str):
+        raise HauvTypeError(f"{name} must be one of {shown}, got {type(value).__name__}")
+    if value not in allowed:
+        raise ChoiceError(f"unknown {name} {value!r}; allowed: {shown}")
     return value
 
 

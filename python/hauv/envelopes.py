@@ -19,7 +19,7 @@ from typing import Optional
 
 import numpy as np
 
-from ._validate import HauvTypeError, ParameterError, angle_rad, count, flag, instance, real
+from ._validate import HauvTypeError, ParameterError, angle_rad, choice, count, flag, instance, real
 from .control import Controller, SlidingMode
 from .current import Current
 from .faults import ThrusterFault
@@ -83,8 +83,7 @@ def can_deliver(layout: ThrusterLayout, tau: np.ndarray, lo: np.ndarray, hi: np.
     "clip": the thrusts clipping settles on (`clip_thrusts`; `dead` marks failed
     thrusters, default those with lo = hi = 0) already lie in the box, since clipping
     them further bends the force away from tau."""
-    if not isinstance(allocation, str) or allocation not in ALLOCATIONS:
-        raise ParameterError(f"allocation = {allocation!r} is invalid: must be one of {', '.join(ALLOCATIONS)}")
+    choice("allocation", allocation, ALLOCATIONS)
     if allocation == "clip":
         dead = (np.asarray(lo) == 0.0) & (np.asarray(hi) == 0.0) if dead is None else dead
         u = clip_thrusts(layout, tau, dead, weights)
@@ -261,7 +260,7 @@ def capability(
     1e-4 m/s, at most `max_speed`) whose holding force (see `holding_force`) the thrusters
     deliver within their limits less `margin` (a fraction in [0, 1) of every limit held in
     reserve), by the `allocation`'s rule ("exact": any force in the thrusters' reach;
-    "clip": only where the weighted pseudo-inverse needs no clipping).
+    "clip": where the thrusts clipping settles on lie within the limits, see clip_thrusts).
 
     method "simulate": per direction, the largest mean current speed (to `tolerance`,
     default 0.01 m/s) at which a Monte Carlo of `runs` closed-loop runs (the `controller`,
@@ -283,14 +282,8 @@ def capability(
     thrusters = ThrusterLayout() if thrusters is None else instance("thrusters", thrusters, ThrusterLayout,
                                                                     "a hauv.ThrusterLayout")
     directions = _directions(directions_deg)
-    if not isinstance(method, str):
-        raise HauvTypeError(f"method must be one of {METHODS}, got {type(method).__name__}")
-    if method not in METHODS:
-        raise ParameterError(f"method = {method!r} is invalid: must be one of {', '.join(METHODS)}")
-    if not isinstance(allocation, str):
-        raise HauvTypeError(f"allocation must be one of {ALLOCATIONS}, got {type(allocation).__name__}")
-    if allocation not in ALLOCATIONS:
-        raise ParameterError(f"allocation = {allocation!r} is invalid: must be one of {', '.join(ALLOCATIONS)}")
+    choice("method", method, METHODS)
+    choice("allocation", allocation, ALLOCATIONS)
     margin = real("margin", margin)
     if not 0.0 <= margin < 1.0:
         raise ParameterError(f"margin = {margin!r} is invalid: must be a fraction in [0, 1)")

@@ -9,7 +9,7 @@ from typing import Optional
 import numpy as np
 
 from . import _hauv
-from ._validate import HauvTypeError, instance, vector
+from ._validate import choice, instance, vector
 from ._validate import seed as check_seed
 from .control import Controller, SlidingMode
 from .scenario import Scenario
@@ -58,11 +58,7 @@ def run_spec(scenario: Scenario, controller: Controller, allocation: str, weight
 
     instance("scenario", scenario, Scenario, "a hauv.Scenario")
     instance("controller", controller, Controller, "hauv.SlidingMode or hauv.PD")
-    allowed = ", ".join(map(repr, ALLOCATION_METHODS))
-    if not isinstance(allocation, str):
-        raise HauvTypeError(f"allocation must be one of {allowed}, got {type(allocation).__name__}")
-    if allocation not in ALLOCATION_METHODS:
-        raise _hauv.ChoiceError(f"unknown allocation {allocation!r}; allowed: {allowed}")
+    choice("allocation", allocation, ALLOCATION_METHODS)
     if random_fault is not None:
         instance("random_fault", random_fault, RandomFault, "a hauv.RandomFault or None")
     n = len(scenario.thrusters)

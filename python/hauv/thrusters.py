@@ -10,7 +10,7 @@ from typing import Iterable, Optional
 import numpy as np
 
 from . import _hauv
-from ._validate import HauvTypeError, _real_array, angle_deg, optional_real, real, vector
+from ._validate import HauvTypeError, _real_array, angle_deg, choice, optional_real, real, vector
 
 ALLOCATION_METHODS = ("pinv", "clip", "exact")
 
@@ -202,7 +202,5 @@ def allocate(tau, layout: ThrusterLayout | None = None, method: str = "exact", w
         if box.shape != (2, n):
             raise _hauv.ShapeError(f"bounds must be a pair (lo, hi) of ({n},) arrays, got shape {box.shape}")
         lo, hi = vector("bounds lo", box[0], n).tolist(), vector("bounds hi", box[1], n).tolist()
-    if not isinstance(method, str):
-        raise HauvTypeError(f"method must be one of {', '.join(map(repr, ALLOCATION_METHODS))}, "
-                            f"got {type(method).__name__}")
-    return _hauv.allocate(vector("tau", tau, 3).tolist(), layout._spec(), str(method), w, q, lo, hi)
+    choice("method", method, ALLOCATION_METHODS)
+    return _hauv.allocate(vector("tau", tau, 3).tolist(), layout._spec(), method, w, q, lo, hi)
