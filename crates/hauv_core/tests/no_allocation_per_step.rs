@@ -6,14 +6,24 @@
 
 use hauv_core::{AllocationMethod, ClosedLoop, ControllerSpec, Scenario, SlidingMode};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // Per thread, so that the test harness's own threads (output capture, timing) cannot
+    // add to a run's count; const-initialised, so reading it never allocates.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations_so_far() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // try_with: the slot is gone while the thread's locals are being torn down.
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -33,9 +43,9 @@ fn allocations_of_a_run(sc: Scenario) -> usize {
         AllocationMethod::Exact,
     )
     .unwrap_or_else(|e| panic!("{e}"));
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations_so_far();
     let out = cl.run_lanes(&[1, 2, 3, 4], &mut [(); 4]);
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let after = allocations_so_far();
     assert!(out.iter().all(|r| !r.diverged && r.metrics.saturated_fraction > 0.0));
     after - before
 }
@@ -58,7 +68,6 @@ fn general(duration: f64) -> Scenario {
     }
 }
 
-// One test, not two: the counter is global and tests run on parallel threads.
 #[test]
 fn allocations_do_not_grow_with_steps() {
     let paper = |duration| Scenario { duration, ..Scenario::paper_simulation() };
