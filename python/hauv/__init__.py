@@ -18,6 +18,7 @@ from .thrusters import ALLOCATION_METHODS, Thruster, ThrusterLayout, allocate
 from .vehicle import FACTOR_NAMES, PARAM_NAMES, Vehicle, VehicleParams
 
 from . import config  # noqa: E402  (scenario files; imports the classes above)
+from . import design  # noqa: E402  (switching-gain design: hauv.design.switching_gain)
 
 __version__ = "0.1.0"
 

@@ -67,6 +67,14 @@ class ControlLaw:
     def integrate(
         self, integral: Sequence[float], state: Sequence[float], target: Sequence[float], dt: float, saturated: bool
     ) -> list[float]: ...
+    def lyapunov_rate(
+        self,
+        plants: npt.NDArray[np.float64],
+        states: npt.NDArray[np.float64],
+        targets: npt.NDArray[np.float64],
+        currents: npt.NDArray[np.float64],
+        integrals: npt.NDArray[np.float64],
+    ) -> Optional[npt.NDArray[np.float64]]: ...
 
 def thruster_matrix(thrusters: Sequence[dict[str, Any]]) -> npt.NDArray[np.float64]: ...
 def check_symmetric_layout(theta_deg: float, d_f: float, d_s: float, limit: float) -> None: ...

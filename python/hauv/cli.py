@@ -458,6 +458,14 @@ def cmd_capability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_vehicle_options(p, file_help: str, what: str) -> None:
+    """--vehicle FILE and --preset, which `_capability_vehicle` reads."""
+    g = p.add_argument_group("vehicle")
+    g.add_argument("--vehicle", metavar="FILE.toml", help=file_help)
+    g.add_argument("--preset", choices=tuple(config.VEHICLE_PRESETS), default="paper",
+                   help=what + " the file starts from (default %(default)s)")
+
+
 def _add_capability(sub) -> None:
     p = sub.add_parser(
         "capability", help="capability envelope: the strongest current held, per direction, intact and failed",
@@ -465,10 +473,7 @@ def _add_capability(sub) -> None:
                     "(toward starboard), intact and with each single thruster failed (DNV-ST-0111 style, current "
                     "in place of wind). Static: the thrusters' limits against the holding force (exact and clip "
                     "allocation). Simulate: a Monte Carlo of the closed loop at each probed speed.")
-    g = p.add_argument_group("vehicle")
-    g.add_argument("--vehicle", metavar="FILE.toml", help="a vehicle file ([vehicle], [[thruster]], [current], ...)")
-    g.add_argument("--preset", choices=tuple(config.VEHICLE_PRESETS), default="paper",
-                   help="the vehicle and thrusters the file starts from (default %(default)s)")
+    _add_vehicle_options(p, "a vehicle file ([vehicle], [[thruster]], [current], ...)", "the vehicle and thrusters")
     g = p.add_argument_group("envelope")
     g.add_argument("--method", choices=("static", "simulate"), default="static", help="default %(default)s")
     g.add_argument("--direction-step", type=float, default=10.0, metavar="DEG",
@@ -493,6 +498,59 @@ def _add_capability(sub) -> None:
                    help="directory for capability.png, capability.json and capability.csv")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_capability)
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    from . import design
+
+    base = _capability_vehicle(args)
+    env = design.Envelope(max_position_error=args.max_position_error, max_heading_error_deg=args.max_heading_error,
+                          max_speed=args.max_speed, max_yaw_rate=args.max_yaw_rate)
+    g = design.switching_gain(uncertainty=args.uncertainty, current_speed_max=args.current_speed_max,
+                              current_feedforward=not args.no_feedforward, envelope=env, lam=tuple(args.lam),
+                              phi=tuple(args.phi), vehicle=base.vehicle)
+    ff = "measured (feed-forward)" if g.current_feedforward else "unmeasured"
+    print(f"switching gain (Eq. 47) for +-{g.uncertainty:.0%} uncertainty, current <= {g.current_speed_max:g} m/s "
+          f"{ff}, |e_xy| <= {env.max_position_error:g} m, |e_psi| <= {env.max_heading_error_deg:g} deg, "
+          f"|(u, v)| <= {env.max_speed:g} m/s, |r| <= {env.max_yaw_rate:g} rad/s, Lambda = {_fmt_triple(g.lam)}, "
+          f"phi = {_fmt_triple(g.phi)}")
+    print(g.table())
+    for beta in [None] + ([tuple(args.check)] if args.check else []):
+        print(g.check(beta, samples=args.samples, seed=args.seed))
+    return 0
+
+
+def _fmt_triple(v) -> str:
+    return "(" + ", ".join(f"{x:g}" for x in v) + ")"
+
+
+def _add_design(sub) -> None:
+    p = sub.add_parser(
+        "design", help="switching gain of the sliding-mode law (Eq. 47) with its terms and a counterexample search",
+        description="The smallest per-axis switching gain beta for which the proof's Lyapunov function "
+                    "V = 1/2 s^T M_E s decreases outside the boundary layer, for every plant within "
+                    "+-uncertainty, every current up to --current-speed-max and every state of the envelope; "
+                    "prints the terms it is made of (N for x and y, N m for psi) and searches the envelope for "
+                    "a state where V rises, with the designed beta and with --check's.")
+    _add_vehicle_options(p, "a vehicle file (its [vehicle] table is the nominal model)", "the vehicle")
+    g = p.add_argument_group("what the gain must cover")
+    g.add_argument("--uncertainty", type=float, default=0.35, help="+- fraction per parameter (default %(default)g)")
+    g.add_argument("--current-speed-max", type=float, default=0.6, metavar="M/S", help="default %(default)g")
+    g.add_argument("--no-feedforward", action="store_true", help="the current is not measured")
+    g.add_argument("--max-position-error", type=float, default=0.5, metavar="M", help="default %(default)g")
+    g.add_argument("--max-heading-error", type=float, default=30.0, metavar="DEG", help="default %(default)g")
+    g.add_argument("--max-speed", type=float, default=0.5, metavar="M/S", help="|(u, v)| (default %(default)g)")
+    g.add_argument("--max-yaw-rate", type=float, default=0.5, metavar="RAD/S", help="default %(default)g")
+    g = p.add_argument_group("law and check")
+    g.add_argument("--lam", type=float, nargs=3, default=(7.0, 7.0, 10.0), metavar=("X", "Y", "PSI"),
+                   help="Lambda (default 7 7 10)")
+    g.add_argument("--phi", type=float, nargs=3, default=(0.1, 0.1, 0.1), metavar=("X", "Y", "PSI"),
+                   help="boundary-layer widths (default 0.1 0.1 0.1)")
+    g.add_argument("--check", type=float, nargs=3, metavar=("X", "Y", "PSI"),
+                   help="also check this beta, e.g. the paper's 0.5 0.5 0.5")
+    g.add_argument("--samples", type=int, default=20000, help="states searched per check (default %(default)s)")
+    add_seed_option(g)
+    p.set_defaults(func=cmd_design)
 
 
 def _add_montecarlo(sub) -> None:
@@ -566,6 +624,7 @@ def add_subcommands(sub) -> None:
     _add_simulate(sub)
     _add_montecarlo(sub)
     _add_capability(sub)
+    _add_design(sub)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -10,14 +10,25 @@ pub fn fixed<const N: usize>(name: &'static str, v: &[f64]) -> PyResult<[f64; N]
     let arr: [f64; N] = v.try_into().map_err(|_| {
         to_py(HauvError::Shape { name, expected: shape_of(N), got: format!("({},)", v.len()) })
     })?;
-    if let Some(bad) = arr.iter().find(|x| !x.is_finite()) {
-        return Err(to_py(HauvError::Parameter {
+    finite(name, &arr)?;
+    Ok(arr)
+}
+
+/// One row of finite values (its length is checked by the caller).
+pub fn finite_row(name: &'static str, row: Vec<f64>) -> PyResult<Vec<f64>> {
+    finite(name, &row)?;
+    Ok(row)
+}
+
+fn finite(name: &'static str, v: &[f64]) -> PyResult<()> {
+    match v.iter().find(|x| !x.is_finite()) {
+        Some(bad) => Err(to_py(HauvError::Parameter {
             name,
             value: bad.to_string(),
             allowed: "every component must be finite",
-        }));
+        })),
+        None => Ok(()),
     }
-    Ok(arr)
 }
 
 fn shape_of(n: usize) -> &'static str {

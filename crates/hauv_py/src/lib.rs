@@ -6,12 +6,12 @@ mod convert;
 mod errors;
 mod spec;
 
-use convert::{fixed, vector3};
+use convert::{finite_row, fixed, vector3};
 use errors::to_py;
 use hauv_core::nalgebra::SVector;
 use hauv_core::{AllocationSpec, ClosedLoop, ControllerSpec, Trajectory, Vehicle, METRIC_NAMES};
 use numpy::ndarray::{Array1, Array2};
-use numpy::{IntoPyArray, PyArray1, PyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -103,6 +103,52 @@ impl ControlLaw {
             ControllerSpec::SlidingMode(c) => Some(c.lyapunov(&self.model, &s.into(), &target, &z)),
             ControllerSpec::Pd(_) => None,
         })
+    }
+
+    /// `V_dot` of the SMC proof on true plants, one per row (the gain design's search):
+    /// `plants` (n, 15) parameters in PARAM_NAMES order, `states` (n, 6), `targets` (n, 3),
+    /// `currents` (n, 2), `integrals` (n, 3). Rows are evaluated in the core with the GIL
+    /// released; `None` for laws without a Lyapunov function.
+    fn lyapunov_rate<'py>(
+        &self,
+        py: Python<'py>,
+        plants: PyReadonlyArray2<'py, f64>,
+        states: PyReadonlyArray2<'py, f64>,
+        targets: PyReadonlyArray2<'py, f64>,
+        currents: PyReadonlyArray2<'py, f64>,
+        integrals: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
+        let ControllerSpec::SlidingMode(law) = &self.law else { return Ok(None) };
+        let n = states.shape()[0];
+        let rows = |name: &'static str, a: &PyReadonlyArray2<'py, f64>, width: usize, expected: &'static str| {
+            let a = a.as_array();
+            if a.shape() != [n, width] {
+                return Err(to_py(hauv_core::HauvError::Shape { name, expected, got: format!("{:?}", a.shape()) }));
+            }
+            a.rows().into_iter().map(|row| finite_row(name, row.to_vec())).collect::<PyResult<Vec<Vec<f64>>>>()
+        };
+        let plants: Vec<Vehicle> =
+            rows("plants", &plants, 15, "(n, 15)")?.iter().map(|p| convert::vehicle(p)).collect::<PyResult<_>>()?;
+        let (states, targets) = (rows("states", &states, 6, "(n, 6)")?, rows("targets", &targets, 3, "(n, 3)")?);
+        let currents = rows("currents", &currents, 2, "(n, 2)")?;
+        let integrals = rows("integrals", &integrals, 3, "(n, 3)")?;
+        let model = self.model;
+        let law = *law;
+        let out = py.detach(|| {
+            (0..n)
+                .map(|i| {
+                    law.lyapunov_rate(
+                        &model,
+                        &plants[i],
+                        &SVector::<f64, 6>::from_column_slice(&states[i]),
+                        &SVector::<f64, 3>::from_column_slice(&targets[i]),
+                        &SVector::<f64, 2>::from_column_slice(&currents[i]),
+                        &SVector::<f64, 3>::from_column_slice(&integrals[i]),
+                    )
+                })
+                .collect::<Vec<f64>>()
+        });
+        Ok(Some(Array1::from_vec(out).into_pyarray(py)))
     }
 
     /// The sliding mode's integral after one step of `dt` (held where `saturated`); the

@@ -131,6 +131,31 @@ impl SlidingMode {
         model.kinetic_energy(&(ss.nu_ref - nu))
     }
 
+    /// `V_dot` of [`Self::lyapunov`] on the true plant: `V = 1/2 sigma^T M sigma` with the
+    /// plant's M, differentiated along the plant's motion under this law's force on `model`
+    /// (the controller's nominal vehicle). With the current `vc_ef` (seen by the law only with
+    /// feed-forward) and z stepped as `z_dot = e`. Exact, not a finite difference:
+    /// `sigma_dot = nu_ref_dot - nu_dot`, and `V_dot = sigma^T M_sym sigma_dot`, which holds
+    /// for a non-symmetric M too (only M's symmetric part is seen by a quadratic form).
+    /// The switching-gain design (Python `hauv.design`) searches this for counterexamples.
+    pub fn lyapunov_rate(
+        &self,
+        model: &Vehicle,
+        plant: &Vehicle,
+        state: &Vector6<f64>,
+        target: &Vector3<f64>,
+        vc_ef: &Vector2<f64>,
+        z: &Vector3<f64>,
+    ) -> f64 {
+        let tau = self.force(model.plant(), z, state, target, vc_ef);
+        let x_dot = plant.derivative(state, &tau, vc_ef);
+        let ss = self.sliding_state(state, target, z);
+        let sigma = ss.nu_ref - Vector3::new(state[3], state[4], state[5]);
+        let sigma_dot = ss.nu_ref_dot - Vector3::new(x_dot[3], x_dot[4], x_dot[5]);
+        let m = plant.mass();
+        0.5 * (sigma.dot(&(m * sigma_dot)) + sigma_dot.dot(&(m * sigma)))
+    }
+
     /// One step of the offset-free law's integral: `z + e dt` where `hold` is false, `z`
     /// where it is true (a step whose force the thrusters could not deliver: conditional
     /// integration, so z cannot wind up against the limits). The paper's law keeps z = 0.
@@ -258,6 +283,39 @@ mod tests {
             prop_assert!((vdot_fd - vdot).abs() < 1e-4 * scale, "fd {} vs closed form {}", vdot_fd, vdot);
             prop_assert!(vdot <= 0.0);
             prop_assert!(vdot_fd <= 1e-6 * scale);
+        }
+    }
+
+    proptest! {
+        /// `lyapunov_rate` against a central finite difference of `lyapunov` on the true
+        /// plant along its own motion, for a perturbed plant whose M is not symmetric
+        /// (y_rdot and n_vdot scaled apart) under the nominal law: the case the gain design
+        /// needs, where the closed form of `lyapunov_decreases` no longer applies.
+        #[test]
+        fn lyapunov_rate_is_the_derivative_of_v(
+            psi in -3.1..3.1f64, u in -1.0..1.0f64, v in -1.0..1.0f64, r in -1.0..1.0f64,
+            ex in -0.5..0.5f64, ey in -0.5..0.5f64, epsi in -0.5..0.5f64,
+            speed in 0.0..1.0f64, dir in -3.1..3.1f64, ff in proptest::bool::ANY,
+            offset_free in proptest::bool::ANY,
+            factors in proptest::collection::vec(0.65..1.35f64, crate::params::N_FACTORS),
+        ) {
+            let model = offset_cg_vehicle();
+            let f: [f64; crate::params::N_FACTORS] = factors.try_into().unwrap();
+            let plant = Vehicle::new(model.params.scaled(&f)).unwrap();
+            let mut smc = SlidingMode::paper().with_offset_free(offset_free);
+            smc.current_feedforward = ff;
+            let vc = Vector2::new(speed * dir.cos(), speed * dir.sin());
+            let state = Vector6::new(0.1, -0.2, psi, u, v, r);
+            let target = Vector3::new(0.1 + ex, -0.2 + ey, psi + epsi);
+            let z = Vector3::new(0.05, -0.1, 0.02);
+            let tau = smc.force(model.plant(), &z, &state, &target, &vc);
+            let x_dot = plant.derivative(&state, &tau, &vc);
+            let z_dot = if offset_free { crate::control::tracking_error(&state, &target).0 } else { Vector3::zeros() };
+            let h = 1e-6;
+            let fd = (smc.lyapunov(&plant, &(state + x_dot * h), &target, &(z + z_dot * h))
+                    - smc.lyapunov(&plant, &(state - x_dot * h), &target, &(z - z_dot * h))) / (2.0 * h);
+            let exact = smc.lyapunov_rate(&model, &plant, &state, &target, &vc, &z);
+            prop_assert!((fd - exact).abs() < 1e-5 * (1.0 + exact.abs()), "fd {} vs exact {}", fd, exact);
         }
     }
 
