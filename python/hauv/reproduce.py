@@ -39,6 +39,15 @@ def failure_scenario() -> Scenario:
     return Scenario.paper_simulation().replace(faults=(FAILURE,))
 
 
+@functools.lru_cache(maxsize=2)
+def designed_gain(current_feedforward: bool):
+    """The switching gain hauv.design derives for the paper's +-35 % and a current up to
+    0.6 m/s (measured or not) in the default envelope: what Eq. 47 asks of beta."""
+    from .design import switching_gain
+
+    return switching_gain(uncertainty=0.35, current_speed_max=0.6, current_feedforward=current_feedforward)
+
+
 # The paper's SMC ran its experiment without measuring the current, hence no feed-forward;
 # Fig. 11 repeats that experiment with per-thruster clipping instead of saturation-aware allocation.
 PAPER_RUNS: tuple[PaperRun, ...] = (
@@ -51,13 +60,18 @@ PAPER_RUNS: tuple[PaperRun, ...] = (
     # Beyond the paper: the same experiment with the offset-free (integral) sliding surface.
     PaperRun("experiment", "smc_offset_free", "experiment, offset-free SMC", Scenario.paper_experiment,
              lambda: SlidingMode(current_feedforward=False, offset_free=True), "exact"),
+    # Beyond the paper: its SMC with the switching gain Eq. 47 asks for (hauv.design) in place of 0.5.
+    PaperRun("simulation", "smc_designed", "simulation, SMC, designed beta", Scenario.paper_simulation,
+             lambda: designed_gain(True).law(), "exact"),
+    PaperRun("experiment", "smc_designed", "experiment, SMC, designed beta", Scenario.paper_experiment,
+             lambda: designed_gain(False).law(), "exact"),
     PaperRun("failure", "exact", "simulation, thruster 2 dead at 10 s, exact", failure_scenario, SlidingMode, "exact"),
     PaperRun("failure", "clip", "simulation, thruster 2 dead at 10 s, clip", failure_scenario, SlidingMode, "clip"),
 )
 
 FIGURES = ("fig05_current.png", "fig06_trajectory.png", "fig07_states.png", "fig08_forces.png",
            "fig10_experiment_smc_vs_pd.png", "fig11_clip_vs_exact.png", "fig11b_failure_exact_vs_clip.png",
-           "capability_paper_currents.png")
+           "design_gain_experiment.png", "capability_paper_currents.png")
 
 # The paper's currents relative to the bow while the vehicle turns: (label, speed, relative
 # direction at the start and at the end of the turn), from Scenario.paper_simulation and
@@ -84,6 +98,20 @@ def capability_on_paper_currents() -> tuple[Any, dict]:
                       "least_held_intact_mps": intact, "least_held_worst_failure_mps": worst,
                       "share_of_intact": speed / intact, "share_of_worst_failure": speed / worst}
     return cap, out
+
+
+def design_metrics() -> dict:
+    """The designed gains with their terms, and whether the paper's beta = 0.5 satisfies Eq. 47
+    (the bound, and the worst state the counterexample search finds)."""
+    out = {}
+    for key, ff in (("current_measured", True), ("current_unmeasured", False)):
+        g = designed_gain(ff)
+        paper_check = g.check((0.5, 0.5, 0.5))
+        out[key] = {"beta": g.beta, "terms": g.terms, "paper_beta_satisfies": paper_check.satisfies,
+                    "paper_beta_counterexample": paper_check.counterexample,
+                    "paper_beta_worst_lyapunov_rate": paper_check.worst.lyapunov_rate,
+                    "designed_beta_counterexample": g.check().counterexample}
+    return out
 
 
 def json_safe(obj: Any) -> Any:
@@ -119,6 +147,9 @@ def _figure_makers(runs: dict[tuple[str, str], Run]) -> list[tuple[str, Callable
         ({"exact allocation": runs["failure", "exact"], "per-thruster clipping (clip)": runs["failure", "clip"]},
          f"Simulation with thruster {FAILURE.thruster} dead from {FAILURE.at:g} s (known {FAILURE.known_after:g} s "
          f"later)", "exact vs clip allocation"),
+        ({"SMC, paper's beta 0.5": smc,
+          "SMC, designed beta " + "/".join(f"{b:.0f}" for b in designed_gain(False).beta): runs["experiment", "smc_designed"]},
+         "Experiment scenario", "the switching gain Eq. 47 asks for (hauv.design) vs the paper's"),
     )
     makers += [(name, functools.partial(plotting.plot_comparison, group_runs,
                                         title=f"{where}, seed {sim.seed}: {what}"))
@@ -163,6 +194,7 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
         metrics.setdefault(group, {})[name] = run.metrics
     metrics["seed"] = seed
     metrics["capability"] = capability_on_paper_currents()[1]
+    metrics["design"] = design_metrics()
     metrics = json_safe(metrics)
     metrics["paper_comparison"] = json_safe(paper.compare(metrics))
     write_json(out / "metrics.json", metrics)
