@@ -265,3 +265,24 @@ def test_each_term_bounds_its_error_and_is_nearly_reached(name, term):
     for k in range(2):
         if bound[k] > 1e-9 * g.beta.max():
             assert got[k] >= 0.5 * bound[k], (term, k, got, bound)
+
+
+def _rate_args(n=2):
+    rng = np.random.default_rng(0)
+    return dict(law=hauv.SlidingMode(), plants=design._plants(hauv.VehicleParams(), np.ones((n, 13))),
+                states=rng.uniform(-0.5, 0.5, (n, 6)), targets=np.zeros((n, 3)), currents=np.zeros((n, 2)))
+
+
+@pytest.mark.parametrize("change, exc", [
+    (dict(law=hauv.PD()), TypeError), (dict(states="x"), TypeError),
+    (dict(states=np.ones((2, 6), dtype=bool)), TypeError), (dict(currents=np.ones((2, 2), dtype=complex)), TypeError),
+    (dict(states=np.ones((2, 5))), ValueError), (dict(targets=np.zeros((3, 3))), ValueError),
+    (dict(states=np.full((2, 6), np.nan)), ValueError), (dict(targets=np.full((2, 3), 1e7)), ValueError),
+    (dict(states=np.r_[np.zeros(5), 1e200][None].repeat(2, 0)), ValueError),
+    (dict(plants=np.zeros((2, 15))), ValueError),
+])
+def test_lyapunov_rate_rejects_bad_input(change, exc):
+    with pytest.raises(exc) as info:
+        design.lyapunov_rate(**{**_rate_args(), **change})
+    assert isinstance(info.value, hauv.HauvError)
+    assert design.lyapunov_rate(**_rate_args()).shape == (2,)

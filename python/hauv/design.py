@@ -46,8 +46,8 @@ from typing import Optional
 import numpy as np
 
 from . import _hauv
-from ._errors import ParameterError
-from ._validate import count, flag, instance, real, seed as _seed, triple
+from ._errors import ParameterError, ShapeError
+from ._validate import MAX_ANGLE_RAD, _real_array, count, finite_result, flag, instance, real, seed as _seed, triple
 from .control import SlidingMode
 from .vehicle import FACTOR_NAMES, PARAM_NAMES, VehicleParams
 
@@ -420,9 +420,18 @@ def lyapunov_rate(law: SlidingMode, plants: np.ndarray, states: np.ndarray, targ
     the true plant's parameters `plants` (n, 15) in PARAM_NAMES order, states (n, 6) with
     psi in rad, targets (n, 3) with heading in rad, earth-frame currents (n, 2)."""
     instance("law", law, SlidingMode, "a hauv.SlidingMode")
-    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (plants, states, targets, currents)]
-    z = np.zeros((len(arrays[1]), 3))
-    return law.bind(vehicle).lyapunov_rate(*arrays, z)
+    arrays = []
+    for name, value, width in (("plants", plants, len(PARAM_NAMES)), ("states", states, 6), ("targets", targets, 3),
+                               ("currents", currents, 2)):
+        a = _real_array(name, value)
+        if a.ndim != 2 or a.shape[1] != width or (arrays and len(a) != len(arrays[0])):
+            raise ShapeError(f"{name} must have shape (n, {width}) with n rows like plants, got {a.shape}")
+        arrays.append(np.ascontiguousarray(a))
+    for name, col in (("states", 2), ("targets", 2)):  # headings in rad
+        if np.any(np.abs(arrays[["plants", "states", "targets"].index(name)][:, col]) > MAX_ANGLE_RAD):
+            raise ParameterError(f"{name}: every heading must lie within +-{MAX_ANGLE_RAD:g} rad")
+    z = np.zeros((len(arrays[0]), 3))
+    return finite_result("lyapunov_rate", law.bind(vehicle).lyapunov_rate(*arrays, z), "states and currents")
 
 
 def _search(law: SlidingMode, g: SwitchingGain, n: int, seed: int) -> WorstCase:
