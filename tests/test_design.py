@@ -100,12 +100,74 @@ def test_designed_beta_passes_its_own_search(name):
     assert res.satisfies and not res.counterexample and res.worst.lyapunov_rate < 0.0
 
 
-def test_search_has_teeth():
-    """Well below the bound the search does find states where V rises: it is not vacuous,
-    and the margin says how conservative the bound is (about 4x for this case)."""
+@pytest.mark.parametrize("ff, scale", [(True, 0.25), (False, 0.35)])
+def test_search_has_teeth(ff, scale):
+    """Below the bound by a factor the search does find states where V rises, and the finite
+    difference of the public API agrees: the search is not vacuous (and the factor says how
+    conservative the bound is, about 2.5-3x)."""
+    g = design.switching_gain(current_feedforward=ff)
+    beta = tuple(scale * g.beta)
+    res = g.check(beta, samples=5000)
+    assert res.counterexample and not res.satisfies
+    w = res.worst
+    assert vdot_fd(g.law(beta), g.vehicle.scaled(w.factors), w.state, w.target, w.current) > 0.0
+
+
+def test_raising_one_axis_alone_is_checked_not_assumed():
+    """Where M is not symmetric the asymmetry share grows with |beta|: a huge beta_psi with the
+    designed beta_x, beta_y does not satisfy the bound, and the search finds V rising there."""
     g = design.switching_gain()
-    assert g.check(tuple(0.15 * g.beta), samples=3000).counterexample
-    assert not g.check(tuple(0.5 * g.beta), samples=3000).counterexample
+    beta = (g.beta[0], g.beta[1], 2e5)
+    assert np.all(g.required(beta) > g.required())
+    res = g.check(beta, samples=20000)
+    assert not res.satisfies
+    # The designed beta and a uniform increase satisfy it.
+    assert g.check(samples=10).satisfies and g.check(tuple(g.beta + 10.0), samples=10).satisfies
+
+
+@pytest.mark.parametrize("vehicle", [hauv.VehicleParams(), hauv.VehicleParams(y_rdot=3.0, n_vdot=0.0, n_r=-2.0, n_rr=-1.0)],
+                         ids=["paper", "asymmetric, weak yaw damping"])
+def test_asymmetry_share_bounds_the_skew_term(vehicle):
+    """The share a pays for -sigma^T K sigma_dot - sigma^T D^(x) sigma (the bracket of the
+    derivation, with the nominal damping it may use): sampled on the true plant's motion it
+    stays below a sum |s_i| (x = nu_r: feed-forward). On the paper's vehicle the damping
+    covers the skew term by itself; on the weakly damped asymmetric one it does not (the
+    bracket reaches +40 against a = 898 there), so a = 0 would fail."""
+    g = design.switching_gain(vehicle=vehicle)
+    a = g.terms["asymmetry"][0]
+    p = g.vehicle
+    rng = np.random.default_rng(2)
+    x, t, c = design._sample(g, 300, rng)
+    law = g.law()
+    worst, skew = -math.inf, 0.0
+    for i in range(len(x)):
+        f = 1.0 + g.uncertainty * rng.choice([-1.0, 1.0], len(FACTOR_NAMES))
+        true = p.scaled(f)
+        veh = hauv.Vehicle(true)
+        M = veh.mass_matrix()
+        K = (M - M.T) / 2
+        tgt = (t[i, 0], t[i, 1], math.degrees(t[i, 2]))
+        xdot = veh.derivative(x[i], law.force(x[i], tgt, c[i]), c[i])
+        psi = x[i, 2]
+        e = np.r_[t[i, :2] - x[i, :2], t[i, 2] - psi]
+        cs, sn = math.cos(psi), math.sin(psi)
+        eta_r = np.array(g.lam) * e
+        nu_ref = np.array([cs * eta_r[0] + sn * eta_r[1], -sn * eta_r[0] + cs * eta_r[1], eta_r[2]])
+        sigma = nu_ref - x[i, 3:]
+        h = 1e-6
+        def nu_ref_at(state):
+            ee = np.r_[t[i, :2] - state[:2], t[i, 2] - state[2]]
+            er = np.array(g.lam) * ee
+            cc, ss = math.cos(state[2]), math.sin(state[2])
+            return np.array([cc * er[0] + ss * er[1], -ss * er[0] + cc * er[1], er[2]])
+        sigma_dot = (nu_ref_at(x[i] + h * xdot) - nu_ref_at(x[i] - h * xdot)) / (2 * h) - xdot[3:]
+        nu_r = x[i, 3:] - np.array([cs * c[i, 0] + sn * c[i, 1], -sn * c[i, 0] + cs * c[i, 1], 0.0])
+        d_hat = np.array([-p.x_u - p.x_uu * abs(nu_r[0]), -p.y_v - p.y_vv * abs(nu_r[1]), -p.n_r - p.n_rr * abs(nu_r[2])])
+        s_abs = np.abs(np.array(g.lam) * e - np.array([cs * x[i, 3] - sn * x[i, 4], sn * x[i, 3] + cs * x[i, 4], x[i, 5]]))
+        worst = max(worst, (-sigma @ K @ sigma_dot - sigma @ (d_hat * sigma)) / s_abs.sum())
+        skew = max(skew, abs(sigma @ K @ sigma_dot) / s_abs.sum())
+    assert worst <= a, (worst, a)
+    assert skew > 0.01 * a  # the skew term is not zero on this vehicle: the test looks at something
 
 
 def test_lyapunov_rate_is_the_derivative_of_the_public_lyapunov():
@@ -286,3 +348,20 @@ def test_lyapunov_rate_rejects_bad_input(change, exc):
         design.lyapunov_rate(**{**_rate_args(), **change})
     assert isinstance(info.value, hauv.HauvError)
     assert design.lyapunov_rate(**_rate_args()).shape == (2,)
+
+
+def test_a_boundary_layer_wider_than_the_envelope_is_refused_not_searched_forever():
+    """phi beyond the largest |s| the envelope allows leaves nothing outside the layer."""
+    g = design.switching_gain(phi=(10.0, 10.0, 10.0))
+    with pytest.raises(ValueError, match="phi"):
+        g.check(samples=10)
+
+
+def test_cli_checks_every_input_before_printing(capsys):
+    from hauv.cli import main
+
+    assert main(["design", "--check", "0.5", "0.5", "nan", "--samples", "10"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "check" in captured.err
+    assert main(["design", "--seed", "-1", "--samples", "10"]) == 2
+    assert capsys.readouterr().out == ""

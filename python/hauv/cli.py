@@ -21,7 +21,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from . import HauvError, __version__, config
+from . import HauvError, __version__, _validate as validate, config
 from .config import ConfigError
 from .control import PD, SlidingMode
 from .faults import RandomFault, ThrusterFault
@@ -509,14 +509,18 @@ def cmd_design(args: argparse.Namespace) -> int:
     g = design.switching_gain(uncertainty=args.uncertainty, current_speed_max=args.current_speed_max,
                               current_feedforward=not args.no_feedforward, envelope=env, lam=tuple(args.lam),
                               phi=tuple(args.phi), vehicle=base.vehicle)
+    # Every input is checked before anything is printed.
+    checks = [None] + ([validate.triple("check", tuple(args.check))] if args.check else [])
+    seed = validate.seed(args.seed)
+    validate.count("samples", args.samples, 1, 1_000_000)
     ff = "measured (feed-forward)" if g.current_feedforward else "unmeasured"
     print(f"switching gain (Eq. 47) for +-{g.uncertainty:.0%} uncertainty, current <= {g.current_speed_max:g} m/s "
           f"{ff}, |e_xy| <= {env.max_position_error:g} m, |e_psi| <= {env.max_heading_error_deg:g} deg, "
           f"|(u, v)| <= {env.max_speed:g} m/s, |r| <= {env.max_yaw_rate:g} rad/s, Lambda = {_fmt_triple(g.lam)}, "
           f"phi = {_fmt_triple(g.phi)}")
     print(g.table())
-    for beta in [None] + ([tuple(args.check)] if args.check else []):
-        print(g.check(beta, samples=args.samples, seed=args.seed))
+    for beta in checks:
+        print(g.check(beta, samples=args.samples, seed=seed))
     return 0
 
 
@@ -549,7 +553,7 @@ def _add_design(sub) -> None:
     g.add_argument("--check", type=float, nargs=3, metavar=("X", "Y", "PSI"),
                    help="also check this beta, e.g. the paper's 0.5 0.5 0.5")
     g.add_argument("--samples", type=int, default=20000, help="states searched per check (default %(default)s)")
-    add_seed_option(g)
+    add_seed_option(g, help="seed of the counterexample search (default 0)")
     p.set_defaults(func=cmd_design)
 
 

@@ -49,6 +49,8 @@ from . import _hauv
 from ._errors import ParameterError, ShapeError
 from ._validate import MAX_ANGLE_RAD, _real_array, count, finite_result, flag, instance, real, seed as _seed, triple
 from .control import SlidingMode
+
+MAX_GAIN = 1e9  # the core's bound on beta (control/mod.rs)
 from .vehicle import FACTOR_NAMES, PARAM_NAMES, VehicleParams
 
 AXES: tuple[str, ...] = ("x", "y", "psi")
@@ -172,7 +174,7 @@ def _matmul(a, b):
 
 
 def _asymmetry(p: VehicleParams, d: float, w: float, feedforward: bool, env: Envelope, lam: tuple,
-               delta: tuple[float, float]) -> float:
+               delta: tuple[float, float]) -> "_Asymmetry":
     """The share a of each axis' beta that pays for sigma^T K M^-1 (G^ sigma + R^T beta sat -
     Delta) when M is not symmetric: beta = (D_t + a, D_t + a, D_r + a).
 
@@ -183,14 +185,15 @@ def _asymmetry(p: VehicleParams, d: float, w: float, feedforward: bool, env: Env
       the symmetric part (entries enclosed by intervals over the box and the envelope); if
       lambda_max(B) > 0 it costs lambda_max(B) sigma_max per axis.
     - Linear part: y = M^-1 (R^T beta sat - Delta), |y_j| <= sum_l |M^-1|_jl b_l with
-      b = (|beta_xy| + D_t, |beta_xy| + D_t, beta_psi + D_r): linear in a, so the fixed point
-      a = c_j + s_j a is solved exactly, a = max_j c_j / (1 - s_j), where every s_j < 1.
+      b = (|beta_xy| + D_t, |beta_xy| + D_t, beta_psi + D_r). It grows with beta, so a larger beta
+      is not automatically covered: `_Asymmetry.share(beta)` is the condition at a given beta,
+      and the design solves the fixed point a = share(D + a) exactly.
     """
     box = {n: (_I.scaled(getattr(p, n), d) if n in FACTOR_NAMES else _I.of(getattr(p, n))) for n in PARAM_NAMES}
     # k = (n_vdot - y_rdot) / 2 over the box; exactly zero when both are (M stays symmetric).
     k_max = (abs(p.n_vdot - p.y_rdot) + d * (abs(p.n_vdot) + abs(p.y_rdot))) / 2.0
     if k_max == 0.0:
-        return 0.0
+        return _Asymmetry(quad=0.0, kk=0.0, rows=((0.0,) * 3,) * 2, delta=delta)
     k = (box["n_vdot"] - box["y_rdot"]) * _I.of(0.5)
     m, xg, yg = box["m"], box["x_g"], box["y_g"]
     M = [[m - box["x_udot"], _I.of(0.0), -(m * yg)],
@@ -227,21 +230,44 @@ def _asymmetry(p: VehicleParams, d: float, w: float, feedforward: bool, env: Env
     lt, lr = max(lam[0], lam[1]), lam[2]
     sigma_max = math.hypot(lt * env.max_position_error + U, lr * math.radians(env.max_heading_error_deg) + Rr)
     quad = max(lam_max, 0.0) * sigma_max
-    # Linear part, for j in (v, r): |y_j| <= sum_l |M^-1|_jl b_l, b affine in a.
-    kk = math.sqrt(2.0) * k.mag
-    dt_, dr_ = delta
-    cs, ss = [], []
-    for j in (1, 2):
-        mj = [minv[j][l].mag for l in range(3)]
-        # b_uv = sqrt(2) (D_t + a) + D_t, b_r = (D_r + a) + D_r.
-        c = kk * ((mj[0] + mj[1]) * (math.sqrt(2.0) * dt_ + dt_) + mj[2] * 2.0 * dr_) + quad
-        s = kk * ((mj[0] + mj[1]) * math.sqrt(2.0) + mj[2])
-        cs.append(c)
-        ss.append(s)
-    if max(ss) >= 1.0:
-        raise ParameterError("no switching gain dominates the mass matrix's asymmetry in this envelope "
-                             "(y_rdot and n_vdot too far apart for the uncertainty given); reduce uncertainty")
-    return max(c / (1.0 - s) for c, s in zip(cs, ss))
+    # Linear part, for j in (v, r): |y_j| <= sum_l |M^-1|_jl b_l.
+    return _Asymmetry(quad=quad, kk=math.sqrt(2.0) * k.mag,
+                      rows=tuple(tuple(minv[j][col].mag for col in range(3)) for j in (1, 2)), delta=delta)
+
+
+@dataclass(frozen=True)
+class _Asymmetry:
+    """The asymmetry share as a function of beta: share(beta) = quad + kk max_j sum_l
+    |M^-1|_jl b_l(beta), with b = (|beta_xy| + D_t, |beta_xy| + D_t, beta_psi + D_r)."""
+
+    quad: float
+    kk: float
+    rows: tuple  # |M^-1| bounds of the v and r rows
+    delta: tuple  # (D_t, D_r)
+
+    def share(self, beta) -> float:
+        if self.kk == 0.0:
+            return self.quad
+        d_t, d_r = self.delta
+        b_uv = math.hypot(beta[0], beta[1]) + d_t
+        b = (b_uv, b_uv, beta[2] + d_r)
+        return self.quad + self.kk * max(sum(m * x for m, x in zip(row, b)) for row in self.rows)
+
+    def fixed_point(self) -> float:
+        """The a with a = share((D_t + a, D_t + a, D_r + a)): share is the largest of two
+        affine functions c_j + s_j a, so a = max_j c_j / (1 - s_j), if every s_j < 1."""
+        if self.kk == 0.0:
+            return self.quad
+        d_t, d_r = self.delta
+        cs, ss = [], []
+        for m in self.rows:
+            # b_uv = sqrt(2) (D_t + a) + D_t, b_r = (D_r + a) + D_r.
+            cs.append(self.quad + self.kk * ((m[0] + m[1]) * (math.sqrt(2.0) + 1.0) * d_t + m[2] * 2.0 * d_r))
+            ss.append(self.kk * ((m[0] + m[1]) * math.sqrt(2.0) + m[2]))
+        if max(ss) >= 1.0:
+            raise ParameterError("uncertainty is too large for this bound: the mass matrix's asymmetry (y_rdot and "
+                                 "n_vdot scaled apart) grows with beta faster than beta itself in it")
+        return max(c / (1.0 - s) for c, s in zip(cs, ss))
 
 
 # --- the design ------------------------------------------------------------------------------
@@ -264,8 +290,8 @@ class WorstCase:
 class GainCheck:
     """The outcome of `SwitchingGain.check(beta)`.
 
-    satisfies: beta >= the designed bound on every axis, so V decreases wherever every
-        |s_i| >= phi_i over the whole envelope (the proof; sufficient, not necessary).
+    satisfies: beta >= `SwitchingGain.required(beta)` on every axis, so V decreases wherever
+        every |s_i| >= phi_i over the whole envelope (the proof; sufficient, not necessary).
     counterexample: the search found a state outside the boundary layer where V does not
         decrease (`worst.lyapunov_rate >= 0`); never True when `satisfies` is.
     """
@@ -303,6 +329,17 @@ class SwitchingGain:
     lam: tuple
     phi: tuple
     vehicle: VehicleParams = field(repr=False)
+    _asym: "_Asymmetry" = field(repr=False, compare=False, default=None)
+
+    def required(self, beta=None) -> np.ndarray:
+        """What the bound asks of each axis at `beta` (default the designed one): the four
+        terms of Delta plus the asymmetry share at that beta. A beta satisfies the bound when
+        beta >= required(beta) on every axis; the designed beta is the least with equality.
+        Raising one axis alone can break it where M is not symmetric, since the asymmetry
+        share grows with |beta|."""
+        b = self.beta if beta is None else np.array(triple("beta", beta))
+        delta = sum(self.terms[name] for name in TERM_NAMES if name != "asymmetry")
+        return delta + self._asym.share(b)
 
     def law(self, beta=None) -> SlidingMode:
         """The sliding-mode law with this gain (or `beta`) and the design's Lambda and phi."""
@@ -320,16 +357,18 @@ class SwitchingGain:
     def check(self, beta=None, samples: int = 20000, seed: int = 0) -> GainCheck:
         """Whether `beta` (default the designed one) satisfies the bound, and the worst state a
         counterexample search finds: `samples` states of the envelope outside the boundary
-        layer (half of them with |s_i| within 5 % of phi_i, where the margin is smallest),
-        headings, targets and currents (half at the full speed), each on the plant at the
+        layer (half of them with |s_i| within 5 % of phi_i, where the margin is smallest, and
+        half of those at full speed and yaw rate), headings, targets and currents (half at
+        full speed), each on the plant at the
         corner of the parameter box that V_dot's slopes point to (V_dot is affine in the
         parameters when M is symmetric, so that corner is the worst one then). V_dot is the
         core's exact rate (`lyapunov_rate`), not a finite difference."""
         b = self.beta if beta is None else np.array(triple("beta", beta))
-        n = count("samples", samples, 1, 10_000_000)
+        n = count("samples", samples, 1, 1_000_000)
         law = self.law(tuple(float(x) for x in b))
         worst = _search(law, self, n, _seed(seed))
-        satisfies = bool(np.all(b >= self.beta))
+        # To rounding: the designed beta is the fixed point b = required(b) in exact arithmetic.
+        satisfies = bool(np.all(b >= self.required(b) * (1.0 - 1e-12)))
         return GainCheck(beta=b, satisfies=satisfies, counterexample=bool(worst.lyapunov_rate >= 0.0),
                          worst=worst, samples=n)
 
@@ -340,7 +379,8 @@ def switching_gain(uncertainty: float = 0.35, current_speed_max: float = 0.6, cu
     """The smallest per-axis beta the bound of Eq. 47 allows (docs/model.md §12):
     beta_x = beta_y = sum of the terms' bounds of |(Delta_u, Delta_v)|, beta_psi = sum of those
     of |Delta_r|, plus the asymmetry share. `terms[name]` is each term per axis (x, y, psi);
-    they add up to `beta`. Guarantee: with this beta (or larger), on every plant whose
+    they add up to `beta`. Guarantee: with this beta (or any beta with beta >=
+    `required(beta)` on every axis; raising one axis alone need not be), on every plant whose
     parameters lie within +-uncertainty of `vehicle`'s (default the paper's), every current
     of speed <= current_speed_max (measured when current_feedforward, else unknown) and every
     state in `envelope` with every |s_i| >= phi_i, V = 1/2 s^T M_E s decreases."""
@@ -357,48 +397,75 @@ def switching_gain(uncertainty: float = 0.35, current_speed_max: float = 0.6, cu
     lam_t, phi_t = law.lam, law.phi
     bounds = _delta_bounds(veh, d, w, ff, env, lam_t)
     d_t, d_r = (sum(b[i] for b in bounds.values()) for i in (0, 1))
-    a = _asymmetry(veh, d, w, ff, env, lam_t, (d_t, d_r))
+    asym = _asymmetry(veh, d, w, ff, env, lam_t, (d_t, d_r))
+    a = asym.fixed_point()
     terms = {name: np.array([t, t, r]) for name, (t, r) in bounds.items()}
     terms["asymmetry"] = np.array([a, a, a])
     beta = sum(terms[name] for name in TERM_NAMES)
+    if not np.all(beta <= MAX_GAIN):
+        raise ParameterError(f"the envelope asks for beta = {_fmt(beta)}, beyond the law's limit of {MAX_GAIN:g}: "
+                             "shrink the envelope, the uncertainty or Lambda")
     return SwitchingGain(beta=beta, terms=terms, uncertainty=d, current_speed_max=w, current_feedforward=ff,
-                         envelope=env, lam=lam_t, phi=phi_t, vehicle=veh)
+                         envelope=env, lam=lam_t, phi=phi_t, vehicle=veh, _asym=asym)
 
 
 # --- the counterexample search ---------------------------------------------------------------
 
+def _rotate(psi: np.ndarray, v: np.ndarray, sign: float = 1.0) -> np.ndarray:
+    """R(psi) v (sign 1) or R(psi)^T v (sign -1) for rows v = (x, y, z)."""
+    c, sn = np.cos(psi), sign * np.sin(psi)
+    return np.stack([c * v[:, 0] - sn * v[:, 1], sn * v[:, 0] + c * v[:, 1], v[:, 2]], -1)
+
+
 def _sample(g: SwitchingGain, n: int, rng: np.random.Generator):
-    """n states of the envelope with every |s_i| >= phi_i: (state, target, current)."""
+    """n states of the envelope with every |s_i| >= phi_i: (state, target, current). Half are
+    just outside the layer (|s_i| within 5 % of phi_i), made from a velocity (half of them
+    on the envelope's edge: full speed and yaw rate) and s, with e = Lambda^-1 (s + R nu);
+    half are anywhere, kept if outside the layer. Half the currents are at full speed."""
     env, lam, phi = g.envelope, np.array(g.lam), np.array(g.phi)
     P, H = env.max_position_error, math.radians(env.max_heading_error_deg)
     U, Rr = env.max_speed, env.max_yaw_rate
-    out_x, out_t = [], []
-    have = 0
-    while have < n:
-        m = 4 * (n - have) + 64
-        psi = rng.uniform(-math.pi, math.pi, m)
+    reach = np.array([lam[0] * P + U, lam[1] * P + U, lam[2] * H + Rr])  # the largest |s_i| in the envelope
+    if np.any(phi * 1.05 >= reach):
+        raise ParameterError(f"phi = {g.phi} leaves no state of the envelope outside the boundary layer on some axis "
+                             f"(|s| reaches at most {_fmt(reach)} there): choose phi below that, or a larger envelope")
+
+    def velocities(m: int) -> np.ndarray:
+        edge = rng.uniform(0, 1, m) < 0.5
+        sp = U * np.where(edge, 1.0, np.sqrt(rng.uniform(0, 1, m)))
+        sa = rng.uniform(-math.pi, math.pi, m)
+        r = Rr * np.where(edge, rng.choice([-1.0, 1.0], m), rng.uniform(-1, 1, m))
+        return np.stack([sp * np.cos(sa), sp * np.sin(sa), r], -1)
+
+    def inside(e: np.ndarray) -> np.ndarray:
+        return (np.hypot(e[:, 0], e[:, 1]) <= P) & (np.abs(e[:, 2]) <= H)
+
+    def near(m: int):
+        psi, nu = rng.uniform(-math.pi, math.pi, m), velocities(m)
+        s = rng.choice([-1.0, 1.0], (m, 3)) * phi * (1.0 + 0.05 * rng.uniform(0, 1, (m, 3)))
+        e = (s + _rotate(psi, nu)) / lam
+        return psi, nu, e, inside(e)
+
+    def anywhere(m: int):
+        psi, nu = rng.uniform(-math.pi, math.pi, m), velocities(m)
         rho, ang = P * np.sqrt(rng.uniform(0, 1, m)), rng.uniform(-math.pi, math.pi, m)
         e = np.stack([rho * np.cos(ang), rho * np.sin(ang), rng.uniform(-H, H, m)], -1)
-        # Half near the layer: s_i = +-phi_i (1 + 0.05 u), the velocity solved from s = Lambda e - R nu;
-        # half anywhere: nu drawn from the envelope, kept if every |s_i| >= phi_i.
-        near = rng.uniform(0, 1, m) < 0.5
-        s = rng.choice([-1.0, 1.0], (m, 3)) * phi * (1.0 + 0.05 * rng.uniform(0, 1, (m, 3)))
-        c, sn = np.cos(psi), np.sin(psi)
-        w_e = lam * e - s  # R nu for the near samples
-        nu_near = np.stack([c * w_e[:, 0] + sn * w_e[:, 1], -sn * w_e[:, 0] + c * w_e[:, 1], w_e[:, 2]], -1)
-        sp, sa = U * np.sqrt(rng.uniform(0, 1, m)), rng.uniform(-math.pi, math.pi, m)
-        nu_any = np.stack([sp * np.cos(sa), sp * np.sin(sa), rng.uniform(-Rr, Rr, m)], -1)
-        nu = np.where(near[:, None], nu_near, nu_any)
-        r_nu = np.stack([c * nu[:, 0] - sn * nu[:, 1], sn * nu[:, 0] + c * nu[:, 1], nu[:, 2]], -1)
-        s_all = lam * e - r_nu
-        ok = ((np.hypot(nu[:, 0], nu[:, 1]) <= U) & (np.abs(nu[:, 2]) <= Rr)
-              & np.all(np.abs(s_all) >= phi, axis=1))
-        x = np.stack([np.zeros(m), np.zeros(m), psi, nu[:, 0], nu[:, 1], nu[:, 2]], -1)[ok]
-        t = np.stack([e[:, 0], e[:, 1], psi + e[:, 2]], -1)[ok]
-        out_x.append(x)
-        out_t.append(t)
-        have += len(x)
-    x, t = np.concatenate(out_x)[:n], np.concatenate(out_t)[:n]
+        return psi, nu, e, np.all(np.abs(lam * e - _rotate(psi, nu)) >= phi, axis=1)
+
+    xs, ts = [], []
+    for draw, quota in ((near, n // 2), (anywhere, n - n // 2)):
+        have, tries = 0, 0
+        while have < quota:
+            tries += 1
+            if tries > 1000:  # the envelope outside the layer is a sliver: say so rather than spin
+                raise ParameterError(f"phi = {g.phi}: too few states of the envelope lie outside the boundary layer "
+                                     "to search; choose a smaller phi or a larger envelope")
+            psi, nu, e, ok = draw(4 * (quota - have) + 64)
+            psi, nu, e = psi[ok][:quota - have], nu[ok][:quota - have], e[ok][:quota - have]
+            xs.append(np.c_[np.zeros((len(psi), 2)), psi, nu])
+            ts.append(np.c_[e[:, :2], psi + e[:, 2]])
+            have += len(psi)
+    x, t = np.concatenate(xs), np.concatenate(ts)
     w = g.current_speed_max
     speed = np.where(rng.uniform(0, 1, n) < 0.5, w, w * np.sqrt(rng.uniform(0, 1, n)))
     cdir = rng.uniform(-math.pi, math.pi, n)
@@ -431,7 +498,11 @@ def lyapunov_rate(law: SlidingMode, plants: np.ndarray, states: np.ndarray, targ
         if np.any(np.abs(arrays[["plants", "states", "targets"].index(name)][:, col]) > MAX_ANGLE_RAD):
             raise ParameterError(f"{name}: every heading must lie within +-{MAX_ANGLE_RAD:g} rad")
     z = np.zeros((len(arrays[0]), 3))
-    return finite_result("lyapunov_rate", law.bind(vehicle).lyapunov_rate(*arrays, z), "states and currents")
+    try:
+        rates = law.bind(vehicle).lyapunov_rate(*arrays, z)
+    except ValueError as exc:  # a row of plants that is no vehicle: say where it came from
+        raise type(exc)(f"plants (or another row-wise input): {exc}") from exc
+    return finite_result("lyapunov_rate", rates, "states and currents")
 
 
 def _search(law: SlidingMode, g: SwitchingGain, n: int, seed: int) -> WorstCase:
@@ -454,8 +525,6 @@ def _search(law: SlidingMode, g: SwitchingGain, n: int, seed: int) -> WorstCase:
     corner = 1.0 + d * np.where(slopes >= 0.0, 1.0, -1.0)
     vd = rate(corner)
     i = int(np.argmax(vd))
-    e_xy = t[i, :2] - x[i, :2]
-    c_, s_ = math.cos(x[i, 2]), math.sin(x[i, 2])
-    r_nu = np.array([c_ * x[i, 3] - s_ * x[i, 4], s_ * x[i, 3] + c_ * x[i, 4], x[i, 5]])
-    s_val = np.array(g.lam) * np.r_[e_xy, t[i, 2] - x[i, 2]] - r_nu
+    e = np.r_[t[i, :2] - x[i, :2], t[i, 2] - x[i, 2]]
+    s_val = np.array(g.lam) * e - _rotate(x[i, 2:3], x[i:i + 1, 3:])[0]
     return WorstCase(lyapunov_rate=float(vd[i]), state=x[i], target=t[i], current=c[i], factors=corner[i], s=s_val)
