@@ -7,6 +7,7 @@ import numpy.typing as npt
 from typing_extensions import Self
 
 __all__ = [
+    "Allocator",
     "ChoiceError",
     "ControlLaw",
     "FACTOR_NAMES",
@@ -61,12 +62,22 @@ class ControlLaw:
         current: Sequence[float],
         integral: Optional[Sequence[float]] = None,
     ) -> npt.NDArray[np.float64]: ...
+    def force_fast(
+        self, state: object, target: object = None, current: object = None, integral: object = None
+    ) -> Optional[npt.NDArray[np.float64]]: ...
     def lyapunov(
         self, state: Sequence[float], target: Sequence[float], integral: Optional[Sequence[float]] = None
     ) -> Optional[float]: ...
     def integrate(
         self, integral: Sequence[float], state: Sequence[float], target: Sequence[float], dt: float, saturated: bool
     ) -> list[float]: ...
+
+@final
+class Allocator:
+    def __new__(cls, thrusters: Sequence[dict[str, Any]], method: str) -> Self: ...
+    def allocate_fast(
+        self, tau: object, lo: object = None, hi: object = None
+    ) -> Optional[npt.NDArray[np.float64]]: ...
 
 def thruster_matrix(thrusters: Sequence[dict[str, Any]]) -> npt.NDArray[np.float64]: ...
 def check_symmetric_layout(theta_deg: float, d_f: float, d_s: float, limit: float) -> None: ...

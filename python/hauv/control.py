@@ -31,6 +31,11 @@ def _state_and_target(state, target) -> tuple[list, list]:
     return [*x[:2], angle_rad("state heading psi", x[2]), *x[3:]], [t[0], t[1], angle_rad("target heading", math.radians(t[2]))]
 
 
+# force()'s defaults, as objects its fast path recognises by identity (no check needed).
+_ORIGIN = (0.0, 0.0, 0.0)
+_STILL_WATER = (0.0, 0.0)
+
+
 class _Law:
     """What both laws share: validation on construction and evaluation in a caller's loop."""
 
@@ -38,7 +43,17 @@ class _Law:
         raise NotImplementedError
 
     def _validate(self) -> None:
-        _hauv.ControlLaw(self._spec(), VehicleParams().to_list())
+        # Kept: the law bound to the paper's vehicle, which force() uses every step of a
+        # caller's loop. Not a dataclass field, so equality, hashing and repr ignore it.
+        object.__setattr__(self, "_nominal", _hauv.ControlLaw(self._spec(), VehicleParams().to_list()))
+
+    def __getstate__(self) -> dict:
+        # The bound law is a Rust object that does not pickle; __setstate__ binds it again.
+        return {k: v for k, v in self.__dict__.items() if k != "_nominal"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._validate()
 
     def bind(self, vehicle: Optional[VehicleParams] = None) -> "_hauv.ControlLaw":
         """The law bound to a nominal model (default: the paper's vehicle). Cached: a
@@ -47,12 +62,19 @@ class _Law:
                                                                     "a hauv.VehicleParams or None")
         return _bound(self, vehicle)
 
-    def force(self, state, target=(0.0, 0.0, 0.0), current=(0.0, 0.0), vehicle: Optional[VehicleParams] = None,
+    def force(self, state, target=_ORIGIN, current=_STILL_WATER, vehicle: Optional[VehicleParams] = None,
               integral=None) -> np.ndarray:
         """Commanded body force tau = [X, Y, N] for state [x, y, psi, u, v, r] (psi in rad),
         target (x m, y m, heading deg) and the measured earth-frame current (vx, vy) m/s.
         integral: the offset-free sliding mode's state z (see SlidingMode.integrate;
-        default zeros, the state it starts from)."""
+        default zeros, the state it starts from).
+        Fastest with float64 numpy arrays on the nominal vehicle: those are read in place
+        and checked in Rust; anything else goes through the checks below."""
+        if vehicle is None:
+            tau = self._nominal.force_fast(state, None if target is _ORIGIN else target,
+                                           None if current is _STILL_WATER else current, integral)
+            if tau is not None:
+                return tau
         law = self.bind(vehicle)
         x, t = _state_and_target(state, target)
         z = None if integral is None else vector("integral", integral, 3).tolist()

@@ -113,6 +113,8 @@ class ThrusterLayout:
             ts = _symmetric(theta_deg, d_f, d_s, limit)
         object.__setattr__(self, "thrusters", ts)
         object.__setattr__(self, "_matrix", _hauv.thruster_matrix(self._spec()))  # validates
+        # allocate()'s fast path: one prebuilt allocator per method (unit weights), on demand.
+        object.__setattr__(self, "_allocators", {})
 
     @classmethod
     def paper(cls) -> "ThrusterLayout":
@@ -174,6 +176,27 @@ class ThrusterLayout:
         return (ThrusterLayout.from_thrusters, (self.thrusters,))
 
 
+_PAPER_LAYOUT: Optional[ThrusterLayout] = None
+
+
+def _prebuilt(layout, method) -> Optional["_hauv.Allocator"]:
+    """The layout's allocator for `method` with unit weights, built on first use; None when
+    layout or method is not something the fast path knows (the checked path then answers)."""
+    global _PAPER_LAYOUT
+    if type(method) is not str:
+        return None
+    if layout is None:
+        if _PAPER_LAYOUT is None:
+            _PAPER_LAYOUT = ThrusterLayout()
+        layout = _PAPER_LAYOUT
+    elif type(layout) is not ThrusterLayout:
+        return None
+    found = layout._allocators.get(method)
+    if found is None and method in ALLOCATION_METHODS:
+        found = layout._allocators[method] = _hauv.Allocator(layout._spec(), method)
+    return found
+
+
 def allocate(tau, layout: ThrusterLayout | None = None, method: str = "exact", weights=None, priority=None,
              bounds=None) -> np.ndarray:
     """Thruster forces U (N,) for the body force tau = [X, Y, N].
@@ -187,7 +210,16 @@ def allocate(tau, layout: ThrusterLayout | None = None, method: str = "exact", w
     yaw weights of the force error (default ones). Ratios above 1e8 are refused.
     bounds: (lo, hi), each (N,), a box to allocate within instead of every thruster's
     [-reverse_max, forward_max] (for a rate limit or a known failure in your own loop).
+    Fastest with float64 numpy arrays (tau, and a tuple of two for bounds) and default
+    weights and priority: those are read in place and checked in Rust; anything else goes
+    through the checks below.
     """
+    if weights is None and priority is None and (bounds is None or (type(bounds) is tuple and len(bounds) == 2)):
+        prebuilt = _prebuilt(layout, method)
+        if prebuilt is not None:
+            u = prebuilt.allocate_fast(tau) if bounds is None else prebuilt.allocate_fast(tau, *bounds)
+            if u is not None:
+                return u
     layout = ThrusterLayout() if layout is None else layout
     if not isinstance(layout, ThrusterLayout):
         raise HauvTypeError(f"layout must be a hauv.ThrusterLayout, got {type(layout).__name__}")

@@ -3,7 +3,8 @@
 use crate::errors::to_py;
 use hauv_core::nalgebra::Vector3;
 use hauv_core::{HauvError, Vehicle, VehicleParams};
-use pyo3::PyResult;
+use numpy::{PyArray1, PyArrayMethods};
+use pyo3::prelude::*;
 
 /// Exactly N finite values.
 pub fn fixed<const N: usize>(name: &'static str, v: &[f64]) -> PyResult<[f64; N]> {
@@ -37,4 +38,27 @@ pub fn vector3(name: &'static str, v: &[f64]) -> PyResult<Vector3<f64>> {
 /// A validated vehicle from its 15 parameters in `PARAM_NAMES` order.
 pub fn vehicle(params: &[f64]) -> PyResult<Vehicle> {
     Vehicle::new(VehicleParams::from_array(params).map_err(to_py)?).map_err(to_py)
+}
+
+/// `obj`'s N values when it is a 1-d contiguous float64 numpy array of length N with every
+/// value finite, read in place (no list is built); `None` for anything else. The fast paths
+/// of per-step calls take this; on `None` they hand the arguments to the checked path, so
+/// that every other kind of argument (a list, another dtype, a wrong length, a NaN) gets
+/// exactly the answer or error it always got.
+pub fn finite_array<const N: usize>(obj: &Bound<'_, PyAny>) -> Option<[f64; N]> {
+    let arr = obj.cast::<PyArray1<f64>>().ok()?;
+    let view = arr.try_readonly().ok()?;
+    let v: [f64; N] = view.as_slice().ok()?.try_into().ok()?;
+    v.iter().all(|x| x.is_finite()).then_some(v)
+}
+
+/// `finite_array` for an optional argument: `default` when it is absent.
+pub fn finite_array_or<const N: usize>(
+    obj: Option<&Bound<'_, PyAny>>,
+    default: [f64; N],
+) -> Option<[f64; N]> {
+    match obj {
+        None => Some(default),
+        Some(o) => finite_array(o),
+    }
 }

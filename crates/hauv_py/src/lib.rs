@@ -6,9 +6,10 @@ mod convert;
 mod errors;
 mod spec;
 
-use convert::{fixed, vector3};
+use convert::{finite_array, finite_array_or, fixed, vector3};
 use errors::to_py;
-use hauv_core::nalgebra::SVector;
+use hauv_core::error::MAX_ANGLE;
+use hauv_core::nalgebra::{SVector, Vector3};
 use hauv_core::{AllocationSpec, ClosedLoop, ControllerSpec, Trajectory, Vehicle, METRIC_NAMES};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2};
@@ -72,17 +73,42 @@ impl ControlLaw {
         current: Vec<f64>,
         integral: Option<Vec<f64>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        use hauv_core::Controller;
         let s = fixed::<6>("state", &state)?;
         let target = vector3("target", &target)?;
         let c = fixed::<2>("current", &current)?;
-        let tau = match (&self.law, integral) {
-            (ControllerSpec::SlidingMode(law), Some(z)) => {
-                law.force(self.model.plant(), &vector3("integral", &z)?, &s.into(), &target, &c.into())
-            }
-            _ => self.law.force_once(self.model.plant(), &s.into(), &target, &c.into()),
+        let z = integral.map(|z| vector3("integral", &z)).transpose()?;
+        Ok(PyArray1::from_slice(py, self.tau(s, target, c, z).as_slice()))
+    }
+
+    /// `force` for a caller's loop, on numpy float64 arrays read in place: state (6,),
+    /// target (x, y, heading in DEGREES) (3,), current (2,), integral (3,); target and
+    /// current default to zeros. `None` unless every argument is such an array and every
+    /// check of the checked path (`hauv.SlidingMode.force`) passes: finite values, both
+    /// headings within MAX_ANGLE rad, a finite force. The Python caller then takes its
+    /// checked path, which answers or raises exactly as before.
+    #[pyo3(signature = (state, target=None, current=None, integral=None))]
+    fn force_fast<'py>(
+        &self,
+        py: Python<'py>,
+        state: &Bound<'py, PyAny>,
+        target: Option<&Bound<'py, PyAny>>,
+        current: Option<&Bound<'py, PyAny>>,
+        integral: Option<&Bound<'py, PyAny>>,
+    ) -> Option<Bound<'py, PyArray1<f64>>> {
+        let s = finite_array::<6>(state)?;
+        let mut t = finite_array_or::<3>(target, [0.0; 3])?;
+        let c = finite_array_or::<2>(current, [0.0; 2])?;
+        let z = match integral {
+            None => None,
+            Some(z) => Some(finite_array::<3>(z)?.into()),
         };
-        Ok(Array1::from_iter(tau.iter().copied()).into_pyarray(py))
+        // As Python's math.radians, so both paths see the same heading to the bit.
+        t[2] *= std::f64::consts::PI / 180.0;
+        if !(s[2].abs() <= MAX_ANGLE && t[2].abs() <= MAX_ANGLE) {
+            return None;
+        }
+        let tau = self.tau(s, t.into(), c, z);
+        tau.iter().all(|x| x.is_finite()).then(|| PyArray1::from_slice(py, tau.as_slice()))
     }
 
     /// `V = 1/2 sigma^T M^ sigma` of the SMC proof (Eq. 48); `None` for other laws.
@@ -124,6 +150,18 @@ impl ControlLaw {
             }
             ControllerSpec::Pd(_) => integral,
         })
+    }
+}
+
+impl ControlLaw {
+    fn tau(&self, s: [f64; 6], target: Vector3<f64>, c: [f64; 2], z: Option<Vector3<f64>>) -> Vector3<f64> {
+        use hauv_core::Controller;
+        match (&self.law, z) {
+            (ControllerSpec::SlidingMode(law), Some(z)) => {
+                law.force(self.model.plant(), &z, &s.into(), &target, &c.into())
+            }
+            _ => self.law.force_once(self.model.plant(), &s.into(), &target, &c.into()),
+        }
     }
 }
 
@@ -205,12 +243,68 @@ fn allocate<'py>(
             allowed: "lo <= hi for every thruster",
         }));
     }
-    let u: Vec<f64> = hauv_core::with_thruster_count!(n, N => {
+    Ok(PyArray1::from_slice(py, &allocate_in(&alloc, &tau, &lo, &hi)))
+}
+
+/// U for `tau` within `[lo, hi]` (each of the spec's length, lo <= hi), by the spec's method.
+fn allocate_in(alloc: &AllocationSpec, tau: &Vector3<f64>, lo: &[f64], hi: &[f64]) -> Vec<f64> {
+    hauv_core::with_thruster_count!(alloc.len(), N => {
         let a = alloc.for_n::<N>();
         let (l, h) = (SVector::<f64, N>::from_fn(|i, _| lo[i]), SVector::<f64, N>::from_fn(|i, _| hi[i]));
-        a.allocate(&tau, &l, &h, alloc.method).iter().copied().collect()
-    });
-    Ok(Array1::from_vec(u).into_pyarray(py))
+        a.allocate(tau, &l, &h, alloc.method).iter().copied().collect()
+    })
+}
+
+/// One layout's allocation by one method with unit weights and priorities, built once (T,
+/// T^+, the exact allocator's structure, the limits) for `hauv.allocate`'s fast path.
+#[pyclass(module = "hauv._hauv", frozen)]
+struct Allocator {
+    spec: AllocationSpec,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+#[pymethods]
+impl Allocator {
+    #[new]
+    fn new(thrusters: Vec<spec::ThrusterSpec>, method: &str) -> PyResult<Self> {
+        let lay = spec::layout(&thrusters)?;
+        let spec = AllocationSpec::new(&lay, spec::method(method)?, None, None).map_err(to_py)?;
+        let th = lay.thrusters();
+        Ok(Self {
+            spec,
+            lo: th.iter().map(|t| -t.reverse_max).collect(),
+            hi: th.iter().map(|t| t.forward_max).collect(),
+        })
+    }
+
+    /// U for `tau` (3,) within the thrusters' limits, or within `[lo, hi]` (N,) each, all
+    /// numpy float64 arrays read in place. `None` unless every argument is such an array
+    /// and passes the checks of the checked path (`hauv.allocate`): finite values, the
+    /// right lengths, lo <= hi. The Python caller then takes its checked path, which
+    /// answers or raises exactly as before.
+    #[pyo3(signature = (tau, lo=None, hi=None))]
+    fn allocate_fast<'py>(
+        &self,
+        py: Python<'py>,
+        tau: &Bound<'py, PyAny>,
+        lo: Option<&Bound<'py, PyAny>>,
+        hi: Option<&Bound<'py, PyAny>>,
+    ) -> Option<Bound<'py, PyArray1<f64>>> {
+        let tau: Vector3<f64> = finite_array::<3>(tau)?.into();
+        let u = match (lo, hi) {
+            (None, None) => allocate_in(&self.spec, &tau, &self.lo, &self.hi),
+            (Some(lo), Some(hi)) => hauv_core::with_thruster_count!(self.spec.len(), N => {
+                let (l, h) = (finite_array::<N>(lo)?, finite_array::<N>(hi)?);
+                if (0..N).any(|i| l[i] > h[i]) {
+                    return None;
+                }
+                allocate_in(&self.spec, &tau, &l, &h)
+            }),
+            _ => return None,
+        };
+        Some(PyArray1::from_slice(py, &u))
+    }
 }
 
 /// Refuses a kept trajectory beyond this: the interpreter would abort on the allocation.
@@ -388,6 +482,7 @@ fn steps(duration: f64, dt: f64) -> usize {
 fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Plant>()?;
     m.add_class::<ControlLaw>()?;
+    m.add_class::<Allocator>()?;
     m.add_function(wrap_pyfunction!(thruster_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(allocate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
