@@ -146,16 +146,27 @@ impl ControlLaw {
     ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
         let ControllerSpec::SlidingMode(law) = &self.law else { return Ok(None) };
         let n = states.shape()[0];
-        let rows = |name: &'static str, a: &PyReadonlyArray2<'py, f64>, width: usize, expected: &'static str| {
-            let a = a.as_array();
-            if a.shape() != [n, width] {
-                return Err(to_py(hauv_core::HauvError::Shape { name, expected, got: format!("{:?}", a.shape()) }));
-            }
-            a.rows().into_iter().map(|row| finite_row(name, row.to_vec())).collect::<PyResult<Vec<Vec<f64>>>>()
-        };
-        let plants: Vec<Vehicle> =
-            rows("plants", &plants, 15, "(n, 15)")?.iter().map(|p| convert::vehicle(p)).collect::<PyResult<_>>()?;
-        let (states, targets) = (rows("states", &states, 6, "(n, 6)")?, rows("targets", &targets, 3, "(n, 3)")?);
+        let rows =
+            |name: &'static str, a: &PyReadonlyArray2<'py, f64>, width: usize, expected: &'static str| {
+                let a = a.as_array();
+                if a.shape() != [n, width] {
+                    return Err(to_py(hauv_core::HauvError::Shape {
+                        name,
+                        expected,
+                        got: format!("{:?}", a.shape()),
+                    }));
+                }
+                a.rows()
+                    .into_iter()
+                    .map(|row| finite_row(name, row.to_vec()))
+                    .collect::<PyResult<Vec<Vec<f64>>>>()
+            };
+        let plants: Vec<Vehicle> = rows("plants", &plants, 15, "(n, 15)")?
+            .iter()
+            .map(|p| convert::vehicle(p))
+            .collect::<PyResult<_>>()?;
+        let (states, targets) =
+            (rows("states", &states, 6, "(n, 6)")?, rows("targets", &targets, 3, "(n, 3)")?);
         let currents = rows("currents", &currents, 2, "(n, 2)")?;
         let integrals = rows("integrals", &integrals, 3, "(n, 3)")?;
         let model = self.model;
