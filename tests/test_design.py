@@ -151,15 +151,15 @@ def test_asymmetry_share_bounds_the_skew_term(vehicle):
         psi = x[i, 2]
         e = np.r_[t[i, :2] - x[i, :2], t[i, 2] - psi]
         cs, sn = math.cos(psi), math.sin(psi)
-        eta_r = np.array(g.lam) * e
-        nu_ref = np.array([cs * eta_r[0] + sn * eta_r[1], -sn * eta_r[0] + cs * eta_r[1], eta_r[2]])
-        sigma = nu_ref - x[i, 3:]
-        h = 1e-6
+
         def nu_ref_at(state):
             ee = np.r_[t[i, :2] - state[:2], t[i, 2] - state[2]]
             er = np.array(g.lam) * ee
             cc, ss = math.cos(state[2]), math.sin(state[2])
             return np.array([cc * er[0] + ss * er[1], -ss * er[0] + cc * er[1], er[2]])
+
+        sigma = nu_ref_at(x[i]) - x[i, 3:]
+        h = 1e-6
         sigma_dot = (nu_ref_at(x[i] + h * xdot) - nu_ref_at(x[i] - h * xdot)) / (2 * h) - xdot[3:]
         nu_r = x[i, 3:] - np.array([cs * c[i, 0] + sn * c[i, 1], -sn * c[i, 0] + cs * c[i, 1], 0.0])
         d_hat = np.array([-p.x_u - p.x_uu * abs(nu_r[0]), -p.y_v - p.y_vv * abs(nu_r[1]), -p.n_r - p.n_rr * abs(nu_r[2])])

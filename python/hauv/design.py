@@ -246,8 +246,6 @@ class _Asymmetry:
     delta: tuple  # (D_t, D_r)
 
     def share(self, beta) -> float:
-        if self.kk == 0.0:
-            return self.quad
         d_t, d_r = self.delta
         b_uv = math.hypot(beta[0], beta[1]) + d_t
         b = (b_uv, b_uv, beta[2] + d_r)
@@ -256,8 +254,6 @@ class _Asymmetry:
     def fixed_point(self) -> float:
         """The a with a = share((D_t + a, D_t + a, D_r + a)): share is the largest of two
         affine functions c_j + s_j a, so a = max_j c_j / (1 - s_j), if every s_j < 1."""
-        if self.kk == 0.0:
-            return self.quad
         d_t, d_r = self.delta
         cs, ss = [], []
         for m in self.rows:
@@ -494,8 +490,8 @@ def lyapunov_rate(law: SlidingMode, plants: np.ndarray, states: np.ndarray, targ
         if a.ndim != 2 or a.shape[1] != width or (arrays and len(a) != len(arrays[0])):
             raise ShapeError(f"{name} must have shape (n, {width}) with n rows like plants, got {a.shape}")
         arrays.append(np.ascontiguousarray(a))
-    for name, col in (("states", 2), ("targets", 2)):  # headings in rad
-        if np.any(np.abs(arrays[["plants", "states", "targets"].index(name)][:, col]) > MAX_ANGLE_RAD):
+    for name, a in (("states", arrays[1]), ("targets", arrays[2])):  # headings in rad, column 2
+        if np.any(np.abs(a[:, 2]) > MAX_ANGLE_RAD):
             raise ParameterError(f"{name}: every heading must lie within +-{MAX_ANGLE_RAD:g} rad")
     z = np.zeros((len(arrays[0]), 3))
     try:
