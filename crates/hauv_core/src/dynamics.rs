@@ -3,7 +3,7 @@
 
 use crate::error::{HauvError, Result};
 use crate::kinematics::Heading;
-use crate::lanes::{gather, Real};
+use crate::lanes::{gather, mat_vec, Real};
 use crate::params::VehicleParams;
 use nalgebra::{Matrix3, SymmetricEigen, Vector2, Vector3, Vector6};
 
@@ -92,7 +92,7 @@ impl<T: Real> Plant<T> {
         let eta_dot = heading.to_earth(&nu);
         let resisting =
             self.coriolis_rigid_body_times(&nu, &nu) + self.added_mass_and_damping_times(&nu_r, &nu_r);
-        let nu_dot = self.mass_inv * (tau - resisting);
+        let nu_dot = mat_vec(&self.mass_inv, &(tau - resisting));
         Vector6::new(eta_dot.x, eta_dot.y, eta_dot.z, nu_dot.x, nu_dot.y, nu_dot.z)
     }
 }

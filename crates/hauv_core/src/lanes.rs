@@ -1,22 +1,204 @@
 //! The number type of the closed-loop kernel. Every equation on the hot path is written
 //! once, generically over [`Real`], and runs either on `f64` (one vehicle) or on
-//! [`Pack`] (several vehicles side by side in SIMD lanes, simba's wrapper of `wide`).
+//! [`Lanes<L>`] (L vehicles side by side in SIMD lanes).
 //!
-//! Every closed-loop run, single or in a sweep, goes through the `Pack` instantiation, so
-//! a run's numbers never depend on which path or which neighbours it had: lanes do not
-//! interact, and the per-lane scalar parts (random draws, the saturated-allocation
-//! fallback, metrics) are the same code in every case. No fused multiply-add is used, so
-//! results are the same on every x86-64 machine whatever its SIMD width.
+//! `Lanes<L>` is simba's `AutoSimd<[f64; L]>`: every operation is a plain loop over an
+//! array, which LLVM vectorises to whatever the function it is inlined into is compiled
+//! for. The kernel is instantiated once per instruction set, inside a
+//! `#[target_feature]` function ([`dispatch`]), and chosen at run time ([`Simd`]): SSE2 with
+//! 4 lanes (x86-64's baseline, and the portable build elsewhere), AVX2 with 4 (ymm), AVX-512
+//! with 8 (zmm). simba's `wide` packs were not used because `wide` fixes its representation
+//! when it is compiled (`f64x4` is two SSE2 registers in a baseline build), so an AVX2 copy
+//! of the kernel still ran pairs of 128-bit operations.
+//!
+//! Every closed-loop run, single or in a sweep, goes through a `Lanes` instantiation, so a
+//! run's numbers never depend on which path, width or neighbours it had: lanes do not
+//! interact, each lane does the same IEEE operations in the same order at every width, and
+//! the per-lane scalar parts (the saturated-allocation fallback, failures, metrics'
+//! finish) are the same code in every case. No fused multiply-add is used (Rust never
+//! contracts `a * b + c`, and no code here asks for `mul_add`), so results are the same on
+//! every CPU whatever its SIMD width; `scripts/disasm_hot_loop.sh` checks the built kernels.
 
-use simba::simd::SimdRealField;
+use nalgebra::{SMatrix, SVector};
+use simba::simd::{AutoSimd, SimdRealField};
 
 /// A real number type for the kernel: `f64` or a SIMD pack of `f64`.
 pub trait Real: SimdRealField<Element = f64> + Copy {}
 impl<T: SimdRealField<Element = f64> + Copy> Real for T {}
 
-/// Four vehicles per pack (AVX2 width; two SSE2 registers on older CPUs).
-pub type Pack = simba::simd::WideF64x4;
+/// L vehicles side by side (L = 2, 4, 8 or 16: the sizes simba implements).
+pub type Lanes<const L: usize> = AutoSimd<[f64; L]>;
+
+/// The widest pack any kernel uses: per-lane bookkeeping is sized for it.
+pub const MAX_LANES: usize = 8;
+
+/// A four-lane pack, for tests of lane-generic code.
+pub type Pack = Lanes<4>;
 pub const LANES: usize = 4;
+
+/// Code generic over the lane count, run by [`Simd::run`] inside a function compiled for
+/// that instruction set (Rust has no generic closures, so this is a trait). `run` must be
+/// `#[inline(always)]`, and so must everything on its hot path, so that it is compiled into
+/// the `#[target_feature]` body rather than called out of it at the baseline width.
+pub trait LaneKernel {
+    type Output;
+    fn run<const L: usize>(self) -> Self::Output
+    where
+        Lanes<L>: Real;
+}
+
+/// An instruction set the kernel is compiled for, with its lane count.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Simd {
+    /// The target's baseline (SSE2 on x86-64; the only choice on other architectures), 4 lanes.
+    Sse2,
+    /// AVX2, 256-bit ymm registers (without FMA).
+    Avx2,
+    /// AVX-512F (and DQ for 64-bit integer multiplies), 512-bit zmm registers.
+    Avx512,
+}
+
+impl Simd {
+    /// Every instruction set, narrowest first.
+    pub const ALL: [Simd; 3] = [Simd::Sse2, Simd::Avx2, Simd::Avx512];
+
+    /// Runs side by side in one pack: one register's worth of f64.
+    pub const fn lanes(self) -> usize {
+        match self {
+            // Four, not two: the per-step scalar work (failures, polls, the saturated
+            // fallback's checks) is shared by more runs, and two xmm operations per step of
+            // the loop give the CPU independent work.
+            Simd::Sse2 => 4,
+            Simd::Avx2 => 4,
+            Simd::Avx512 => 8,
+        }
+    }
+
+    /// The name `HAUV_SIMD` takes.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Simd::Sse2 => "sse2",
+            Simd::Avx2 => "avx2",
+            Simd::Avx512 => "avx512",
+        }
+    }
+
+    /// Whether this CPU can run the kernel compiled for `self`.
+    pub fn available(self) -> bool {
+        match self {
+            Simd::Sse2 => true,
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx2 => std::is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx512 => {
+                std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512dq")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// The widest instruction set this CPU has.
+    pub fn best() -> Simd {
+        Self::ALL.into_iter().rev().find(|s| s.available()).unwrap_or(Simd::Sse2)
+    }
+
+    /// `self` if this CPU has it, else the widest it has: a width asked for is never run
+    /// on a CPU without it.
+    pub fn resolved(self) -> Simd {
+        if self.available() {
+            self
+        } else {
+            Self::best()
+        }
+    }
+
+    /// The width every run uses unless told otherwise: `HAUV_SIMD` (sse2, avx2 or avx512;
+    /// read once per process) where the CPU has it, else the widest the CPU has. Results do
+    /// not depend on it; only the speed does.
+    pub fn current() -> Simd {
+        static CHOSEN: std::sync::OnceLock<Simd> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            std::env::var("HAUV_SIMD")
+                .ok()
+                .and_then(|v| v.parse::<Simd>().ok())
+                .unwrap_or_else(Self::best)
+                .resolved()
+        })
+    }
+
+    /// Runs `kernel` compiled for `self.resolved()`, at its lane count.
+    #[inline]
+    pub fn run<K: LaneKernel>(self, kernel: K) -> K::Output {
+        dispatch::run(self.resolved(), kernel)
+    }
+}
+
+impl std::str::FromStr for Simd {
+    type Err = crate::HauvError;
+    fn from_str(s: &str) -> crate::Result<Self> {
+        Self::ALL.into_iter().find(|w| w.name() == s).ok_or_else(|| crate::HauvError::Choice {
+            name: "HAUV_SIMD",
+            value: s.to_string(),
+            allowed: "\"sse2\", \"avx2\", \"avx512\"",
+        })
+    }
+}
+
+/// The one place the crate uses `unsafe`: calling the kernel's `#[target_feature]` copies.
+#[allow(unsafe_code)]
+mod dispatch {
+    use super::{LaneKernel, Simd};
+
+    /// Runs `kernel` for `simd`, which the caller has checked this CPU has (`resolved`).
+    #[inline(always)]
+    pub(super) fn run<K: LaneKernel>(simd: Simd, kernel: K) -> K::Output {
+        match simd {
+            // SAFETY: `simd` is `Simd::resolved()`, which is AVX2 only where
+            // `is_x86_feature_detected!("avx2")` said this CPU has it.
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx2 if simd.available() => unsafe { on_avx2(kernel) },
+            // SAFETY: likewise, AVX-512 only where avx512f and avx512dq were detected.
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx512 if simd.available() => unsafe { on_avx512(kernel) },
+            _ => kernel.run::<4>(),
+        }
+    }
+
+    /// The kernel compiled with AVX2 (ymm, 4 lanes). Not FMA: a fused multiply-add rounds
+    /// once where `a * b + c` rounds twice, so it would change the bits on some CPUs.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn on_avx2<K: LaneKernel>(kernel: K) -> K::Output {
+        kernel.run::<4>()
+    }
+
+    /// The kernel compiled with AVX-512 (zmm, 8 lanes). avx512f lets LLVM use FMA
+    /// instructions, but it only emits them for `mul_add` or fast-math, neither of which
+    /// this crate uses; `scripts/disasm_hot_loop.sh` fails on any vfmadd in the kernels.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    unsafe fn on_avx512<K: LaneKernel>(kernel: K) -> K::Output {
+        kernel.run::<8>()
+    }
+}
+
+/// `m v`, written out and forced inline: nalgebra's product is not always inlined, and an
+/// out-of-line copy is compiled for the baseline (SSE2) whatever its caller's width, so the
+/// AVX kernels called it for every mass-matrix product. Sums left to right over columns.
+#[inline(always)]
+pub fn mat_vec<T: Real, const R: usize, const C: usize>(
+    m: &SMatrix<T, R, C>,
+    v: &SVector<T, C>,
+) -> SVector<T, R> {
+    SVector::from(std::array::from_fn(|r| {
+        let mut acc = m[(r, 0)] * v[0];
+        for c in 1..C {
+            acc += m[(r, c)] * v[c];
+        }
+        acc
+    }))
+}
 
 /// A constant in every lane.
 #[inline(always)]

@@ -3,7 +3,7 @@
 //! seed, so a sweep is bit-identical for any thread count, chunking or machine, and run i
 //! is reproduced by a single run with seed `run_seed(seed, i)`.
 
-use crate::lanes::LANES;
+use crate::lanes::Simd;
 use crate::seeds::run_seed;
 use crate::simulation::{ClosedLoop, Observer, RunSummary, StepRecord};
 use nalgebra::Vector6;
@@ -14,12 +14,18 @@ pub fn run_seeds(seed: u64, start: u64, count: usize) -> Vec<u64> {
     (0..count as u64).map(|i| run_seed(seed, start + i)).collect()
 }
 
-/// Runs every seed in the current rayon pool, `LANES` runs side by side per task,
-/// keeping only the per-run summary.
+/// Runs every seed in the current rayon pool, one pack of runs side by side per task at
+/// the width [`Simd::current`] picks, keeping only the per-run summary.
 pub fn sweep(cl: &ClosedLoop, seeds: &[u64]) -> Vec<RunSummary> {
+    sweep_on(Simd::current(), cl, seeds)
+}
+
+/// [`sweep`] on the kernel compiled for `simd` (or the widest this CPU has, if it lacks it).
+pub fn sweep_on(simd: Simd, cl: &ClosedLoop, seeds: &[u64]) -> Vec<RunSummary> {
+    let simd = simd.resolved();
     seeds
-        .par_chunks(LANES)
-        .flat_map_iter(|group| cl.run_lanes(group, &mut [(); LANES][..group.len()]))
+        .par_chunks(simd.lanes())
+        .flat_map_iter(|group| cl.run_lanes_on(simd, group, &mut vec![(); group.len()]))
         .collect()
 }
 
@@ -29,11 +35,12 @@ pub fn sweep(cl: &ClosedLoop, seeds: &[u64]) -> Vec<RunSummary> {
 pub fn sweep_decimated(cl: &ClosedLoop, seeds: &[u64], every: usize) -> Vec<(RunSummary, Vec<f64>)> {
     let every = every.max(1);
     let samples = cl.scenario.steps() / every + 1;
+    let simd = Simd::current();
     seeds
-        .par_chunks(LANES)
+        .par_chunks(simd.lanes())
         .flat_map_iter(|group| {
             let mut obs: Vec<Decimated> = group.iter().map(|_| Decimated::new(every, samples)).collect();
-            let summaries = cl.run_lanes(group, &mut obs);
+            let summaries = cl.run_lanes_on(simd, group, &mut obs);
             summaries.into_iter().zip(obs).map(move |(summary, mut o)| {
                 o.states.resize(6 * samples, f64::NAN);
                 (summary, o.states)

@@ -8,7 +8,7 @@ use crate::dynamics::{Plant, Vehicle};
 use crate::error::Result;
 use crate::faults::{RandomFault, ThrusterFault, MAX_FAULTS};
 use crate::integrator::{rk4_step, Rhs, Stage};
-use crate::lanes::{gather, sin_cos, Pack, Real, LANES};
+use crate::lanes::{gather, mat_vec, sin_cos, LaneKernel, Lanes, Real, Simd};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::params::N_FACTORS;
 use crate::scenario::Scenario;
@@ -185,45 +185,42 @@ impl ClosedLoop {
         self.run_lanes(&[seed], std::slice::from_mut(obs))[0]
     }
 
-    /// Runs up to `LANES` seeds side by side in SIMD lanes, `obs[i]` watching seed i.
-    /// Each run's numbers are those of `run(seeds[i])`: lanes never interact.
+    /// Runs `seeds` side by side in SIMD lanes, at the width [`Simd::current`] picks,
+    /// `obs[i]` watching seed i. Each run's numbers are those of `run(seeds[i])`: lanes never
+    /// interact, and the width changes only the speed.
     pub fn run_lanes<O: Observer>(&self, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
-        assert!(!seeds.is_empty() && seeds.len() <= LANES && obs.len() == seeds.len());
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has just been checked to support AVX2.
-            #[allow(unsafe_code)]
-            return unsafe { self.run_lanes_avx2(seeds, obs) };
-        }
-        self.run_lanes_dispatched(seeds, obs)
+        self.run_lanes_on(Simd::current(), seeds, obs)
     }
 
-    /// The same kernel compiled with AVX2 allowed (not FMA: fused multiply-adds would
-    /// round differently and break bit-identity across machines). Every hot function is
-    /// `#[inline(always)]` so that it is compiled into this body.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[allow(unsafe_code)]
-    unsafe fn run_lanes_avx2<O: Observer>(&self, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
-        self.run_lanes_dispatched(seeds, obs)
+    /// [`Self::run_lanes`] on the kernel compiled for `simd` (or the widest this CPU has, if
+    /// it lacks `simd`), `simd.lanes()` runs per pack.
+    pub fn run_lanes_on<O: Observer>(&self, simd: Simd, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
+        assert_eq!(obs.len(), seeds.len());
+        let simd = simd.resolved();
+        let lanes = simd.lanes();
+        seeds
+            .chunks(lanes)
+            .zip(obs.chunks_mut(lanes))
+            .flat_map(|(s, o)| simd.run(Kernel { cl: self, seeds: s, obs: o }))
+            .collect()
     }
 
-    #[inline(always)]
-    fn run_lanes_dispatched<O: Observer>(&self, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
-        struct Kernel<'a, O> {
-            cl: &'a ClosedLoop,
-            seeds: &'a [u64],
-            obs: &'a mut [O],
-        }
-        impl<O: Observer> WithController for Kernel<'_, O> {
-            type Output = Vec<RunSummary>;
-            #[inline(always)]
-            fn call<C: Controller>(self, law: &C) -> Vec<RunSummary> {
-                let cl = self.cl;
-                with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_with::<C, O, N>(law, self.seeds, self.obs))
-            }
-        }
-        self.controller.with(Kernel { cl: self, seeds, obs })
+    /// `run_lanes` on the kernel instantiated for L lanes but compiled for the baseline, to
+    /// show that the lane count alone changes no bit.
+    #[cfg(test)]
+    pub(crate) fn run_lanes_baseline<O: Observer, const L: usize>(
+        &self,
+        seeds: &[u64],
+        obs: &mut [O],
+    ) -> Vec<RunSummary>
+    where
+        Lanes<L>: Real,
+    {
+        seeds
+            .chunks(L)
+            .zip(obs.chunks_mut(L))
+            .flat_map(|(s, o)| Kernel { cl: self, seeds: s, obs: o }.run::<L>())
+            .collect()
     }
 
     /// This run's failures: the scenario's, and the one drawn from its seed.
@@ -241,46 +238,51 @@ impl ClosedLoop {
         (out, drawn)
     }
 
+    /// Up to L runs, one per lane (spare lanes repeat the first seed).
     #[inline(always)]
-    fn run_with<C: Controller, O: Observer, const N: usize>(
+    fn run_with<C: Controller, O: Observer, const N: usize, const L: usize>(
         &self,
         law: &C,
         seeds: &[u64],
         obs: &mut [O],
-    ) -> Vec<RunSummary> {
+    ) -> Vec<RunSummary>
+    where
+        Lanes<L>: Real,
+    {
+        assert!(!seeds.is_empty() && seeds.len() <= L && obs.len() == seeds.len());
         let sc = &self.scenario;
         let runs = seeds.len();
         // Spare lanes repeat the first seed: they cost nothing extra and never saturate
         // more than a real lane does.
         let lane_seed = |i: usize| seeds[if i < runs { i } else { 0 }];
-        let mut rngs: [_; LANES] = std::array::from_fn(|i| run_generators(lane_seed(i)));
-        let factors: [[f64; N_FACTORS]; LANES] =
+        let mut rngs: [_; L] = std::array::from_fn(|i| run_generators(lane_seed(i)));
+        let factors: [[f64; N_FACTORS]; L] =
             std::array::from_fn(|i| draw_factors(sc.uncertainty, &mut rngs[i].0));
-        let faults: [(LaneFaults, Option<ThrusterFault>); LANES] =
+        let faults: [(LaneFaults, Option<ThrusterFault>); L] =
             std::array::from_fn(|i| self.lane_faults(lane_seed(i)));
-        let plants: [Result<Vehicle>; LANES] = std::array::from_fn(|i| self.plant(&factors[i]));
+        let plants: [Result<Vehicle>; L] = std::array::from_fn(|i| self.plant(&factors[i]));
         let n = sc.steps();
         let dt = sc.dt;
-        let mut steps = [n; LANES];
+        let mut steps = [n; L];
         // A draw whose mass matrix is not positive definite cannot be simulated: it counts
         // as diverged at step 0 and its lane holds the nominal plant, frozen at the target.
-        let mut alive: [bool; LANES] = std::array::from_fn(|i| plants[i].is_ok());
-        let refs: [&Vehicle; LANES] = std::array::from_fn(|i| plants[i].as_ref().unwrap_or(&self.nominal));
-        let plant = Plant::<Pack>::gather(&refs);
-        let nominal = Plant::<Pack>::gather(&[&self.nominal]);
+        let mut alive: [bool; L] = std::array::from_fn(|i| plants[i].is_ok());
+        let refs: [&Vehicle; L] = std::array::from_fn(|i| plants[i].as_ref().unwrap_or(&self.nominal));
+        let plant = Plant::<Lanes<L>>::gather(&refs);
+        let nominal = Plant::<Lanes<L>>::gather(&[&self.nominal]);
         let alloc: Allocator<'_, N> = self.allocation.for_n::<N>();
-        let t_mat: SMatrix<Pack, 3, N> = alloc.matrix().map(Pack::splat);
-        let mut bank = ThrusterBank::<Pack, N>::new(&sc.thrusters, dt, |i| {
+        let t_mat: SMatrix<Lanes<L>, 3, N> = alloc.matrix().map(Lanes::<L>::splat);
+        let mut bank = ThrusterBank::<Lanes<L>, N>::new(&sc.thrusters, dt, |i| {
             let f = &faults[i].0;
             &f.faults[..f.len]
         });
-        let mut memory = law.init::<Pack>();
-        let target = sc.target.map(Pack::splat);
-        let mut acc = MetricsAccumulator::<Pack>::new(sc.target, 0.5 * n as f64 * dt, dt);
-        let mut current = [sc.current.start(dt); LANES];
+        let mut memory = law.init::<Lanes<L>>();
+        let target = sc.target.map(Lanes::<L>::splat);
+        let mut acc = MetricsAccumulator::<Lanes<L>>::new(sc.target, 0.5 * n as f64 * dt, dt);
+        let mut current = [sc.current.start(dt); L];
         let x0 = Vector6::new(sc.start.x, sc.start.y, sc.start.z, 0.0, 0.0, 0.0);
         let rest = Vector6::new(sc.target.x, sc.target.y, sc.target.z, 0.0, 0.0, 0.0);
-        let mut x: Vector6<Pack> = x0.map(Pack::splat);
+        let mut x: Vector6<Lanes<L>> = x0.map(Lanes::<L>::splat);
         for (i, _) in alive.iter().enumerate().filter(|(_, a)| !**a) {
             steps[i] = 0;
             set_lane(&mut x, i, &rest);
@@ -291,18 +293,18 @@ impl ClosedLoop {
         }
         let mut interrupted = false;
         // Which lanes left their bounds (at any step, the last one included).
-        let mut blew_up = [false; LANES];
+        let mut blew_up = [false; L];
         for k in 0..n {
             if k % POLL_STEPS == POLL_STEPS - 1 && !obs.iter_mut().all(|o| o.keep_going()) {
                 interrupted = true;
-                for i in (0..LANES).filter(|&i| alive[i]) {
+                for i in (0..L).filter(|&i| alive[i]) {
                     steps[i] = k;
                 }
                 break;
             }
             bank.begin_step(k);
-            let speed: Pack = gather(|i| current[i].speed);
-            let (s, c) = sin_cos(gather::<Pack>(|i| current[i].direction));
+            let speed: Lanes<L> = gather(|i| current[i].speed);
+            let (s, c) = sin_cos(gather::<Lanes<L>>(|i| current[i].direction));
             let vc = Vector2::new(speed * c, speed * s);
             let tau = law.force(&nominal, &memory, &x, &target, &vc);
             let (lo, hi) = bank.command_box();
@@ -312,10 +314,10 @@ impl ClosedLoop {
             // force over the step: held, or three RK4 samples of the lag.
             let (actual, mut next) = if bank.lags() {
                 let [start, mid, end] = bank.lag(&set);
-                let (a, b, c) = (t_mat * start, t_mat * mid, t_mat * end);
+                let (a, b, c) = (mat_vec(&t_mat, &start), mat_vec(&t_mat, &mid), mat_vec(&t_mat, &end));
                 (start, rk4_step(&x, dt, &HeldInputs { plant: &plant, forces: [&a, &b, &c], vc: &vc }))
             } else {
-                let a = t_mat * set;
+                let a = mat_vec(&t_mat, &set);
                 (set, rk4_step(&x, dt, &HeldInputs { plant: &plant, forces: [&a, &a, &a], vc: &vc }))
             };
             law.update(
@@ -340,7 +342,7 @@ impl ClosedLoop {
                 }
             }
             let bounded = bounded(&next).bitmask();
-            for i in 0..LANES {
+            for i in 0..L {
                 if alive[i] && bounded & (1 << i) == 0 {
                     alive[i] = false;
                     blew_up[i] = true;
@@ -373,6 +375,38 @@ impl ClosedLoop {
     }
 }
 
+/// Up to L runs of one loop, for [`Simd::run`]: the law and the thruster count are
+/// dispatched here, inside the width's `#[target_feature]` copy, so that the whole step loop
+/// is compiled for it.
+struct Kernel<'a, O> {
+    cl: &'a ClosedLoop,
+    seeds: &'a [u64],
+    obs: &'a mut [O],
+}
+
+impl<O: Observer> LaneKernel for Kernel<'_, O> {
+    type Output = Vec<RunSummary>;
+    #[inline(always)]
+    fn run<const L: usize>(self) -> Vec<RunSummary>
+    where
+        Lanes<L>: Real,
+    {
+        struct ForLaw<'a, O, const L: usize>(Kernel<'a, O>);
+        impl<O: Observer, const L: usize> WithController for ForLaw<'_, O, L>
+        where
+            Lanes<L>: Real,
+        {
+            type Output = Vec<RunSummary>;
+            #[inline(always)]
+            fn call<C: Controller>(self, law: &C) -> Vec<RunSummary> {
+                let Kernel { cl, seeds, obs } = self.0;
+                with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_with::<C, O, N, L>(law, seeds, obs))
+            }
+        }
+        self.cl.controller.with(ForLaw::<O, L>(self))
+    }
+}
+
 /// The plant under the thrusters' body force at the start, middle and end of one step (the
 /// same three for instantaneous thrusters) and the current held over it.
 struct HeldInputs<'a, T> {
@@ -390,12 +424,12 @@ impl<T: Real> Rhs<T> for HeldInputs<'_, T> {
 
 /// Lane i of a vector of packs.
 #[inline]
-fn lane<const D: usize>(v: &SVector<Pack, D>, i: usize) -> SVector<f64, D> {
+fn lane<T: Real, const D: usize>(v: &SVector<T, D>, i: usize) -> SVector<f64, D> {
     v.map(|x| x.extract(i))
 }
 
 #[inline]
-fn set_lane(v: &mut Vector6<Pack>, i: usize, value: &Vector6<f64>) {
+fn set_lane<T: Real>(v: &mut Vector6<T>, i: usize, value: &Vector6<f64>) {
     for r in 0..6 {
         v[r].replace(i, value[r]);
     }
@@ -549,7 +583,7 @@ mod tests {
         let seeds = [11, 12, 13, 14];
         let packed = cl.run_lanes(&seeds, &mut [(); 4]);
         // The baseline (SSE2) build of the kernel, whatever this CPU would dispatch to.
-        let baseline = cl.run_lanes_dispatched(&seeds, &mut [(); 4]);
+        let baseline = cl.run_lanes_on(Simd::Sse2, &seeds, &mut [(); 4]);
         assert_eq!(packed, baseline);
         for (i, &s) in seeds.iter().enumerate() {
             assert_eq!(packed[i], cl.run(s, &mut ()));
@@ -588,13 +622,84 @@ mod tests {
             .unwrap();
         let seeds = [21, 22, 23, 24];
         let packed = cl.run_lanes(&seeds, &mut [(); 4]);
-        assert_eq!(packed, cl.run_lanes_dispatched(&seeds, &mut [(); 4]));
+        assert_eq!(packed, cl.run_lanes_on(Simd::Sse2, &seeds, &mut [(); 4]));
         for (i, &s) in seeds.iter().enumerate() {
             assert_eq!(packed[i], cl.run(s, &mut ()));
             assert_eq!(packed[i], cl.run_lanes(&[s, 7], &mut [(); 2])[0]);
         }
         let drawn: Vec<usize> = packed.iter().map(|r| r.random_fault.unwrap().thruster).collect();
         assert!(drawn.windows(2).any(|w| w[0] != w[1]), "lanes must fail differently: {drawn:?}");
+    }
+
+    /// Every bit of a summary (`==` on floats hides NaN payloads and the sign of zero).
+    pub(crate) fn bits(r: &RunSummary) -> Vec<u64> {
+        let mut b: Vec<u64> = r.metrics.to_array().iter().chain(&r.factors).map(|x| x.to_bits()).collect();
+        b.extend([r.diverged as u64, r.steps as u64, r.interrupted as u64]);
+        if let Some(f) = r.random_fault {
+            b.extend([f.thruster as u64, f.at.to_bits(), f.remaining.to_bits()]);
+            b.push(f.known_after.map_or(u64::MAX, f64::to_bits));
+        }
+        b
+    }
+
+    #[test]
+    fn every_width_instruction_set_and_thread_count_gives_the_same_bits() {
+        // Lagging, rate-limited thrusters, a listed and a random failure, and saturation, so
+        // that every per-lane path (failure events, the scalar exact solver) runs; 11 seeds,
+        // so every width has a part-filled pack.
+        let mut ts = crate::ThrusterLayout::ring(6, 0.35, 1.0, 60.0).unwrap().thrusters().to_vec();
+        ts[1].time_constant = 0.15;
+        ts[2].rate_limit = Some(300.0);
+        let faults = crate::Faults::new(&[crate::ThrusterFault {
+            thruster: 5,
+            at: 1.0,
+            remaining: 0.5,
+            known_after: None,
+        }])
+        .unwrap();
+        let sc = Scenario {
+            duration: 4.0,
+            thrusters: crate::ThrusterLayout::new(&ts).unwrap(),
+            faults,
+            ..Scenario::paper_simulation()
+        };
+        let cl = closed_loop(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), AllocationMethod::Exact)
+            .with_random_fault(RandomFault { at: (0.5, 3.5), remaining: 0.0, known_after: Some(0.3) })
+            .unwrap();
+        let seeds = crate::montecarlo::run_seeds(9, 0, 11);
+        let all = |out: Vec<RunSummary>| out.iter().map(bits).collect::<Vec<_>>();
+        let reference = all(cl.run_lanes_baseline::<(), 2>(&seeds, &mut [(); 11]));
+        assert!(cl
+            .run_lanes_baseline::<(), 2>(&seeds, &mut [(); 11])
+            .iter()
+            .any(|r| r.metrics.saturated_fraction > 0.0));
+        assert_eq!(all(cl.run_lanes_baseline::<(), 4>(&seeds, &mut [(); 11])), reference, "4 lanes, baseline");
+        assert_eq!(all(cl.run_lanes_baseline::<(), 8>(&seeds, &mut [(); 11])), reference, "8 lanes, baseline");
+        let mut ran = vec![];
+        for simd in Simd::ALL.into_iter().filter(|s| s.available()) {
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let out = pool.install(|| crate::montecarlo::sweep_on(simd, &cl, &seeds));
+                assert_eq!(all(out), reference, "{simd:?} on {threads} threads");
+            }
+            ran.push(simd);
+        }
+        for (i, &s) in seeds.iter().enumerate() {
+            assert_eq!(bits(&cl.run(s, &mut ())), reference[i]);
+        }
+        // Says which kernels this CPU could check (`cargo test -- --nocapture`).
+        println!("bit-identical on {ran:?}; this CPU's best is {:?}", Simd::best());
+    }
+
+    #[test]
+    fn simd_names_parse_and_an_absent_width_falls_back() {
+        for s in Simd::ALL {
+            assert_eq!(s.name().parse::<Simd>().unwrap(), s);
+            assert!(s.resolved().available());
+        }
+        assert!("avx".parse::<Simd>().is_err());
+        assert_eq!(Simd::Sse2.resolved(), Simd::Sse2);
+        assert!(Simd::current().available());
     }
 
     #[test]

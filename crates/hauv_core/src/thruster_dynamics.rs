@@ -3,7 +3,7 @@
 //! physical limits after failures, and a first-order lag of the force behind the command.
 
 use crate::faults::{ThrusterFault, MAX_FAULTS};
-use crate::lanes::{Real, LANES};
+use crate::lanes::{Real, MAX_LANES};
 use crate::thrusters::ThrusterLayout;
 use nalgebra::SVector;
 
@@ -96,9 +96,9 @@ pub struct ThrusterBank<T, const N: usize> {
     last_command: SVector<T, N>,
     force: SVector<T, N>,
     /// Per lane: the fraction of each thruster's limits left, physically and as known.
-    remaining: [[f64; N]; LANES],
-    remaining_known: [[f64; N]; LANES],
-    schedules: [Schedule; LANES],
+    remaining: [[f64; N]; MAX_LANES],
+    remaining_known: [[f64; N]; MAX_LANES],
+    schedules: [Schedule; MAX_LANES],
     next_event: usize,
 }
 
@@ -111,8 +111,9 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
         let full_hi = col(&|i| th[i].forward_max);
         let decay =
             |h: f64| col(&|i| if th[i].time_constant > 0.0 { (-h / th[i].time_constant).exp() } else { 0.0 });
-        let schedules: [Schedule; LANES] = std::array::from_fn(|l| Schedule::new(faults(l), dt));
-        let lanes = T::LANES.min(LANES);
+        let lanes = T::LANES.min(MAX_LANES);
+        let schedules: [Schedule; MAX_LANES] =
+            std::array::from_fn(|l| Schedule::new(if l < lanes { faults(l) } else { &[] }, dt));
         let next_event = schedules[..lanes].iter().map(Schedule::next_step).min().unwrap_or(usize::MAX);
         Self {
             full_lo,
@@ -133,8 +134,8 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
             rate_limited: layout.has_rate_limit(),
             last_command: SVector::zeros(),
             force: SVector::zeros(),
-            remaining: [[1.0; N]; LANES],
-            remaining_known: [[1.0; N]; LANES],
+            remaining: [[1.0; N]; MAX_LANES],
+            remaining_known: [[1.0; N]; MAX_LANES],
             schedules,
             next_event,
         }
@@ -165,7 +166,7 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
 
     #[cold]
     fn apply_events(&mut self, k: usize) {
-        let lanes = T::LANES.min(LANES);
+        let lanes = T::LANES.min(MAX_LANES);
         for lane in 0..lanes {
             let s = &mut self.schedules[lane];
             while s.next < s.len && s.events[s.next].step <= k {

@@ -18,7 +18,7 @@ pub use exact::{AllocatorError, ExactAllocator, SolveInfo};
 pub use qp::QpStatus;
 
 use crate::error::{check, HauvError, Result};
-use crate::lanes::Real;
+use crate::lanes::{mat_vec, Real};
 use crate::thrusters::{ThrusterLayout, MAX_THRUSTERS};
 use nalgebra::{SMatrix, SVector, Vector3};
 use simba::simd::SimdBool;
@@ -183,7 +183,7 @@ impl<'a, const N: usize> Allocator<'a, N> {
         hi: &SVector<T, N>,
         method: AllocationMethod,
     ) -> SVector<T, N> {
-        let u = self.t_pinv.map(T::splat) * tau;
+        let u = mat_vec(&self.t_pinv.map(T::splat), tau);
         match method {
             AllocationMethod::Pinv => u,
             AllocationMethod::Clip => u.zip_zip_map(lo, hi, |x, l, h| x.simd_max(l).simd_min(h)),

@@ -9,7 +9,7 @@ pub use smc::SlidingMode;
 
 use crate::dynamics::Plant;
 use crate::kinematics::{wrap_angle, Heading};
-use crate::lanes::Real;
+use crate::lanes::{mat_vec, Real};
 use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
 
 /// Bounds on gains that keep every commanded force finite for every state the kernel lets
@@ -66,7 +66,7 @@ impl<T: Real, const N: usize> ControlStep<'_, T, N> {
     /// command was beyond their limits). Computed on demand: most laws never ask.
     #[inline(always)]
     pub fn allocated(&self) -> Vector3<T> {
-        self.t * self.thrust
+        mat_vec(self.t, self.thrust)
     }
 }
 

@@ -5,7 +5,7 @@ use super::{tracking_error, ControlStep, Controller, MAX_BANDWIDTH, MAX_GAIN, MI
 use crate::dynamics::{Plant, Vehicle};
 use crate::error::{check, Result};
 use crate::kinematics::{yaw_cross, Heading};
-use crate::lanes::Real;
+use crate::lanes::{mat_vec, Real};
 use nalgebra::{Vector2, Vector3, Vector6};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -196,7 +196,7 @@ impl Controller for SlidingMode {
         let nu_ref_r = ss.nu_ref - nu_c;
         let (one, phi, beta) = (T::one(), self.phi.map(T::splat), self.beta.map(T::splat));
         let sat = ss.s.component_div(&phi).map(|x| x.simd_clamp(-one, one));
-        m.mass * ss.nu_ref_dot
+        mat_vec(&m.mass, &ss.nu_ref_dot)
             + m.coriolis_rigid_body_times(&nu, &ss.nu_ref)
             + m.added_mass_and_damping_times(&nu_r, &nu_ref_r)
             + ss.heading.to_body(&beta.component_mul(&sat))

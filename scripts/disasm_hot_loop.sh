@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# Shows that the closed-loop kernel really runs at full SIMD width: disassembles the
+# kernel's copies (the #[target_feature] functions in hauv_core::lanes::dispatch, into
+# which the whole step loop is inlined, and the baseline copy inlined into Simd::run),
+# counts their packed f64 arithmetic by register width, and fails when the AVX2 copy has
+# no ymm arithmetic, the AVX-512 copy no zmm arithmetic, or any copy a fused multiply-add
+# (which would round differently from the other copies and break bit-identity).
+#
+# Usage: scripts/disasm_hot_loop.sh [BINARY]
+#   BINARY: an unstripped binary or library holding hauv_core (default: the profile_run
+#   example, built in release if missing; the Python extension works if not stripped).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bin=${1:-target/release/examples/profile_run}
+if [[ ! -e $bin ]]; then
+    cargo build --release -p hauv_core --example profile_run >&2
+fi
+dis=$(mktemp)
+trap 'rm -f "$dis"' EXIT
+objdump -d --no-show-raw-insn -C "$bin" >"$dis"
+
+# The bodies of every function named $1 (one per monomorphisation), concatenated.
+body() {
+    awk -v want="<$1>:" '/^[0-9a-f]+ <.*>:$/ { inside = ($2 == want); next } inside' "$dis"
+}
+# Packed double arithmetic on register class $2 (xmm, ymm, zmm) in the text on stdin.
+packed() {
+    grep -cE "v?(add|sub|mul|div|max|min|sqrt|and|or|xor|blendv?|cmp[a-z]*)pd[[:space:]].*%$1" || true
+}
+fused() {
+    grep -cE 'vf(n)?m(add|sub)[0-9]{3}[ps]d' || true
+}
+
+status=0
+printf '%-44s %8s %8s %8s %8s %6s\n' kernel instrs xmm ymm zmm fma
+for name in 'hauv_core::lanes::dispatch::on_avx512' 'hauv_core::lanes::dispatch::on_avx2' 'hauv_core::lanes::Simd::run'; do
+    text=$(body "$name")
+    n=$(printf '%s\n' "$text" | grep -c . || true)
+    x=$(printf '%s\n' "$text" | packed xmm)
+    y=$(printf '%s\n' "$text" | packed ymm)
+    z=$(printf '%s\n' "$text" | packed zmm)
+    f=$(printf '%s\n' "$text" | fused)
+    printf '%-44s %8d %8d %8d %8d %6d\n' "$name" "$n" "$x" "$y" "$z" "$f"
+    if ((n == 0)); then
+        echo "FAIL: no code found for $name (inlined away, renamed, or a stripped binary)" >&2
+        status=1
+        continue
+    fi
+    if ((f > 0)); then
+        echo "FAIL: $name has fused multiply-adds" >&2
+        status=1
+    fi
+    case $name in
+    *on_avx512) ((z > 100)) || { echo "FAIL: $name has only $z packed zmm operations" >&2; status=1; } ;;
+    *on_avx2) ((y > 100)) || { echo "FAIL: $name has only $y packed ymm operations" >&2; status=1; } ;;
+    *) ((y + z == 0)) || { echo "FAIL: the baseline kernel $name uses ymm/zmm" >&2; status=1; } ;;
+    esac
+done
+exit $status
