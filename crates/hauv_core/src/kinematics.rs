@@ -81,7 +81,6 @@ mod tests {
     use super::*;
     use crate::lanes::{gather, Pack};
     use approx::assert_relative_eq;
-    use simba::simd::SimdValue;
 
     #[test]
     fn rotation_is_orthonormal_and_derivative_matches_skew() {

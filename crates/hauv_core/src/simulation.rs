@@ -8,7 +8,9 @@ use crate::dynamics::{Plant, Vehicle};
 use crate::error::Result;
 use crate::faults::{RandomFault, ThrusterFault, MAX_FAULTS};
 use crate::integrator::{rk4_step, Rhs, Stage};
-use crate::lanes::{gather, mat_vec, sin_cos, LaneKernel, Lanes, Real, Simd};
+use crate::lanes::{mat_vec, sin_cos, LaneKernel, Real, Simd, Wide};
+#[cfg(test)]
+use crate::lanes::Lanes;
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::params::N_FACTORS;
 use crate::scenario::Scenario;
@@ -17,7 +19,7 @@ use crate::thruster_dynamics::ThrusterBank;
 use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
 use rand::Rng;
 use rand_distr::{Distribution, StandardUniform};
-use simba::simd::{SimdBool, SimdValue};
+use crate::lanes::Mask;
 
 /// A state leaving these bounds counts as diverged: no station-keeping run gets near them.
 use crate::scenario::MAX_POSITION_M;
@@ -212,14 +214,11 @@ impl ClosedLoop {
         &self,
         seeds: &[u64],
         obs: &mut [O],
-    ) -> Vec<RunSummary>
-    where
-        Lanes<L>: Real,
-    {
+    ) -> Vec<RunSummary> {
         seeds
             .chunks(L)
             .zip(obs.chunks_mut(L))
-            .flat_map(|(s, o)| Kernel { cl: self, seeds: s, obs: o }.run::<L>())
+            .flat_map(|(s, o)| Kernel { cl: self, seeds: s, obs: o }.run::<L, Lanes<L>>())
             .collect()
     }
 
@@ -240,15 +239,12 @@ impl ClosedLoop {
 
     /// Up to L runs, one per lane (spare lanes repeat the first seed).
     #[inline(always)]
-    fn run_with<C: Controller, O: Observer, const N: usize, const L: usize>(
+    fn run_with<C: Controller, O: Observer, const N: usize, const L: usize, T: Wide<L>>(
         &self,
         law: &C,
         seeds: &[u64],
         obs: &mut [O],
-    ) -> Vec<RunSummary>
-    where
-        Lanes<L>: Real,
-    {
+    ) -> Vec<RunSummary> {
         assert!(!seeds.is_empty() && seeds.len() <= L && obs.len() == seeds.len());
         let sc = &self.scenario;
         let runs = seeds.len();
@@ -268,21 +264,21 @@ impl ClosedLoop {
         // as diverged at step 0 and its lane holds the nominal plant, frozen at the target.
         let mut alive: [bool; L] = std::array::from_fn(|i| plants[i].is_ok());
         let refs: [&Vehicle; L] = std::array::from_fn(|i| plants[i].as_ref().unwrap_or(&self.nominal));
-        let plant = Plant::<Lanes<L>>::gather(&refs);
-        let nominal = Plant::<Lanes<L>>::gather(&[&self.nominal]);
+        let plant = Plant::<T>::gather(&refs);
+        let nominal = Plant::<T>::gather(&[&self.nominal]);
         let alloc: Allocator<'_, N> = self.allocation.for_n::<N>();
-        let t_mat: SMatrix<Lanes<L>, 3, N> = alloc.matrix().map(Lanes::<L>::splat);
-        let mut bank = ThrusterBank::<Lanes<L>, N>::new(&sc.thrusters, dt, |i| {
+        let t_mat: SMatrix<T, 3, N> = alloc.matrix().map(T::splat);
+        let mut bank = ThrusterBank::<T, N>::new(&sc.thrusters, dt, |i| {
             let f = &faults[i].0;
             &f.faults[..f.len]
         });
-        let mut memory = law.init::<Lanes<L>>();
-        let target = sc.target.map(Lanes::<L>::splat);
-        let mut acc = MetricsAccumulator::<Lanes<L>>::new(sc.target, 0.5 * n as f64 * dt, dt);
+        let mut memory = law.init::<T>();
+        let target = sc.target.map(T::splat);
+        let mut acc = MetricsAccumulator::<T>::new(sc.target, 0.5 * n as f64 * dt, dt);
         let mut current = [sc.current.start(dt); L];
         let x0 = Vector6::new(sc.start.x, sc.start.y, sc.start.z, 0.0, 0.0, 0.0);
         let rest = Vector6::new(sc.target.x, sc.target.y, sc.target.z, 0.0, 0.0, 0.0);
-        let mut x: Vector6<Lanes<L>> = x0.map(Lanes::<L>::splat);
+        let mut x: Vector6<T> = x0.map(T::splat);
         for (i, _) in alive.iter().enumerate().filter(|(_, a)| !**a) {
             steps[i] = 0;
             set_lane(&mut x, i, &rest);
@@ -303,8 +299,8 @@ impl ClosedLoop {
                 break;
             }
             bank.begin_step(k);
-            let speed: Lanes<L> = gather(|i| current[i].speed);
-            let (s, c) = sin_cos(gather::<Lanes<L>>(|i| current[i].direction));
+            let speed = T::from_array(std::array::from_fn(|i| current[i].speed));
+            let (s, c) = sin_cos(T::from_array(std::array::from_fn(|i| current[i].direction)));
             let vc = Vector2::new(speed * c, speed * s);
             let tau = law.force(&nominal, &memory, &x, &target, &vc);
             let (lo, hi) = bank.command_box();
@@ -387,23 +383,17 @@ struct Kernel<'a, O> {
 impl<O: Observer> LaneKernel for Kernel<'_, O> {
     type Output = Vec<RunSummary>;
     #[inline(always)]
-    fn run<const L: usize>(self) -> Vec<RunSummary>
-    where
-        Lanes<L>: Real,
-    {
-        struct ForLaw<'a, O, const L: usize>(Kernel<'a, O>);
-        impl<O: Observer, const L: usize> WithController for ForLaw<'_, O, L>
-        where
-            Lanes<L>: Real,
-        {
+    fn run<const L: usize, T: Wide<L>>(self) -> Vec<RunSummary> {
+        struct ForLaw<'a, O, const L: usize, T>(Kernel<'a, O>, std::marker::PhantomData<T>);
+        impl<O: Observer, const L: usize, T: Wide<L>> WithController for ForLaw<'_, O, L, T> {
             type Output = Vec<RunSummary>;
             #[inline(always)]
             fn call<C: Controller>(self, law: &C) -> Vec<RunSummary> {
                 let Kernel { cl, seeds, obs } = self.0;
-                with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_with::<C, O, N, L>(law, seeds, obs))
+                with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_with::<C, O, N, L, T>(law, seeds, obs))
             }
         }
-        self.cl.controller.with(ForLaw::<O, L>(self))
+        self.cl.controller.with(ForLaw::<O, L, T>(self, std::marker::PhantomData))
     }
 }
 

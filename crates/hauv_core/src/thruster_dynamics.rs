@@ -3,7 +3,7 @@
 //! physical limits after failures, and a first-order lag of the force behind the command.
 
 use crate::faults::{ThrusterFault, MAX_FAULTS};
-use crate::lanes::{Real, MAX_LANES};
+use crate::lanes::{clamp_each, vector_of, Real, MAX_LANES};
 use crate::thrusters::ThrusterLayout;
 use nalgebra::SVector;
 
@@ -215,20 +215,23 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
         if within_box && self.known_is_physical {
             return *u;
         }
-        u.zip_zip_map(&self.physical_lo, &self.physical_hi, |x, l, h| x.simd_max(l).simd_min(h))
+        clamp_each(u, &self.physical_lo, &self.physical_hi)
     }
 
     /// A lagging thruster's force over the step towards its set point g,
     /// `g + (f_k - g) exp(-(t - t_k) / T_i)`, at the step's start, middle and end.
     #[inline(always)]
     pub fn lag(&mut self, g: &SVector<T, N>) -> [SVector<T, N>; 3] {
-        let towards = |decay: &SVector<f64, N>| {
-            SVector::from_fn(|i, _| g[i] + (self.force[i] - g[i]) * T::splat(decay[i]))
-        };
-        // An instantaneous thruster among lagging ones jumps to its set point at the step's
-        // start (its force at t_k is g, not last step's).
-        let start = SVector::from_fn(|i, _| if self.decay_full[i] == 0.0 { g[i] } else { self.force[i] });
-        let out = [start, towards(&self.decay_half), towards(&self.decay_full)];
+        let (mut start, mut half, mut full) = ([T::zero(); N], [T::zero(); N], [T::zero(); N]);
+        for i in 0..N {
+            let (g, f) = (g[i], self.force[i]);
+            // An instantaneous thruster among lagging ones jumps to its set point at the
+            // step's start (its force at t_k is g, not last step's).
+            start[i] = if self.decay_full[i] == 0.0 { g } else { f };
+            half[i] = g + (f - g) * T::splat(self.decay_half[i]);
+            full[i] = g + (f - g) * T::splat(self.decay_full[i]);
+        }
+        let out = [vector_of(start), vector_of(half), vector_of(full)];
         self.force = out[2];
         out
     }

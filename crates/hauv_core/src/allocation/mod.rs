@@ -18,10 +18,10 @@ pub use exact::{AllocatorError, ExactAllocator, SolveInfo};
 pub use qp::QpStatus;
 
 use crate::error::{check, HauvError, Result};
-use crate::lanes::{mat_vec, Real};
+use crate::lanes::{clamp_each, mat_vec, splat_matrix, Real};
 use crate::thrusters::{ThrusterLayout, MAX_THRUSTERS};
 use nalgebra::{SMatrix, SVector, Vector3};
-use simba::simd::SimdBool;
+use crate::lanes::Mask;
 use std::str::FromStr;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -183,10 +183,10 @@ impl<'a, const N: usize> Allocator<'a, N> {
         hi: &SVector<T, N>,
         method: AllocationMethod,
     ) -> SVector<T, N> {
-        let u = mat_vec(&self.t_pinv.map(T::splat), tau);
+        let u = mat_vec(&splat_matrix(&self.t_pinv), tau);
         match method {
             AllocationMethod::Pinv => u,
-            AllocationMethod::Clip => u.zip_zip_map(lo, hi, |x, l, h| x.simd_max(l).simd_min(h)),
+            AllocationMethod::Clip => clamp_each(&u, lo, hi),
             AllocationMethod::Exact => {
                 let inside = within(&u, lo, hi);
                 if inside.all() {
@@ -270,7 +270,7 @@ fn on_null_line<T: Real, const N: usize>(
     feasible = feasible & t_lo.simd_le(t_hi);
     let t = T::zero().simd_max(t_lo).simd_min(t_hi);
     // The clamp only removes rounding at an active limit; it never moves U further.
-    let u = (u0 + null.map(T::splat) * t).zip_zip_map(lo, hi, |x, l, h| x.simd_max(l).simd_min(h));
+    let u = clamp_each(&(u0 + splat_matrix::<T, N, 1>(null) * t), lo, hi);
     (u, feasible)
 }
 

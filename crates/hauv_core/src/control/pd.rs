@@ -3,7 +3,7 @@
 use super::{tracking_error, Controller, MAX_GAIN};
 use crate::dynamics::Plant;
 use crate::error::{check, Result};
-use crate::lanes::Real;
+use crate::lanes::{splat_matrix, Real};
 use nalgebra::{Vector2, Vector3, Vector6};
 
 /// `tau = R^T (Kp e + Kd e_dot)` with diagonal gains.
@@ -48,8 +48,7 @@ impl Controller for Pd {
         _vc: &Vector2<T>,
     ) -> Vector3<T> {
         let (e, e_dot, heading) = tracking_error(state, target);
-        let kp = self.kp.map(T::splat);
-        let kd = self.kd.map(T::splat);
+        let (kp, kd): (Vector3<T>, Vector3<T>) = (splat_matrix(&self.kp), splat_matrix(&self.kd));
         heading.to_body(&(kp.component_mul(&e) + kd.component_mul(&e_dot)))
     }
 }

@@ -5,7 +5,7 @@ use super::{tracking_error, ControlStep, Controller, MAX_BANDWIDTH, MAX_GAIN, MI
 use crate::dynamics::{Plant, Vehicle};
 use crate::error::{check, Result};
 use crate::kinematics::{yaw_cross, Heading};
-use crate::lanes::{mat_vec, Real};
+use crate::lanes::{clamp_each, mat_vec, splat_matrix, Real};
 use nalgebra::{Vector2, Vector3, Vector6};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -98,16 +98,13 @@ impl SlidingMode {
         z: &Vector3<T>,
     ) -> SlidingState<T> {
         let (e, e_dot, heading) = tracking_error(state, target);
-        let lam = self.lam.map(T::splat);
+        let lam: Vector3<T> = splat_matrix(&self.lam);
         let (eta_r_dot, eta_r_ddot) = if self.offset_free {
             // On s = 0 each axis obeys z'' + 2 Lambda z' + Lambda^2 z = 0 (z' = e): both
             // poles at -Lambda, and at rest e = 0 whatever constant force z balances.
             let lam2 = lam.component_mul(&lam);
-            let twice = |v: Vector3<T>| v.map(|x| x + x);
-            (
-                twice(lam.component_mul(&e)) + lam2.component_mul(z),
-                twice(lam.component_mul(&e_dot)) + lam2.component_mul(&e),
-            )
+            let (le, le_dot) = (lam.component_mul(&e), lam.component_mul(&e_dot));
+            ((le + le) + lam2.component_mul(z), (le_dot + le_dot) + lam2.component_mul(&e))
         } else {
             (lam.component_mul(&e), lam.component_mul(&e_dot))
         };
@@ -173,7 +170,8 @@ impl SlidingMode {
         }
         let (e, _, _) = tracking_error(state, target);
         let dt = T::splat(dt);
-        Vector3::from_fn(|i, _| z[i].select(hold, z[i] + e[i] * dt))
+        let step = |i: usize| z[i].select(hold, z[i] + e[i] * dt);
+        Vector3::new(step(0), step(1), step(2))
     }
 }
 
@@ -219,8 +217,9 @@ impl Controller for SlidingMode {
         };
         let nu_r = nu - nu_c;
         let nu_ref_r = ss.nu_ref - nu_c;
-        let (one, phi, beta) = (T::one(), self.phi.map(T::splat), self.beta.map(T::splat));
-        let sat = ss.s.component_div(&phi).map(|x| x.simd_clamp(-one, one));
+        let (one, phi, beta): (T, Vector3<T>, Vector3<T>) =
+            (T::one(), splat_matrix(&self.phi), splat_matrix(&self.beta));
+        let sat = clamp_each(&ss.s.component_div(&phi), &Vector3::repeat(-one), &Vector3::repeat(one));
         mat_vec(&m.mass, &ss.nu_ref_dot)
             + m.coriolis_rigid_body_times(&nu, &ss.nu_ref)
             + m.added_mass_and_damping_times(&nu_r, &nu_ref_r)
