@@ -56,4 +56,20 @@ for name in 'hauv_core::lanes::dispatch::on_avx512' 'hauv_core::lanes::dispatch:
     *) ((y + z == 0)) || { echo "FAIL: the baseline kernel $name uses ymm/zmm" >&2; status=1; } ;;
     esac
 done
+
+# With the register lane types an operation left out of line is a call per f64 operation
+# (measured 5x slower): fail when a kernel copy calls a function that calls a core::arch
+# intrinsic out of line, other than the per-lane paths that run at a few steps of a run
+# (the saturated fallback, failure events, setting a diverged lane, a run's start and end).
+cold='solve_lane|apply_events|set_lane|MetricsAccumulator<T>::finish|Plant<T>::gather'
+callers=$(awk '/^[0-9a-f]+ <.*>:$/ { f = $0; sub(/^[0-9a-f]+ /, "", f); next } /call .*core_arch/ { print f }' "$dis" | sort -u)
+for name in 'hauv_core::lanes::dispatch::on_avx512' 'hauv_core::lanes::dispatch::on_avx2'; do
+    hot=$(body "$name" | sed -nE 's/.*call +[0-9a-f]+ (<.*>)$/\1:/p' | sort -u |
+        grep -Fxf <(printf '%s\n' "$callers") | grep -vE "$cold" || true)
+    direct=$(body "$name" | grep -c 'call .*core_arch' || true)
+    if [[ -n $hot || $direct -gt 0 ]]; then
+        echo "FAIL: $name runs intrinsics out of line ($direct direct calls): $hot" >&2
+        status=1
+    fi
+done
 exit $status

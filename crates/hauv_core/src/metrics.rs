@@ -2,7 +2,7 @@
 //! Monte Carlo never keeps trajectories it does not need.
 
 use crate::kinematics::wrap_angle;
-use crate::lanes::Real;
+use crate::lanes::{splat_matrix, Real};
 use nalgebra::{SVector, Vector3, Vector6};
 
 /// Names and order of the metrics, as they appear in `Run.metrics` and Monte Carlo output.
@@ -95,7 +95,7 @@ impl<T: Real> MetricsAccumulator<T> {
     pub fn new(target: Vector3<f64>, settle_time: f64, dt: f64) -> Self {
         let zero = T::zero();
         Self {
-            target: target.map(T::splat),
+            target: splat_matrix(&target),
             settle_time,
             dt: T::splat(dt),
             samples: 0,

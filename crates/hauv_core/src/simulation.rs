@@ -8,7 +8,7 @@ use crate::dynamics::{Plant, Vehicle};
 use crate::error::Result;
 use crate::faults::{RandomFault, ThrusterFault, MAX_FAULTS};
 use crate::integrator::{rk4_step, Rhs, Stage};
-use crate::lanes::{mat_vec, sin_cos, LaneKernel, Real, Simd, Wide};
+use crate::lanes::{mat_vec, sin_cos, splat_matrix, LaneKernel, Real, Simd, Wide};
 #[cfg(test)]
 use crate::lanes::Lanes;
 use crate::metrics::{Metrics, MetricsAccumulator};
@@ -267,18 +267,18 @@ impl ClosedLoop {
         let plant = Plant::<T>::gather(&refs);
         let nominal = Plant::<T>::gather(&[&self.nominal]);
         let alloc: Allocator<'_, N> = self.allocation.for_n::<N>();
-        let t_mat: SMatrix<T, 3, N> = alloc.matrix().map(T::splat);
+        let t_mat: SMatrix<T, 3, N> = splat_matrix(alloc.matrix());
         let mut bank = ThrusterBank::<T, N>::new(&sc.thrusters, dt, |i| {
             let f = &faults[i].0;
             &f.faults[..f.len]
         });
         let mut memory = law.init::<T>();
-        let target = sc.target.map(T::splat);
+        let target: Vector3<T> = splat_matrix(&sc.target);
         let mut acc = MetricsAccumulator::<T>::new(sc.target, 0.5 * n as f64 * dt, dt);
         let mut current = [sc.current.start(dt); L];
         let x0 = Vector6::new(sc.start.x, sc.start.y, sc.start.z, 0.0, 0.0, 0.0);
         let rest = Vector6::new(sc.target.x, sc.target.y, sc.target.z, 0.0, 0.0, 0.0);
-        let mut x: Vector6<T> = x0.map(T::splat);
+        let mut x: Vector6<T> = splat_matrix(&x0);
         for (i, _) in alive.iter().enumerate().filter(|(_, a)| !**a) {
             steps[i] = 0;
             set_lane(&mut x, i, &rest);
@@ -413,9 +413,13 @@ impl<T: Real> Rhs<T> for HeldInputs<'_, T> {
 }
 
 /// Lane i of a vector of packs.
-#[inline]
+#[inline(always)]
 fn lane<T: Real, const D: usize>(v: &SVector<T, D>, i: usize) -> SVector<f64, D> {
-    v.map(|x| x.extract(i))
+    let mut a = [0.0; D];
+    for (r, x) in a.iter_mut().enumerate() {
+        *x = v[r].extract(i);
+    }
+    SVector::from_array_storage(nalgebra::ArrayStorage([a]))
 }
 
 #[inline]
@@ -663,8 +667,8 @@ mod tests {
             .run_lanes_baseline::<(), 2>(&seeds, &mut [(); 11])
             .iter()
             .any(|r| r.metrics.saturated_fraction > 0.0));
-        assert_eq!(all(cl.run_lanes_baseline::<(), 4>(&seeds, &mut [(); 11])), reference, "4 lanes, baseline");
-        assert_eq!(all(cl.run_lanes_baseline::<(), 8>(&seeds, &mut [(); 11])), reference, "8 lanes, baseline");
+        // Two portable lanes against the register types' four (SSE2, AVX2) and eight
+        // (AVX-512) below: a different lane type and count each.
         let mut ran = vec![];
         for simd in Simd::ALL.into_iter().filter(|s| s.available()) {
             for threads in [1, 2] {

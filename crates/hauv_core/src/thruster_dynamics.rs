@@ -3,7 +3,7 @@
 //! physical limits after failures, and a first-order lag of the force behind the command.
 
 use crate::faults::{ThrusterFault, MAX_FAULTS};
-use crate::lanes::{clamp_each, vector_of, Real, MAX_LANES};
+use crate::lanes::{clamp_each, splat_matrix, vector_of, Real, MAX_LANES};
 use crate::thrusters::ThrusterLayout;
 use nalgebra::SVector;
 
@@ -118,14 +118,14 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
         Self {
             full_lo,
             full_hi,
-            physical_lo: full_lo.map(T::splat),
-            physical_hi: full_hi.map(T::splat),
-            known_lo: full_lo.map(T::splat),
-            known_hi: full_hi.map(T::splat),
-            box_lo: full_lo.map(T::splat),
-            box_hi: full_hi.map(T::splat),
-            saturated_at_lo: full_lo.map(|l| T::splat(saturation_threshold(l, -1.0))),
-            saturated_at_hi: full_hi.map(|h| T::splat(saturation_threshold(h, 1.0))),
+            physical_lo: splat_matrix(&full_lo),
+            physical_hi: splat_matrix(&full_hi),
+            known_lo: splat_matrix(&full_lo),
+            known_hi: splat_matrix(&full_hi),
+            box_lo: splat_matrix(&full_lo),
+            box_hi: splat_matrix(&full_hi),
+            saturated_at_lo: splat_matrix(&full_lo.map(|l| saturation_threshold(l, -1.0))),
+            saturated_at_hi: splat_matrix(&full_hi.map(|h| saturation_threshold(h, 1.0))),
             known_is_physical: true,
             decay_half: decay(0.5 * dt),
             decay_full: decay(dt),

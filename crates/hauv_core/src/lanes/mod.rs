@@ -1,23 +1,23 @@
 //! The number type of the closed-loop kernel. Every equation on the hot path is written
-//! once, generically over [`Real`], and runs either on `f64` (one vehicle) or on
-//! [`Lanes<L>`] (L vehicles side by side in SIMD lanes).
+//! once, generically over [`Real`], and runs either on `f64` (one vehicle) or on a lane type
+//! (several vehicles side by side in one SIMD register).
 //!
-//! `Lanes<L>` is simba's `AutoSimd<[f64; L]>`: every operation is a plain loop over an
-//! array, which LLVM vectorises to whatever the function it is inlined into is compiled
-//! for. The kernel is instantiated once per instruction set, inside a
-//! `#[target_feature]` function ([`dispatch`]), and chosen at run time ([`Simd`]): SSE2 with
-//! 4 lanes (x86-64's baseline, and the portable build elsewhere), AVX2 with 4 (ymm), AVX-512
-//! with 8 (zmm). simba's `wide` packs were not used because `wide` fixes its representation
-//! when it is compiled (`f64x4` is two SSE2 registers in a baseline build), so an AVX2 copy
-//! of the kernel still ran pairs of 128-bit operations.
+//! The lane types are registers of full width on x86-64 (module `x86`): `Sse2x4` (two xmm, the
+//! baseline), `Avx2x4` (one ymm) and `Avx512x8` (one zmm); [`Lanes<L>`], a plain array, is
+//! the portable one (other architectures, and tests with other lane counts). The kernel is
+//! instantiated once per instruction set inside a `#[target_feature]` function
+//! ([`dispatch`]) and chosen at run time ([`Simd`], `HAUV_SIMD`), so one wheel runs at the
+//! width of the CPU it lands on. The lane type is the kernel's one type parameter for its
+//! width; [`Wide<L>`] ties it to its lane count.
 //!
-//! Every closed-loop run, single or in a sweep, goes through a `Lanes` instantiation, so a
+//! Every closed-loop run, single or in a sweep, goes through a lane instantiation, so a
 //! run's numbers never depend on which path, width or neighbours it had: lanes do not
 //! interact, each lane does the same IEEE operations in the same order at every width, and
-//! the per-lane scalar parts (the saturated-allocation fallback, failures, metrics'
-//! finish) are the same code in every case. No fused multiply-add is used (Rust never
-//! contracts `a * b + c`, and no code here asks for `mul_add`), so results are the same on
-//! every CPU whatever its SIMD width; `scripts/disasm_hot_loop.sh` checks the built kernels.
+//! the per-lane scalar parts (random draws, the saturated-allocation fallback, failures,
+//! metrics' finish) are the same code in every case. No fused multiply-add is used (Rust
+//! never contracts `a * b + c`, and no code here asks for `mul_add`), so results are the
+//! same on every CPU whatever its SIMD width; `scripts/disasm_hot_loop.sh` checks the built
+//! kernels (full-width packed arithmetic, no FMA, no operation left out of line).
 
 use nalgebra::{ArrayStorage, SMatrix, SVector};
 use std::ops::{Add, AddAssign, BitAnd, BitOr, Div, DivAssign, Mul, MulAssign, Neg, Not, Sub, SubAssign};
