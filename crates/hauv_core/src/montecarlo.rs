@@ -69,7 +69,7 @@ impl Observer for Decimated {
 
     fn step(&mut self, rec: &StepRecord<'_>) {
         self.step += 1;
-        if self.step % self.every == 0 {
+        if self.step.is_multiple_of(self.every) {
             self.states.extend_from_slice(rec.next.as_slice());
         }
     }

@@ -8,9 +8,10 @@ use crate::dynamics::{Plant, Vehicle};
 use crate::error::Result;
 use crate::faults::{RandomFault, ThrusterFault, MAX_FAULTS};
 use crate::integrator::{rk4_step, Rhs, Stage};
-use crate::lanes::{mat_vec, sin_cos, splat_matrix, LaneKernel, Real, Simd, Wide};
 #[cfg(test)]
 use crate::lanes::Lanes;
+use crate::lanes::Mask;
+use crate::lanes::{mat_vec, sin_cos, splat_matrix, LaneKernel, Real, Simd, Wide};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::params::N_FACTORS;
 use crate::scenario::Scenario;
@@ -19,7 +20,6 @@ use crate::thruster_dynamics::ThrusterBank;
 use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
 use rand::Rng;
 use rand_distr::{Distribution, StandardUniform};
-use crate::lanes::Mask;
 
 /// A state leaving these bounds counts as diverged: no station-keeping run gets near them.
 use crate::scenario::MAX_POSITION_M;

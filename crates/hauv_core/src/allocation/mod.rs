@@ -18,10 +18,10 @@ pub use exact::{AllocatorError, ExactAllocator, SolveInfo};
 pub use qp::QpStatus;
 
 use crate::error::{check, HauvError, Result};
+use crate::lanes::Mask;
 use crate::lanes::{clamp_each, mat_vec, splat_matrix, Real};
 use crate::thrusters::{ThrusterLayout, MAX_THRUSTERS};
 use nalgebra::{SMatrix, SVector, Vector3};
-use crate::lanes::Mask;
 use std::str::FromStr;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -163,16 +163,11 @@ impl Real for f64 {
     }
 }
 
-/// L vehicles side by side, one `f64` each.
-///
-/// Written by hand rather than taken from `wide` or simba's `AutoSimd` (measured: both
-/// slower): `wide` fixes its register width when it is compiled, so an AVX2 copy of the
-/// kernel still ran pairs of 128-bit operations, and `AutoSimd`'s operations are not all
-/// forced inline, so out-of-line copies compiled for the baseline ran inside the AVX-512
-/// kernel, and its `[bool; L]` masks cost conversions. Here every operation is one
-/// `#[inline(always)]` loop over the array, which LLVM's loop vectoriser turns into
-/// full-width instructions of whatever `#[target_feature]` function it lands in, and masks
-/// are all-ones/all-zeros words, the form compares produce.
+/// L vehicles side by side, one `f64` each: the portable lane type, for architectures
+/// without the register types of module `x86` and for tests with other lane counts. Each
+/// operation is a loop over the array. LLVM vectorises such loops only in part (it unrolls
+/// them fully, and its SLP vectoriser then rebuilds part of the kernel: measured slower than
+/// the register types at every width), so x86-64 does not use it.
 #[derive(Clone, Copy, PartialEq, Debug)]
 #[repr(transparent)]
 pub struct Lanes<const L: usize>(pub [f64; L]);
@@ -186,8 +181,8 @@ impl<const L: usize> Lanes<L> {
     #[inline(always)]
     fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
         let mut out = self.0;
-        for i in 0..L {
-            out[i] = f(self.0[i], other.0[i]);
+        for (o, b) in out.iter_mut().zip(other.0) {
+            *o = f(*o, b);
         }
         Lanes(out)
     }
@@ -204,8 +199,8 @@ impl<const L: usize> Lanes<L> {
     #[inline(always)]
     fn compare(self, other: Self, f: impl Fn(f64, f64) -> bool) -> LaneMask<L> {
         let mut out = [0u64; L];
-        for i in 0..L {
-            out[i] = if f(self.0[i], other.0[i]) { u64::MAX } else { 0 };
+        for (o, (a, b)) in out.iter_mut().zip(self.0.into_iter().zip(other.0)) {
+            *o = if f(a, b) { u64::MAX } else { 0 };
         }
         LaneMask(out)
     }
@@ -215,8 +210,8 @@ impl<const L: usize> LaneMask<L> {
     #[inline(always)]
     fn zip(self, other: Self, f: impl Fn(u64, u64) -> u64) -> Self {
         let mut out = self.0;
-        for i in 0..L {
-            out[i] = f(self.0[i], other.0[i]);
+        for (o, b) in out.iter_mut().zip(other.0) {
+            *o = f(*o, b);
         }
         LaneMask(out)
     }
@@ -353,9 +348,8 @@ impl<const L: usize> Real for Lanes<L> {
     fn select(self, cond: LaneMask<L>, other: Self) -> Self {
         // Bitwise, so that it is one blend (or and/andnot/or) whatever the width.
         let mut out = self.0;
-        for i in 0..L {
-            let m = cond.0[i];
-            out[i] = f64::from_bits((self.0[i].to_bits() & m) | (other.0[i].to_bits() & !m));
+        for (o, (m, b)) in out.iter_mut().zip(cond.0.into_iter().zip(other.0)) {
+            *o = f64::from_bits((o.to_bits() & m) | (b.to_bits() & !m));
         }
         Lanes(out)
     }
@@ -576,7 +570,11 @@ pub fn splat_matrix<T: Real, const R: usize, const C: usize>(m: &SMatrix<f64, R,
 
 /// Each component of `u` clamped to `[lo, hi]`.
 #[inline(always)]
-pub fn clamp_each<T: Real, const N: usize>(u: &SVector<T, N>, lo: &SVector<T, N>, hi: &SVector<T, N>) -> SVector<T, N> {
+pub fn clamp_each<T: Real, const N: usize>(
+    u: &SVector<T, N>,
+    lo: &SVector<T, N>,
+    hi: &SVector<T, N>,
+) -> SVector<T, N> {
     let mut a = [T::zero(); N];
     for (i, x) in a.iter_mut().enumerate() {
         *x = u[i].simd_max(lo[i]).simd_min(hi[i]);

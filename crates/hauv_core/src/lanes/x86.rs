@@ -88,7 +88,7 @@ macro_rules! lane_type_common {
             #[inline(always)]
             fn neg(self) -> Self {
                 // Flips the sign bit, as `-x` does for f64 (zeros and NaN included).
-                Self::from_bits_xor(self, 0x8000_0000_0000_0000)
+                Self::xor_bits(self, 0x8000_0000_0000_0000)
             }
         }
         impl num_traits::Zero for $t {
@@ -159,7 +159,7 @@ pair_op!(pair_le, _mm_cmple_pd);
 
 impl Sse2x4 {
     #[inline(always)]
-    fn from_bits_xor(self, bits: u64) -> Self {
+    fn xor_bits(self, bits: u64) -> Self {
         // SAFETY: SSE2 is part of x86-64.
         unsafe { Sse2x4(pair_xor(self.0, Pair(bits_pd(bits), bits_pd(bits)))) }
     }
@@ -306,7 +306,7 @@ unsafe fn bits_256(bits: u64) -> __m256d {
 
 impl Avx2x4 {
     #[inline(always)]
-    fn from_bits_xor(self, bits: u64) -> Self {
+    fn xor_bits(self, bits: u64) -> Self {
         // SAFETY: see the module's note.
         unsafe { Avx2x4(_mm256_xor_pd(self.0, bits_256(bits))) }
     }
@@ -438,9 +438,14 @@ pub struct Avx512Mask(__mmask8);
 
 impl Avx512x8 {
     #[inline(always)]
-    fn from_bits_xor(self, bits: u64) -> Self {
+    fn xor_bits(self, bits: u64) -> Self {
         // SAFETY: see the module's note (AVX-512F integer xor on the f64 bits).
-        unsafe { Avx512x8(_mm512_castsi512_pd(_mm512_xor_si512(_mm512_castpd_si512(self.0), _mm512_set1_epi64(bits as i64)))) }
+        unsafe {
+            Avx512x8(_mm512_castsi512_pd(_mm512_xor_si512(
+                _mm512_castpd_si512(self.0),
+                _mm512_set1_epi64(bits as i64),
+            )))
+        }
     }
 }
 
