@@ -12,7 +12,7 @@ against transcriptions of the same closed loop compiled by numba, like for like:
                                  --no-numpy skips it);
 
 each numba contender twice: with libm's sin and cos, and with hauv's polynomial sin_cos
-(crates/hauv_core/src/lanes.rs, transcribed here). numba compiles with
+(crates/hauv_core/src/lanes/mod.rs, transcribed here). numba compiles with
 error_model="numpy" (no Python-style checks on division) and fastmath=False (hauv uses no
 fused or reassociated arithmetic either).
 
@@ -67,7 +67,7 @@ MAX_POSITION_M = 1e4  # simulation.rs: a state beyond these bounds counts as div
 MAX_SPEED = 100.0
 CHECK_RTOL = 1e-9
 SEED = 12345
-LANES = 4  # the lockstep contender's width, hauv's Pack
+LANES = 4  # the lockstep contender's width (hauv's kernel: 4 lanes with AVX2/SSE2, 8 with AVX-512)
 
 # ---------------------------------------------------------------------------------------------
 # Constants of one closed loop, as flat tuples of floats. Tuples because numba passes them by
@@ -198,9 +198,9 @@ def model(f):
     return f
 
 
-# lanes.rs: 1.5 * 2^52 rounds a double below 2^51 to the nearest integer in two additions.
+# lanes/mod.rs: 1.5 * 2^52 rounds a double below 2^51 to the nearest integer in two additions.
 ROUNDER = 6_755_399_441_055_744.0
-# lanes.rs sin_cos: Cody-Waite reduction by pi/2 and Cephes' minimax polynomials.
+# lanes/mod.rs sin_cos: Cody-Waite reduction by pi/2 and Cephes' minimax polynomials.
 DP1 = 2.0 * 7.853981554508209228515625e-1
 DP2 = 2.0 * 7.94662735614792836714e-9
 DP3 = 2.0 * 3.06161699786838294307e-17
@@ -217,7 +217,7 @@ def round_nearest(x):
 
 @model
 def sin_cos_poly(x):
-    """hauv's sin_cos (lanes.rs), operation for operation: the same bits as the kernel's."""
+    """hauv's sin_cos (lanes/mod.rs), operation for operation: the same bits as the kernel's."""
     q = round_nearest(x * (2.0 / PI))  # FRAC_2_PI
     r = ((x - q * DP1) - q * DP2) - q * DP3
     r2 = r * r
@@ -1066,7 +1066,7 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--sincos", choices=("libm", "poly", "both"), default="both",
-                    help="numba's sin and cos: libm's, hauv's polynomial (lanes.rs), or each in turn")
+                    help="numba's sin and cos: libm's, hauv's polynomial (lanes/mod.rs), or each in turn")
     ap.add_argument("--no-numpy", action="store_true", help="skip the (slow) numpy-vectorised contender")
     ap.add_argument("--quick", action="store_true", help="small sizes for a smoke test")
     ap.add_argument("--skip-memory", action="store_true")

@@ -22,9 +22,10 @@
 use nalgebra::{ArrayStorage, SMatrix, SVector};
 use std::ops::{Add, AddAssign, BitAnd, BitOr, Div, DivAssign, Mul, MulAssign, Neg, Not, Sub, SubAssign};
 
-/// A real number type for the kernel: `f64` (one vehicle) or [`Lanes<L>`] (L vehicles).
+/// A real number type for the kernel: `f64` (one vehicle) or a lane type (L vehicles: the
+/// register types of module `x86`, or the portable [`Lanes<L>`]).
 ///
-/// Only what the kernel uses, with one meaning for both: each `Lanes` operation is the
+/// Only what the kernel uses, with one meaning for all: each lane operation is the
 /// `f64` operation applied lane by lane, so a lane's bits never depend on the width. The
 /// comparisons, `simd_max`/`simd_min` and `select` are written as the IEEE compare and
 /// branch-free choice that SSE/AVX `cmppd`, `maxpd` and blends compute, not as `f64::max`
@@ -389,13 +390,14 @@ impl<const L: usize> Wide<L> for Lanes<L> {
 }
 
 /// The lane type of each instruction set: registers of its full width on x86-64, the
-/// portable array type elsewhere.
+/// portable array type elsewhere. Crate-private: an AVX value made on a CPU without AVX
+/// would execute instructions it lacks, so only [`dispatch`] makes them, after checking.
 #[cfg(target_arch = "x86_64")]
-pub use x86::{Avx2x4, Avx512x8, Sse2x4};
+pub(crate) use x86::{Avx2x4, Avx512x8, Sse2x4};
 #[cfg(target_arch = "x86_64")]
 mod x86;
 #[cfg(not(target_arch = "x86_64"))]
-pub type Sse2x4 = Lanes<4>;
+pub(crate) type Sse2x4 = Lanes<4>;
 
 /// An instruction set the kernel is compiled for, with its lane count.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -404,7 +406,7 @@ pub enum Simd {
     Sse2,
     /// AVX2, 256-bit ymm registers (without FMA).
     Avx2,
-    /// AVX-512F (and DQ for 64-bit integer multiplies), 512-bit zmm registers.
+    /// AVX-512F (and DQ, whose f64 logic and mask moves LLVM may pick), 512-bit zmm registers.
     Avx512,
 }
 
@@ -495,7 +497,8 @@ impl std::str::FromStr for Simd {
     }
 }
 
-/// The one place the crate uses `unsafe`: calling the kernel's `#[target_feature]` copies.
+/// Calling the kernel's `#[target_feature]` copies: with the register lane types' intrinsics
+/// (module `x86`), the crate's only `unsafe`.
 #[allow(unsafe_code)]
 mod dispatch {
     use super::{LaneKernel, Simd};
