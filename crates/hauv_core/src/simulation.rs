@@ -8,8 +8,6 @@ use crate::dynamics::{Plant, Vehicle};
 use crate::error::Result;
 use crate::faults::{RandomFault, ThrusterFault, MAX_FAULTS};
 use crate::integrator::{rk4_step, Rhs, Stage};
-#[cfg(test)]
-use crate::lanes::Lanes;
 use crate::lanes::Mask;
 use crate::lanes::{mat_vec, sin_cos, splat_matrix, LaneKernel, Real, Simd, Wide};
 use crate::metrics::{Metrics, MetricsAccumulator};
@@ -204,21 +202,6 @@ impl ClosedLoop {
             .chunks(lanes)
             .zip(obs.chunks_mut(lanes))
             .flat_map(|(s, o)| simd.run(Kernel { cl: self, seeds: s, obs: o }))
-            .collect()
-    }
-
-    /// `run_lanes` on the kernel instantiated for L lanes but compiled for the baseline, to
-    /// show that the lane count alone changes no bit.
-    #[cfg(test)]
-    pub(crate) fn run_lanes_baseline<O: Observer, const L: usize>(
-        &self,
-        seeds: &[u64],
-        obs: &mut [O],
-    ) -> Vec<RunSummary> {
-        seeds
-            .chunks(L)
-            .zip(obs.chunks_mut(L))
-            .flat_map(|(s, o)| Kernel { cl: self, seeds: s, obs: o }.run::<L, Lanes<L>>())
             .collect()
     }
 
@@ -662,13 +645,14 @@ mod tests {
             .unwrap();
         let seeds = crate::montecarlo::run_seeds(9, 0, 11);
         let all = |out: Vec<RunSummary>| out.iter().map(bits).collect::<Vec<_>>();
-        let reference = all(cl.run_lanes_baseline::<(), 2>(&seeds, &mut [(); 11]));
-        assert!(cl
-            .run_lanes_baseline::<(), 2>(&seeds, &mut [(); 11])
-            .iter()
-            .any(|r| r.metrics.saturated_fraction > 0.0));
-        // Two portable lanes against the register types' four (SSE2, AVX2) and eight
-        // (AVX-512) below: a different lane type and count each.
+        // The reference is the baseline (SSE2, 4 lanes) on one thread; below, AVX2 (4 lanes
+        // in one register) and AVX-512 (8 lanes) where this CPU has them, on 1 and 2 threads.
+        // The portable array type is not instantiated here: it costs minutes of compile
+        // time per kernel and x86-64 never runs it; its operations are checked in lanes::x86.
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let reference_runs = one.install(|| crate::montecarlo::sweep_on(Simd::Sse2, &cl, &seeds));
+        assert!(reference_runs.iter().any(|r| r.metrics.saturated_fraction > 0.0));
+        let reference = all(reference_runs);
         let mut ran = vec![];
         for simd in Simd::ALL.into_iter().filter(|s| s.available()) {
             for threads in [1, 2] {
