@@ -8,10 +8,11 @@
 #
 # Usage: scripts/disasm_hot_loop.sh [BINARY]
 #   BINARY: an unstripped binary or library holding hauv_core (default: the profile_run
-#   example, built in release if missing; the Python extension works if not stripped).
+#   example in $CARGO_TARGET_DIR or target/, built in release if missing; the Python
+#   extension works if not stripped).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bin=${1:-target/release/examples/profile_run}
+bin=${1:-${CARGO_TARGET_DIR:-target}/release/examples/profile_run}
 if [[ ! -e $bin ]]; then
     cargo build --release -p hauv_core --example profile_run >&2
 fi
