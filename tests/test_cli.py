@@ -68,6 +68,32 @@ def test_reproduce_metrics(reproduced):
     assert all(isinstance(r["agrees"], bool) for r in rows)
 
 
+def test_reproduce_failure_study_is_the_median_of_its_runs(reproduced):
+    """The failure rows compare medians over a Monte Carlo with the same draws for both
+    allocations; recomputed here from hauv.monte_carlo, and the figure's run is the one at
+    exact's median heading error, reproducible on its own with hauv.simulate."""
+    from hauv.reproduce import FAILURE_RUNS, failure_scenario
+
+    m = _strict_json(reproduced / "metrics.json")
+    about = m["failure_study"]
+    assert about["runs"] == FAILURE_RUNS and about["sweep_seed"] == m["seed"]
+    sweeps = {a: hauv.monte_carlo(failure_scenario(), runs=FAILURE_RUNS, controller=hauv.SlidingMode(), allocation=a,
+                                  seed=m["seed"], progress=False) for a in ("exact", "clip")}
+    for a, res in sweeps.items():
+        for name in hauv.METRIC_NAMES:
+            assert m["failure"][a][name] == pytest.approx(float(np.median(res.metrics[name])), rel=1e-12), (a, name)
+    heading = sweeps["exact"].metrics["max_heading_error_deg"]
+    i = about["figure_run"]
+    assert np.sum(heading < heading[i]) <= (FAILURE_RUNS - 1) // 2 <= np.sum(heading <= heading[i]) - 1
+    assert about["figure_run_seed"] == int(sweeps["exact"].run_seeds[i])
+    run = hauv.simulate(failure_scenario(), hauv.SlidingMode(), allocation="exact", seed=about["figure_run_seed"])
+    assert run.metrics["max_heading_error_deg"] == heading[i]
+    # What the claim says, in numbers: clipping loses the heading in runs where exact keeps it.
+    lost = {a: int(np.sum(~(res.metrics["max_heading_error_deg"] <= 30.0))) for a, res in sweeps.items()}
+    assert about["runs_losing_heading_over_30_deg"] == lost
+    assert lost["clip"] > lost["exact"]
+
+
 def test_reproduce_prints_the_comparison(reproduction):
     out_dir, printed = reproduction
     assert "agrees" in printed and "hauv differs from the paper on" in printed

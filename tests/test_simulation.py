@@ -40,7 +40,9 @@ def test_paper_experiment_smc_beats_pd():
         assert smc["max_position_error_m"] < pd["max_position_error_m"]
         assert smc["max_heading_error_deg"] < pd["max_heading_error_deg"]
         assert smc["max_heading_error_deg"] < 1.0
-        assert pd["final_position_error_m"] > 0.7
+        # "About 1 m" by hauv.paper's rule for "about" (0.5x-2x): the offset depends on the
+        # draw (0.70-1.21 m over seeds 0-7).
+        assert 0.5 < pd["final_position_error_m"] < 2.0
 
 
 def test_run_shapes_and_time(paper_runs):

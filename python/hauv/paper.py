@@ -77,16 +77,18 @@ CLAIMS: tuple[Claim, ...] = (
           versus=("experiment", "smc")),
     Claim("failure clip: heading error", "Fig. 11's claim, 1 thruster dead", "clipping loses heading",
           ("failure", "clip"), "max_heading_error_deg", "worse_than", 1.0, 2.0, "deg", versus=("failure", "exact"),
-          caveat="beyond the paper: the simulation with thruster 2 dead from 10 s, known 0.5 s later"),
+          caveat="beyond the paper: medians over the runs of the simulation with thruster 2 dead from 10 s, "
+                 "known 0.5 s later (the same draws for both; metrics.json's failure_study)"),
     Claim("failure clip: position", "Fig. 11's claim, 1 thruster dead", "clipping loses station",
           ("failure", "clip"), "max_position_error_m", "worse_than", 0.1, 2.0, "m", versus=("failure", "exact"),
-          caveat="beyond the paper: the simulation with thruster 2 dead from 10 s, known 0.5 s later"),
+          caveat="beyond the paper: medians over the runs of the simulation with thruster 2 dead from 10 s, "
+                 "known 0.5 s later (the same draws for both; metrics.json's failure_study)"),
 )
 
 # How the comparison rows name the runs a claim is measured against.
 RUN_LABELS = {("simulation", "smc"): "sim SMC", ("experiment", "smc"): "exp SMC", ("experiment", "pd"): "exp PD",
-              ("experiment", "smc_clip"): "exp SMC clip", ("failure", "exact"): "failure exact",
-              ("failure", "clip"): "failure clip"}
+              ("experiment", "smc_clip"): "exp SMC clip", ("failure", "exact"): "failure exact (median)",
+              ("failure", "clip"): "failure clip (median)"}
 
 
 def _label(where: tuple) -> str:

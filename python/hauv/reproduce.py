@@ -39,6 +39,39 @@ def failure_scenario() -> Scenario:
     return Scenario.paper_simulation().replace(faults=(FAILURE,))
 
 
+# Whether the failed vehicle keeps its heading depends on the draw: three thrusters hold at
+# most 0.49-0.61 m/s of current over the directions it wanders through, and the current
+# reaches 0.6 m/s, with drag up to 35 % above nominal. One draw can be either side of that
+# line, so the study compares the allocations over this many runs (the same draws for both)
+# and reports each metric's median; its figure shows the run at the median of exact's
+# heading error.
+FAILURE_RUNS = 20
+FAILURE_ALLOCATIONS = ("exact", "clip")
+
+
+def failure_study(seed: int) -> tuple[dict, dict[str, Run], dict]:
+    """The failure study: {allocation: median metrics over FAILURE_RUNS runs of
+    hauv.monte_carlo(seed=seed)}, the run at exact's median heading error under each
+    allocation (the same run seed), and what was done (for metrics.json)."""
+    import numpy as np
+
+    from .montecarlo import monte_carlo
+
+    scn = failure_scenario()
+    sweeps = {a: monte_carlo(scn, runs=FAILURE_RUNS, controller=SlidingMode(), allocation=a, seed=seed, progress=False)
+              for a in FAILURE_ALLOCATIONS}
+    # np.median, not nanmedian: a diverged run (NaN metrics) must show in the median.
+    medians = {a: {name: float(np.median(v)) for name, v in res.metrics.items()} for a, res in sweeps.items()}
+    heading = sweeps["exact"].metrics["max_heading_error_deg"]
+    median_run = int(np.argsort(heading, kind="stable")[(FAILURE_RUNS - 1) // 2])
+    run_seed = int(sweeps["exact"].run_seeds[median_run])
+    runs = {a: simulate(scn, SlidingMode(), allocation=a, seed=run_seed) for a in FAILURE_ALLOCATIONS}
+    lost = {a: int(np.sum(~(res.metrics["max_heading_error_deg"] <= 30.0))) for a, res in sweeps.items()}
+    about = {"runs": FAILURE_RUNS, "sweep_seed": seed, "statistic": "median over the runs",
+             "figure_run": median_run, "figure_run_seed": run_seed, "runs_losing_heading_over_30_deg": lost}
+    return medians, runs, about
+
+
 @functools.lru_cache(maxsize=2)
 def designed_gain(current_feedforward: bool):
     """The switching gain hauv.design derives for the paper's +-35 % and a current up to
@@ -65,8 +98,6 @@ PAPER_RUNS: tuple[PaperRun, ...] = (
              lambda: designed_gain(True).law(), "exact"),
     PaperRun("experiment", "smc_designed", "experiment, SMC, designed beta", Scenario.paper_experiment,
              lambda: designed_gain(False).law(), "exact"),
-    PaperRun("failure", "exact", "simulation, thruster 2 dead at 10 s, exact", failure_scenario, SlidingMode, "exact"),
-    PaperRun("failure", "clip", "simulation, thruster 2 dead at 10 s, clip", failure_scenario, SlidingMode, "clip"),
 )
 
 FIGURES = ("fig05_current.png", "fig06_trajectory.png", "fig07_states.png", "fig08_forces.png",
@@ -132,7 +163,7 @@ def write_json(path, obj: Any) -> None:
     Path(path).write_text(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
 
 
-def _figure_makers(runs: dict[tuple[str, str], Run]) -> list[tuple[str, Callable]]:
+def _figure_makers(runs: dict[tuple[str, str], Run], failure_run: int) -> list[tuple[str, Callable]]:
     """(file name, function drawing it) for every figure, in FIGURES order."""
     sim, smc = runs["simulation", "smc"], runs["experiment", "smc"]
     title = f"Simulation, SMC (seed {sim.seed})"
@@ -145,8 +176,8 @@ def _figure_makers(runs: dict[tuple[str, str], Run]) -> list[tuple[str, Callable
         ({"saturation-aware allocation (exact)": smc, "per-thruster clipping (clip)": runs["experiment", "smc_clip"]},
          "Experiment scenario (cf. Fig. 11)", "SMC with exact vs clip allocation"),
         ({"exact allocation": runs["failure", "exact"], "per-thruster clipping (clip)": runs["failure", "clip"]},
-         f"Simulation with thruster {FAILURE.thruster} dead from {FAILURE.at:g} s (known {FAILURE.known_after:g} s "
-         f"later)", "exact vs clip allocation"),
+         f"Thruster {FAILURE.thruster} dead from {FAILURE.at:g} s (known {FAILURE.known_after:g} s later)",
+         f"exact vs clip, run {failure_run} of runs 0-{FAILURE_RUNS - 1} (exact's median heading error)"),
         ({"SMC, paper's beta 0.5": smc,
           "SMC, designed beta " + "/".join(f"{b:.0f}" for b in designed_gain(False).beta): runs["experiment", "smc_designed"]},
          "Experiment scenario", "the switching gain Eq. 47 asks for (hauv.design) vs the paper's"),
@@ -175,7 +206,7 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     # The runs take milliseconds and the figures seconds, so the bar counts both.
-    with tqdm(total=len(PAPER_RUNS) + len(FIGURES), desc="reproduce", unit="step",
+    with tqdm(total=len(PAPER_RUNS) + 1 + len(FIGURES), desc="reproduce", unit="step",
               disable=not progress, file=sys.stderr) as bar:
         runs: dict[tuple[str, str], Run] = {}
         for case in PAPER_RUNS:
@@ -183,8 +214,12 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
             runs[case.group, case.name] = simulate(case.scenario(), case.controller(), allocation=case.allocation,
                                                    seed=seed)
             bar.update()
+        bar.set_postfix_str(f"failure study, {FAILURE_RUNS} runs per allocation")
+        failure_medians, failure_runs, failure_about = failure_study(seed)
+        runs.update({("failure", a): run for a, run in failure_runs.items()})
+        bar.update()
         simulated = time.perf_counter()
-        for name, make in _figure_makers(runs):
+        for name, make in _figure_makers(runs, failure_about["figure_run"]):
             bar.set_postfix_str(name)
             plotting.save(make(), out / name)
             bar.update()
@@ -192,6 +227,9 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
     metrics: dict = {}
     for (group, name), run in runs.items():
         metrics.setdefault(group, {})[name] = run.metrics
+    # The failure study's claims are about its medians; its figure's run is recorded beside them.
+    metrics["failure"] = failure_medians
+    metrics["failure_study"] = failure_about
     metrics["seed"] = seed
     metrics["capability"] = capability_on_paper_currents()[1]
     metrics["design"] = design_metrics()
@@ -200,7 +238,8 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
     write_json(out / "metrics.json", metrics)
     if progress:
         done = time.perf_counter()
-        print(f"{len(runs)} runs in {simulated - start:.2f} s, {len(FIGURES)} figures in {done - simulated:.1f} s",
+        print(f"{len(PAPER_RUNS)} runs and the failure study in {simulated - start:.2f} s, "
+              f"{len(FIGURES)} figures in {done - simulated:.1f} s",
               file=sys.stderr)
     return metrics
 

@@ -1,8 +1,7 @@
 //! Bounded first-order Gauss-Markov ocean current (paper Eqs. 21-25; docs/model.md §4).
 
 use crate::error::{angle, check, finite, positive, HauvError, Result};
-use rand::Rng;
-use rand_distr::{Distribution, StandardNormal};
+use crate::lanes::Real;
 
 /// `x_dot = -mu (x - mean) + w`, w white noise of intensity sigma, clamped to [lo, hi].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,14 +64,21 @@ pub struct DiscreteGaussMarkov {
 }
 
 impl DiscreteGaussMarkov {
+    /// The next value after `x` for the standard normal draw `n` (one run, or one per lane).
     #[inline(always)]
-    pub fn next<R: Rng + ?Sized>(&self, x: f64, rng: &mut R) -> f64 {
+    pub fn next<T: Real>(&self, x: T, n: T) -> T {
+        let mean = T::splat(self.mean);
+        let held = mean + T::splat(self.decay) * (x - mean);
         if self.gain == 0.0 {
-            // A constant current draws nothing: sigma = 0 is the deterministic case.
-            return self.mean + self.decay * (x - self.mean);
+            // sigma = 0 is the deterministic case: n is not used (the kernel draws none).
+            return held;
         }
-        let n: f64 = StandardNormal.sample(rng);
-        (self.mean + self.decay * (x - self.mean) + self.gain * n).clamp(self.lo, self.hi)
+        (held + T::splat(self.gain) * n).simd_max(T::splat(self.lo)).simd_min(T::splat(self.hi))
+    }
+
+    /// Whether `next` uses its draw.
+    pub fn draws(&self) -> bool {
+        self.gain != 0.0
     }
 }
 
@@ -129,50 +135,56 @@ impl CurrentModel {
         angle(names.bounds, self.direction.hi).map(|_| ())
     }
 
-    /// The per-run state, starting at the means (docs/model.md: each process starts at its mean).
-    pub fn start(&self, dt: f64) -> CurrentState {
+    /// The per-run state (one run, or one per lane), starting at the means (docs/model.md:
+    /// each process starts at its mean).
+    pub fn start<T: Real>(&self, dt: f64) -> CurrentState<T> {
         CurrentState {
-            speed: self.speed.mean,
-            direction: self.direction.mean,
+            speed: T::splat(self.speed.mean),
+            direction: T::splat(self.direction.mean),
             speed_step: self.speed.discretise(dt),
             direction_step: self.direction.discretise(dt),
         }
     }
 }
 
-/// The current as one run sees it, advanced once per integration step.
+/// The current as a run sees it (or L runs, one per lane), advanced once per integration step.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CurrentState {
-    pub speed: f64,
-    pub direction: f64,
+pub struct CurrentState<T> {
+    pub speed: T,
+    pub direction: T,
     speed_step: DiscreteGaussMarkov,
     direction_step: DiscreteGaussMarkov,
 }
 
-impl CurrentState {
+impl<T: Real> CurrentState<T> {
+    /// One step with this step's normal pair (speed's, direction's).
     #[inline(always)]
-    pub fn advance<R: Rng + ?Sized>(&mut self, rng: &mut R) {
-        self.speed = self.speed_step.next(self.speed, rng);
-        self.direction = self.direction_step.next(self.direction, rng);
+    pub fn advance(&mut self, (n_speed, n_direction): (T, T)) {
+        self.speed = self.speed_step.next(self.speed, n_speed);
+        self.direction = self.direction_step.next(self.direction, n_direction);
+    }
+
+    /// Whether the current is random at all (a constant one needs no draws).
+    pub fn draws(&self) -> bool {
+        self.speed_step.draws() || self.direction_step.draws()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
+    use crate::normals::Normals;
 
     #[test]
     fn stays_in_bounds() {
         let mut c = CurrentModel::gauss_markov(0.5, 1.0);
         c.speed.sigma = 0.5; // loud enough to hit the bounds often
         c.direction.sigma = 0.5;
-        let mut st = c.start(0.01);
-        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut st = c.start::<f64>(0.01);
+        let mut normals = Normals::new(7);
         let (mut hit_lo, mut hit_hi) = (false, false);
         for _ in 0..200_000 {
-            st.advance(&mut rng);
+            st.advance(normals.next_pair());
             assert!(st.speed >= 0.4 && st.speed <= 0.6);
             assert!((st.direction - 1.0).abs() <= 10f64.to_radians() + 1e-15);
             hit_lo |= st.speed == 0.4;
@@ -187,12 +199,12 @@ mod tests {
         // run (many correlation times 1/mu) against sigma^2 / (2 mu).
         let gm = GaussMarkov { mean: 1.0, mu: 0.5, sigma: 0.2, lo: -1e9, hi: 1e9 };
         let step = gm.discretise(0.1);
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut normals = Normals::new(11);
         let mut x = gm.mean;
         let n = 2_000_000;
         let (mut sum, mut sum2) = (0.0, 0.0);
         for _ in 0..n {
-            x = step.next(x, &mut rng);
+            x = step.next(x, normals.next_pair().0);
             sum += x;
             sum2 += x * x;
         }
@@ -211,11 +223,12 @@ mod tests {
         let gm = GaussMarkov { mean: 0.0, mu: 0.8, sigma: 0.3, lo: -1e9, hi: 1e9 };
         let dt = 0.25;
         let step = gm.discretise(dt);
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut normals = Normals::new(5);
         let mut x = 0.0;
         let (mut sxx, mut sxy, n) = (0.0, 0.0, 1_000_000);
         for _ in 0..n {
-            let y = step.next(x, &mut rng);
+            // The direction's draw (the second of each pair) this time.
+            let y = step.next(x, normals.next_pair().1);
             sxx += x * x;
             sxy += x * y;
             x = y;
@@ -229,15 +242,14 @@ mod tests {
     #[test]
     fn constant_current_is_constant_and_draws_nothing() {
         let c = CurrentModel::constant(0.5, 0.3);
-        let mut st = c.start(0.01);
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let mut untouched = rng.clone();
-        for _ in 0..100 {
-            st.advance(&mut rng);
+        let mut st = c.start::<f64>(0.01);
+        assert!(!st.draws());
+        assert!(CurrentModel::gauss_markov(0.5, 0.3).start::<f64>(0.01).draws());
+        for k in 0..100 {
+            st.advance((k as f64 - 50.0, 3.0));
         }
         assert_eq!(st.speed, 0.5);
         assert_eq!(st.direction, 0.3);
-        assert_eq!(rng.next_u64(), untouched.next_u64());
     }
 
     #[test]

@@ -19,6 +19,7 @@ pub mod kinematics;
 pub mod lanes;
 pub mod metrics;
 pub mod montecarlo;
+pub mod normals;
 pub mod params;
 pub mod scenario;
 pub mod seeds;

@@ -7,8 +7,9 @@ use rand_chacha::ChaCha8Rng;
 
 /// Stream of a run's generator that draws the 13 uncertainty factors.
 const FACTOR_STREAM: u64 = 0;
-/// Stream that drives the ocean current's noise.
-const CURRENT_STREAM: u64 = 1;
+/// Mixed into a run seed to key the ocean current's counter-based noise (`normals`):
+/// the fractional bits of sqrt(2), a constant with no structure shared with the others.
+const CURRENT_KEY: u64 = 0x6A09_E667_F3BC_C908;
 /// Stream that draws a Monte Carlo run's random thruster failure.
 const FAULT_STREAM: u64 = 2;
 
@@ -29,14 +30,18 @@ pub fn run_seed(seed: u64, index: u64) -> u64 {
     splitmix64(splitmix64(seed) ^ splitmix64(index.wrapping_add(0xD1B5_4A32_D192_ED03)))
 }
 
-/// The generators of one run: independent ChaCha8 streams of the same key, so that the
+/// The generator of a run's uncertainty factors: a ChaCha8 stream of its own, so that the
 /// factors do not depend on how many current samples a run draws and vice versa.
-pub fn run_generators(seed: u64) -> (ChaCha8Rng, ChaCha8Rng) {
+pub fn factor_generator(seed: u64) -> ChaCha8Rng {
     let mut factors = ChaCha8Rng::seed_from_u64(seed);
     factors.set_stream(FACTOR_STREAM);
-    let mut current = ChaCha8Rng::seed_from_u64(seed);
-    current.set_stream(CURRENT_STREAM);
-    (factors, current)
+    factors
+}
+
+/// The key of a run's current noise (`normals::Normals`, `normals::LaneNormals`).
+#[inline]
+pub fn current_key(seed: u64) -> u64 {
+    splitmix64(seed ^ CURRENT_KEY)
 }
 
 /// The generator of a run's random failure: its own stream, so that adding a random
@@ -60,7 +65,7 @@ mod tests {
                 assert!(seen.insert(run_seed(s, i)));
             }
         }
-        let (mut a, mut b) = run_generators(5);
-        assert_ne!(a.next_u64(), b.next_u64());
+        assert_ne!(factor_generator(5).next_u64(), fault_generator(5).next_u64());
+        assert_ne!(current_key(5), current_key(6));
     }
 }

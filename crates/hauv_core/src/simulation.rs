@@ -9,11 +9,12 @@ use crate::error::Result;
 use crate::faults::{RandomFault, ThrusterFault, MAX_FAULTS};
 use crate::integrator::{rk4_step, Rhs, Stage};
 use crate::lanes::Mask;
-use crate::lanes::{mat_vec, sin_cos, splat_matrix, LaneKernel, Real, Simd, Wide};
+use crate::lanes::{mat_vec, sin_cos, splat_matrix, vector_of, LaneKernel, Real, Simd, Wide};
 use crate::metrics::{Metrics, MetricsAccumulator};
+use crate::normals::LaneNormals;
 use crate::params::N_FACTORS;
 use crate::scenario::Scenario;
-use crate::seeds::{fault_generator, run_generators};
+use crate::seeds::{current_key, factor_generator, fault_generator};
 use crate::thruster_dynamics::ThrusterBank;
 use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
 use rand::Rng;
@@ -234,9 +235,9 @@ impl ClosedLoop {
         // Spare lanes repeat the first seed: they cost nothing extra and never saturate
         // more than a real lane does.
         let lane_seed = |i: usize| seeds[if i < runs { i } else { 0 }];
-        let mut rngs: [_; L] = std::array::from_fn(|i| run_generators(lane_seed(i)));
         let factors: [[f64; N_FACTORS]; L] =
-            std::array::from_fn(|i| draw_factors(sc.uncertainty, &mut rngs[i].0));
+            std::array::from_fn(|i| draw_factors(sc.uncertainty, &mut factor_generator(lane_seed(i))));
+        let mut noise = LaneNormals::<L>::new(std::array::from_fn(|i| current_key(lane_seed(i))));
         let faults: [(LaneFaults, Option<ThrusterFault>); L] =
             std::array::from_fn(|i| self.lane_faults(lane_seed(i)));
         let plants: [Result<Vehicle>; L] = std::array::from_fn(|i| self.plant(&factors[i]));
@@ -258,7 +259,8 @@ impl ClosedLoop {
         let mut memory = law.init::<T>();
         let target: Vector3<T> = splat_matrix(&sc.target);
         let mut acc = MetricsAccumulator::<T>::new(sc.target, 0.5 * n as f64 * dt, dt);
-        let mut current = [sc.current.start(dt); L];
+        let mut current = sc.current.start::<T>(dt);
+        let draws = current.draws();
         let x0 = Vector6::new(sc.start.x, sc.start.y, sc.start.z, 0.0, 0.0, 0.0);
         let rest = Vector6::new(sc.target.x, sc.target.y, sc.target.z, 0.0, 0.0, 0.0);
         let mut x: Vector6<T> = splat_matrix(&x0);
@@ -282,9 +284,8 @@ impl ClosedLoop {
                 break;
             }
             bank.begin_step(k);
-            let speed = T::from_array(std::array::from_fn(|i| current[i].speed));
-            let (s, c) = sin_cos(T::from_array(std::array::from_fn(|i| current[i].direction)));
-            let vc = Vector2::new(speed * c, speed * s);
+            let (s, c) = sin_cos(current.direction);
+            let vc = Vector2::new(current.speed * c, current.speed * s);
             let tau = law.force(&nominal, &memory, &x, &target, &vc);
             let (lo, hi) = bank.command_box();
             let thrust = alloc.allocate(&tau, lo, hi, self.allocation.method);
@@ -330,8 +331,11 @@ impl ClosedLoop {
                 }
             }
             acc.sample(t, &next);
-            for (i, c) in current.iter_mut().enumerate().filter(|(i, _)| alive[*i]) {
-                c.advance(&mut rngs[i].1);
+            // Every lane's current moves on, a dead lane's too (its numbers are not reported):
+            // a lane's noise is a function of its seed and the step alone.
+            if draws {
+                let (a, b) = noise.next_pair();
+                current.advance((T::from_array(a), T::from_array(b)));
             }
             x = next;
             if !alive.iter().any(|&a| a) {
@@ -402,7 +406,7 @@ fn lane<T: Real, const D: usize>(v: &SVector<T, D>, i: usize) -> SVector<f64, D>
     for (r, x) in a.iter_mut().enumerate() {
         *x = v[r].extract(i);
     }
-    SVector::from_array_storage(nalgebra::ArrayStorage([a]))
+    vector_of(a)
 }
 
 #[inline]
@@ -551,6 +555,33 @@ mod tests {
                 && full.steps == 3 * POLL_STEPS
                 && full.metrics.max_position_error_m.is_finite()
         );
+    }
+
+    #[test]
+    fn a_runs_current_is_the_gauss_markov_recursion_on_its_seeds_normals() {
+        // The kernel's lane-wise noise against the scalar recursion of current.rs fed by the
+        // scalar `Normals` of the run's key, step by step, in a pack of 8 whose other lanes
+        // are other runs; to the bit, since both do the same IEEE operations.
+        let sc = Scenario { duration: 3.0, ..Scenario::paper_simulation() };
+        let cl = closed_loop(
+            sc.clone(),
+            ControllerSpec::SlidingMode(SlidingMode::paper()),
+            AllocationMethod::Clip,
+        );
+        let seeds = [5, 6, 7, 8, 9, 10, 11, 12];
+        let mut trajs: Vec<Trajectory> = (0..8).map(|_| Trajectory::with_capacity(sc.steps(), 4)).collect();
+        cl.run_lanes(&seeds, &mut trajs);
+        for (i, traj) in trajs.iter().enumerate() {
+            let mut state = sc.current.start::<f64>(sc.dt);
+            let mut normals = crate::normals::Normals::new(crate::seeds::current_key(seeds[i]));
+            for k in 0..sc.steps() {
+                let (s, c) = sin_cos(state.direction);
+                let want = [state.speed * c, state.speed * s];
+                assert_eq!(&traj.current[2 * k..2 * k + 2], &want, "run {i}, step {k}");
+                state.advance(normals.next_pair());
+            }
+        }
+        assert_ne!(trajs[0].current, trajs[1].current);
     }
 
     #[test]

@@ -552,7 +552,7 @@ pub fn mat_vec<T: Real, const R: usize, const C: usize>(
         }
         *o = acc;
     }
-    SVector::from_array_storage(ArrayStorage([out]))
+    vector_of(out)
 }
 
 // The helpers below are loops, not nalgebra's `map`/`from_fn` with a closure: a closure the
@@ -582,7 +582,7 @@ pub fn clamp_each<T: Real, const N: usize>(
     for (i, x) in a.iter_mut().enumerate() {
         *x = u[i].simd_max(lo[i]).simd_min(hi[i]);
     }
-    SVector::from_array_storage(ArrayStorage([a]))
+    vector_of(a)
 }
 
 /// The column vector of `a`.

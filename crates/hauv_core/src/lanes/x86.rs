@@ -23,6 +23,24 @@ use super::{Mask, Real, Wide};
 use core::arch::x86_64::*;
 use std::ops::{Add, AddAssign, BitAnd, BitOr, Div, DivAssign, Mul, MulAssign, Neg, Not, Sub, SubAssign};
 
+/// `Real::extract` and `Real::replace` through the lane array, for every lane type: one lane
+/// is touched only on cold paths (failure events, recording a run), where a store and a
+/// load serve.
+macro_rules! lane_access_via_array {
+    () => {
+        #[inline(always)]
+        fn extract(&self, i: usize) -> f64 {
+            self.to_array()[i]
+        }
+        #[inline(always)]
+        fn replace(&mut self, i: usize, v: f64) {
+            let mut a = self.to_array();
+            a[i] = v;
+            *self = Self::from_array(a);
+        }
+    };
+}
+
 /// Implements the operator traits, `Zero`, `One`, `PartialEq` and `Debug` of a lane type
 /// from its `Real` and `Wide` primitives, identically for every instruction set.
 macro_rules! lane_type_common {
@@ -235,16 +253,7 @@ impl Real for Sse2x4 {
         // SAFETY: SSE2 is part of x86-64.
         unsafe { Sse2x4(Pair(_mm_set1_pd(v), _mm_set1_pd(v))) }
     }
-    #[inline(always)]
-    fn extract(&self, i: usize) -> f64 {
-        self.to_array()[i]
-    }
-    #[inline(always)]
-    fn replace(&mut self, i: usize, v: f64) {
-        let mut a = self.to_array();
-        a[i] = v;
-        *self = Self::from_array(a);
-    }
+    lane_access_via_array!();
     #[inline(always)]
     fn simd_abs(self) -> Self {
         let m = !0x8000_0000_0000_0000u64;
@@ -373,16 +382,7 @@ impl Real for Avx2x4 {
         // SAFETY: see the module's note.
         unsafe { Avx2x4(_mm256_set1_pd(v)) }
     }
-    #[inline(always)]
-    fn extract(&self, i: usize) -> f64 {
-        self.to_array()[i]
-    }
-    #[inline(always)]
-    fn replace(&mut self, i: usize, v: f64) {
-        let mut a = self.to_array();
-        a[i] = v;
-        *self = Self::from_array(a);
-    }
+    lane_access_via_array!();
     #[inline(always)]
     fn simd_abs(self) -> Self {
         // SAFETY: see the module's note.
@@ -506,16 +506,7 @@ impl Real for Avx512x8 {
         // SAFETY: see the module's note.
         unsafe { Avx512x8(_mm512_set1_pd(v)) }
     }
-    #[inline(always)]
-    fn extract(&self, i: usize) -> f64 {
-        self.to_array()[i]
-    }
-    #[inline(always)]
-    fn replace(&mut self, i: usize, v: f64) {
-        let mut a = self.to_array();
-        a[i] = v;
-        *self = Self::from_array(a);
-    }
+    lane_access_via_array!();
     #[inline(always)]
     fn simd_abs(self) -> Self {
         // SAFETY: see the module's note.
