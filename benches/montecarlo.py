@@ -22,8 +22,9 @@ dt = 0.01 s): +-35 % uncertainty, Gauss-Markov current, SlidingMode(), and --all
 model's equations are written once (section "Model") and bound to two backends, numba
 scalars and numpy arrays. The reference contenders draw from numpy's Mersenne Twister
 (per run: np.random.seed(SEED + run), the 13 uncertainty factors, then two normals per
-step), not from hauv's ChaCha8 streams, so they share draws with each other but not with
-hauv; hauv's median error is printed next to theirs as a sanity check.
+step), not from hauv's streams (ChaCha8 for the factors, counter-based Box-Muller normals for
+the current), so they share draws with each other but not with hauv; hauv's median error
+is printed next to theirs as a sanity check.
 
 Before timing, each transcribed allocator must give hauv.allocate's thrusts on random forces
 (half of them saturating) to 1e-9 of the limit, and every contender must reproduce
@@ -1002,7 +1003,7 @@ def benchmark(allocation: str, runs: int, steps: int, repeat: int, entries) -> d
                      "median_max_position_error_mm": med, "failures": fails})
         print(f"  {name:<22} {best[name]:>12.3f} {rate[name]:>16,.0f} {med:>22.3f} {fails:>9}")
     print("  (the reference contenders share numpy's Mersenne Twister draws, made inside each timed call; hauv")
-    print("   draws from its own ChaCha8 streams, so its median differs by sampling only)")
+    print("   draws from its own streams, so its median differs by sampling only)")
     refs = [n for n in results if not n.startswith("hauv")]
     agree = max((rel_err(results[n], results[refs[0]]) for n in refs), default=0.0)
     if refs:
