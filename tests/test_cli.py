@@ -69,10 +69,10 @@ def test_reproduce_metrics(reproduced):
 
 
 def test_reproduce_failure_study_is_the_median_of_its_runs(reproduced):
-    """The failure rows compare medians over a Monte Carlo with the same draws for both
+    """The failure rows compare statistics over a Monte Carlo with the same draws for both
     allocations; recomputed here from hauv.monte_carlo, and the figure's run is the one at
     exact's median heading error, reproducible on its own with hauv.simulate."""
-    from hauv.reproduce import FAILURE_RUNS, failure_scenario
+    from hauv.reproduce import FAILURE_RUNS, LOST_HEADING_DEG, failure_scenario
 
     m = _strict_json(reproduced / "metrics.json")
     about = m["failure_study"]
@@ -89,9 +89,12 @@ def test_reproduce_failure_study_is_the_median_of_its_runs(reproduced):
     run = hauv.simulate(failure_scenario(), hauv.SlidingMode(), allocation="exact", seed=about["figure_run_seed"])
     assert run.metrics["max_heading_error_deg"] == heading[i]
     # What the claim says, in numbers: clipping loses the heading in runs where exact keeps it.
-    lost = {a: int(np.sum(~(res.metrics["max_heading_error_deg"] <= 30.0))) for a, res in sweeps.items()}
-    assert about["runs_losing_heading_over_30_deg"] == lost
-    assert lost["clip"] > lost["exact"]
+    lost = {a: int(np.sum(res.metrics["max_heading_error_deg"] > LOST_HEADING_DEG)) for a, res in sweeps.items()}
+    assert about["runs_losing_heading"] == lost
+    assert all(m["failure"][a]["heading_lost_share"] == lost[a] / FAILURE_RUNS for a in lost)
+    assert lost["clip"] > 2 * lost["exact"]
+    row = next(r for r in m["paper_comparison"] if r["metric"] == "failure.clip.heading_lost_share")
+    assert row["agrees"] and row["value"] == lost["clip"] / FAILURE_RUNS
 
 
 def test_reproduce_prints_the_comparison(reproduction):

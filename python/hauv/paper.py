@@ -28,7 +28,7 @@ class Claim:
     source: str  # where the paper reports it
     paper: str  # what the paper says
     run: tuple  # (group, run) in the metrics dict
-    metric: str  # one of hauv.METRIC_NAMES
+    metric: str  # one of hauv.METRIC_NAMES (or a statistic the run group holds, e.g. heading_lost_share)
     rule: str  # one of RULES
     value: float  # the paper's number (for worse_than: an absolute floor, 0 for none)
     tolerance: float  # see the module docstring
@@ -75,20 +75,19 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("Fig. 11 clip: position", "IV-B, Fig. 11b", "drifts off the target",
           ("experiment", "smc_clip"), "max_position_error_m", "worse_than", 0.0, 2.0, "m",
           versus=("experiment", "smc")),
-    Claim("failure clip: heading error", "Fig. 11's claim, 1 thruster dead", "clipping loses heading",
-          ("failure", "clip"), "max_heading_error_deg", "worse_than", 1.0, 2.0, "deg", versus=("failure", "exact"),
-          caveat="beyond the paper: medians over the runs of the simulation with thruster 2 dead from 10 s, "
-                 "known 0.5 s later (the same draws for both; metrics.json's failure_study)"),
+    Claim("failure clip: runs losing heading", "Fig. 11's claim, 1 thruster dead", "clipping loses heading",
+          ("failure", "clip"), "heading_lost_share", "worse_than", 0.1, 2.0, "of runs", versus=("failure", "exact"),
+          caveat="beyond the paper: the share of the failure study's runs (the simulation with thruster 2 dead from "
+                 "10 s, known 0.5 s later; the same draws for both) whose heading error exceeds 30 deg"),
     Claim("failure clip: position", "Fig. 11's claim, 1 thruster dead", "clipping loses station",
           ("failure", "clip"), "max_position_error_m", "worse_than", 0.1, 2.0, "m", versus=("failure", "exact"),
-          caveat="beyond the paper: medians over the runs of the simulation with thruster 2 dead from 10 s, "
-                 "known 0.5 s later (the same draws for both; metrics.json's failure_study)"),
+          caveat="beyond the paper: the median over the failure study's runs (metrics.json's failure_study)"),
 )
 
 # How the comparison rows name the runs a claim is measured against.
 RUN_LABELS = {("simulation", "smc"): "sim SMC", ("experiment", "smc"): "exp SMC", ("experiment", "pd"): "exp PD",
-              ("experiment", "smc_clip"): "exp SMC clip", ("failure", "exact"): "failure exact (median)",
-              ("failure", "clip"): "failure clip (median)"}
+              ("experiment", "smc_clip"): "exp SMC clip", ("failure", "exact"): "failure exact",
+              ("failure", "clip"): "failure clip"}
 
 
 def _label(where: tuple) -> str:

@@ -42,17 +42,21 @@ def failure_scenario() -> Scenario:
 # Whether the failed vehicle keeps its heading depends on the draw: three thrusters hold at
 # most 0.49-0.61 m/s of current over the directions it wanders through, and the current
 # reaches 0.6 m/s, with drag up to 35 % above nominal. One draw can be either side of that
-# line, so the study compares the allocations over this many runs (the same draws for both)
-# and reports each metric's median; its figure shows the run at the median of exact's
-# heading error.
-FAILURE_RUNS = 20
+# line, so the study runs both allocations on the same FAILURE_RUNS draws. Its heading claim
+# is the share of runs that lose the heading (more than LOST_HEADING_DEG): clip's heading
+# error is bimodal (runs hold near 10 deg or lose 120 deg and more), so its median would
+# hang on how the runs split. Its position claim is the median. Its figure shows the run at
+# exact's (lower) median heading error.
+FAILURE_RUNS = 200
 FAILURE_ALLOCATIONS = ("exact", "clip")
+LOST_HEADING_DEG = 30.0
 
 
 def failure_study(seed: int) -> tuple[dict, dict[str, Run], dict]:
-    """The failure study: {allocation: median metrics over FAILURE_RUNS runs of
-    hauv.monte_carlo(seed=seed)}, the run at exact's median heading error under each
-    allocation (the same run seed), and what was done (for metrics.json)."""
+    """The failure study over FAILURE_RUNS runs of hauv.monte_carlo(seed=seed) per allocation:
+    {allocation: each metric's median, and heading_lost_share: the share of runs whose largest
+    heading error exceeds LOST_HEADING_DEG}, the run at exact's lower median heading error
+    under each allocation (the same run seed), and what was done (for metrics.json)."""
     import numpy as np
 
     from .montecarlo import monte_carlo
@@ -60,16 +64,20 @@ def failure_study(seed: int) -> tuple[dict, dict[str, Run], dict]:
     scn = failure_scenario()
     sweeps = {a: monte_carlo(scn, runs=FAILURE_RUNS, controller=SlidingMode(), allocation=a, seed=seed, progress=False)
               for a in FAILURE_ALLOCATIONS}
-    # np.median, not nanmedian: a diverged run (NaN metrics) must show in the median.
-    medians = {a: {name: float(np.median(v)) for name, v in res.metrics.items()} for a, res in sweeps.items()}
+    # np.median, not nanmedian: a diverged run (NaN metrics) must show in the median; NaN
+    # also counts as a lost heading.
+    stats = {a: {name: float(np.median(v)) for name, v in res.metrics.items()} for a, res in sweeps.items()}
+    lost = {a: int(np.sum(~(res.metrics["max_heading_error_deg"] <= LOST_HEADING_DEG))) for a, res in sweeps.items()}
+    for a in FAILURE_ALLOCATIONS:
+        stats[a]["heading_lost_share"] = lost[a] / FAILURE_RUNS
     heading = sweeps["exact"].metrics["max_heading_error_deg"]
     median_run = int(np.argsort(heading, kind="stable")[(FAILURE_RUNS - 1) // 2])
     run_seed = int(sweeps["exact"].run_seeds[median_run])
     runs = {a: simulate(scn, SlidingMode(), allocation=a, seed=run_seed) for a in FAILURE_ALLOCATIONS}
-    lost = {a: int(np.sum(~(res.metrics["max_heading_error_deg"] <= 30.0))) for a, res in sweeps.items()}
-    about = {"runs": FAILURE_RUNS, "sweep_seed": seed, "statistic": "median over the runs",
-             "figure_run": median_run, "figure_run_seed": run_seed, "runs_losing_heading_over_30_deg": lost}
-    return medians, runs, about
+    about = {"runs": FAILURE_RUNS, "sweep_seed": seed, "statistic": "median over the runs, and heading_lost_share",
+             "lost_heading_deg": LOST_HEADING_DEG, "figure_run": median_run, "figure_run_seed": run_seed,
+             "runs_losing_heading": lost}
+    return stats, runs, about
 
 
 @functools.lru_cache(maxsize=2)
@@ -177,7 +185,7 @@ def _figure_makers(runs: dict[tuple[str, str], Run], failure_run: int) -> list[t
          "Experiment scenario (cf. Fig. 11)", "SMC with exact vs clip allocation"),
         ({"exact allocation": runs["failure", "exact"], "per-thruster clipping (clip)": runs["failure", "clip"]},
          f"Thruster {FAILURE.thruster} dead from {FAILURE.at:g} s (known {FAILURE.known_after:g} s later)",
-         f"exact vs clip, run {failure_run} of runs 0-{FAILURE_RUNS - 1} (exact's median heading error)"),
+         f"exact vs clip, run {failure_run} of 0-{FAILURE_RUNS - 1} (exact's median heading error)"),
         ({"SMC, paper's beta 0.5": smc,
           "SMC, designed beta " + "/".join(f"{b:.0f}" for b in designed_gain(False).beta): runs["experiment", "smc_designed"]},
          "Experiment scenario", "the switching gain Eq. 47 asks for (hauv.design) vs the paper's"),
@@ -215,7 +223,7 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
                                                    seed=seed)
             bar.update()
         bar.set_postfix_str(f"failure study, {FAILURE_RUNS} runs per allocation")
-        failure_medians, failure_runs, failure_about = failure_study(seed)
+        failure_stats, failure_runs, failure_about = failure_study(seed)
         runs.update({("failure", a): run for a, run in failure_runs.items()})
         bar.update()
         simulated = time.perf_counter()
@@ -227,8 +235,8 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
     metrics: dict = {}
     for (group, name), run in runs.items():
         metrics.setdefault(group, {})[name] = run.metrics
-    # The failure study's claims are about its medians; its figure's run is recorded beside them.
-    metrics["failure"] = failure_medians
+    # The failure study's claims are about its statistics; its figure's run is recorded beside them.
+    metrics["failure"] = failure_stats
     metrics["failure_study"] = failure_about
     metrics["seed"] = seed
     metrics["capability"] = capability_on_paper_currents()[1]

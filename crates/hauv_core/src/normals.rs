@@ -11,7 +11,8 @@
 //! same bits (integer hashing is exact, and the floating-point steps are plain IEEE
 //! operations, without fused multiply-adds). A run's ChaCha8 streams (factors, failures) are
 //! drawn once per run and stay; this replaces the per-step ziggurat draw per lane, which was
-//! scalar, branchy and about 15 % of the kernel's instructions.
+//! scalar, branchy and about a sixth of the time at 8 lanes (perf); drawing in lanes saves 95
+//! instructions per vehicle-step at AVX2 (callgrind).
 //!
 //! Written here rather than taken from a crate: rand's generators and distributions are
 //! sequential per stream (one state advanced per draw) and their ziggurat branches, so
@@ -183,8 +184,8 @@ mod tests {
 
     #[test]
     fn ln_is_within_one_ulp_of_libm() {
-        // Box-Muller's whole domain (0, 1] at its grid, log-spaced and at the edges, then
-        // beyond it: the binades around 1, large and tiny normals.
+        // 200 000 points of Box-Muller's domain (0, 1] on its grid, every binade it reaches
+        // and its edges, then beyond it: the binades around 1, large and tiny normals.
         let mut xs: Vec<f64> = (0..200_000u64).map(|n| 2.0 - one_to_two(uniform_bits(3, n))).collect();
         xs.extend((0..=1074 - 52).map(|e| 2f64.powi(-e)));
         xs.extend([
@@ -249,7 +250,7 @@ mod tests {
                 })
                 .fold(0.0, f64::max);
             assert!(d < 1.95 / n.sqrt(), "KS distance {d}");
-            // The tails: P(|x| > 3) = 0.0027 (about 540 of 200 000, sd 23).
+            // The tails: P(|x| > 3) = 0.0027 (about 270 of 100 000, sd 16).
             let tail = xs.iter().filter(|x| x.abs() > 3.0).count() as f64 / n;
             assert!((tail - 2.0 * phi(-3.0)).abs() < 0.0006, "tail {tail}");
         }

@@ -13,8 +13,9 @@
 //! Every closed-loop run, single or in a sweep, goes through a lane instantiation, so a
 //! run's numbers never depend on which path, width or neighbours it had: lanes do not
 //! interact, each lane does the same IEEE operations in the same order at every width, and
-//! the per-lane scalar parts (random draws, the saturated-allocation fallback, failures,
-//! metrics' finish) are the same code in every case. No fused multiply-add is used (Rust
+//! the per-lane scalar parts (the uncertainty and failure draws, the saturated-allocation
+//! fallback, failures, metrics' finish) are the same code in every case, as is the current's
+//! noise (`normals`, a function of the run's seed and the step). No fused multiply-add is used (Rust
 //! never contracts `a * b + c`, and no code here asks for `mul_add`), so results are the
 //! same on every CPU whatever its SIMD width; `scripts/disasm_hot_loop.sh` checks the built
 //! kernels (full-width packed arithmetic, no FMA, no operation left out of line).
