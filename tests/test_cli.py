@@ -89,7 +89,8 @@ def test_reproduce_failure_study_is_the_median_of_its_runs(reproduced):
     run = hauv.simulate(failure_scenario(), hauv.SlidingMode(), allocation="exact", seed=about["figure_run_seed"])
     assert run.metrics["max_heading_error_deg"] == heading[i]
     # What the claim says, in numbers: clipping loses the heading in runs where exact keeps it.
-    lost = {a: int(np.sum(res.metrics["max_heading_error_deg"] > LOST_HEADING_DEG)) for a, res in sweeps.items()}
+    # NaN (a diverged run) counts as lost, as in the study.
+    lost = {a: int(np.sum(~(res.metrics["max_heading_error_deg"] <= LOST_HEADING_DEG))) for a, res in sweeps.items()}
     assert about["runs_losing_heading"] == lost
     assert all(m["failure"][a]["heading_lost_share"] == lost[a] / FAILURE_RUNS for a in lost)
     assert lost["clip"] > 2 * lost["exact"]

@@ -11,11 +11,13 @@ import time
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
+import numpy as np
 from tqdm import tqdm
 
 from . import paper, plotting
 from .control import PD, Controller, SlidingMode
 from .faults import ThrusterFault
+from .montecarlo import monte_carlo
 from .scenario import Scenario
 from .simulation import Run, simulate
 
@@ -57,9 +59,6 @@ def failure_study(seed: int) -> tuple[dict, dict[str, Run], dict]:
     {allocation: each metric's median, and heading_lost_share: the share of runs whose largest
     heading error exceeds LOST_HEADING_DEG}, the run at exact's lower median heading error
     under each allocation (the same run seed), and what was done (for metrics.json)."""
-    import numpy as np
-
-    from .montecarlo import monte_carlo
 
     scn = failure_scenario()
     sweeps = {a: monte_carlo(scn, runs=FAILURE_RUNS, controller=SlidingMode(), allocation=a, seed=seed, progress=False)

@@ -113,27 +113,17 @@ pub fn block(key: u64, start: u64) -> ([f64; BLOCK], [f64; BLOCK]) {
 /// One run's normal pairs in step order, for code outside the lane kernel (tests, a
 /// caller's own loop): the same numbers the kernel draws for that run.
 #[derive(Debug, Clone)]
-pub struct Normals {
-    key: u64,
-    next_block: u64,
-    buf: ([f64; BLOCK], [f64; BLOCK]),
-    at: usize,
-}
+pub struct Normals(LaneNormals<1>);
 
 impl Normals {
     pub fn new(key: u64) -> Self {
-        Self { key, next_block: 0, buf: ([0.0; BLOCK], [0.0; BLOCK]), at: BLOCK }
+        Self(LaneNormals::new([key]))
     }
 
     /// Normal pair k, for k = 0, 1, 2, ... in turn.
     pub fn next_pair(&mut self) -> (f64, f64) {
-        if self.at == BLOCK {
-            self.buf = block(self.key, self.next_block);
-            self.next_block += BLOCK as u64;
-            self.at = 0;
-        }
-        self.at += 1;
-        (self.buf.0[self.at - 1], self.buf.1[self.at - 1])
+        let ([a], [b]) = self.0.next_pair();
+        (a, b)
     }
 }
 

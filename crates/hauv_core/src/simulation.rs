@@ -563,11 +563,7 @@ mod tests {
         // scalar `Normals` of the run's key, step by step, in a pack of 8 whose other lanes
         // are other runs; to the bit, since both do the same IEEE operations.
         let sc = Scenario { duration: 3.0, ..Scenario::paper_simulation() };
-        let cl = closed_loop(
-            sc.clone(),
-            ControllerSpec::SlidingMode(SlidingMode::paper()),
-            AllocationMethod::Clip,
-        );
+        let cl = closed_loop(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), AllocationMethod::Clip);
         let seeds = [5, 6, 7, 8, 9, 10, 11, 12];
         let mut trajs: Vec<Trajectory> = (0..8).map(|_| Trajectory::with_capacity(sc.steps(), 4)).collect();
         cl.run_lanes(&seeds, &mut trajs);

@@ -179,14 +179,20 @@ pub struct Lanes<const L: usize>(pub [f64; L]);
 #[repr(transparent)]
 pub struct LaneMask<const L: usize>(pub [u64; L]);
 
+/// `f` of each pair of lanes, for the lanes of [`Lanes`] and of [`LaneMask`] alike.
+#[inline(always)]
+fn zip_lanes<E: Copy, const L: usize>(a: [E; L], b: [E; L], f: impl Fn(E, E) -> E) -> [E; L] {
+    let mut out = a;
+    for (o, b) in out.iter_mut().zip(b) {
+        *o = f(*o, b);
+    }
+    out
+}
+
 impl<const L: usize> Lanes<L> {
     #[inline(always)]
     fn zip(self, other: Self, f: impl Fn(f64, f64) -> f64) -> Self {
-        let mut out = self.0;
-        for (o, b) in out.iter_mut().zip(other.0) {
-            *o = f(*o, b);
-        }
-        Lanes(out)
+        Lanes(zip_lanes(self.0, other.0, f))
     }
 
     #[inline(always)]
@@ -211,11 +217,7 @@ impl<const L: usize> Lanes<L> {
 impl<const L: usize> LaneMask<L> {
     #[inline(always)]
     fn zip(self, other: Self, f: impl Fn(u64, u64) -> u64) -> Self {
-        let mut out = self.0;
-        for (o, b) in out.iter_mut().zip(other.0) {
-            *o = f(*o, b);
-        }
-        LaneMask(out)
+        LaneMask(zip_lanes(self.0, other.0, f))
     }
 }
 
