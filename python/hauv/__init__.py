@@ -6,7 +6,7 @@ failures), a bounded Gauss-Markov ocean current and +-35 % model uncertainty, on
 core. The model is written out in the repository's docs/model.md.
 """
 
-from ._errors import ChoiceError, HauvError, HauvTypeError, ModelError, ParameterError, ShapeError
+from .errors import ChoiceError, HauvError, HauvTypeError, ModelError, ParameterError, ShapeError
 from .control import PD, SlidingMode
 from .current import Current
 from .faults import RandomFault, ThrusterFault

@@ -12,6 +12,7 @@ __all__ = [
     "ControlLaw",
     "FACTOR_NAMES",
     "HauvError",
+    "LAWS",
     "METRIC_NAMES",
     "ModelError",
     "PARAM_NAMES",
@@ -34,15 +35,16 @@ __all__ = [
 ]
 
 FACTOR_NAMES: list[str]
+LAWS: list[dict[str, Any]]
 METRIC_NAMES: list[str]
 PARAM_NAMES: list[str]
 SATURATED_RTOL: float
 
-from ._errors import ChoiceError as ChoiceError
-from ._errors import HauvError as HauvError
-from ._errors import ModelError as ModelError
-from ._errors import ParameterError as ParameterError
-from ._errors import ShapeError as ShapeError
+from .errors import ChoiceError as ChoiceError
+from .errors import HauvError as HauvError
+from .errors import ModelError as ModelError
+from .errors import ParameterError as ParameterError
+from .errors import ShapeError as ShapeError
 
 @final
 class Plant:
@@ -54,7 +56,9 @@ class Plant:
 
 @final
 class ControlLaw:
-    def __new__(cls, controller: dict[str, Any], params: Sequence[float]) -> Self: ...
+    def __new__(
+        cls, controller: tuple[str, Sequence[tuple[str, bool | Sequence[float]]]], params: Sequence[float]
+    ) -> Self: ...
     def force(
         self,
         state: Sequence[float],

@@ -3,12 +3,15 @@ with messages that name the argument. Range checks live in the Rust core."""
 
 from __future__ import annotations
 
+import difflib
+import functools
+import inspect
 import math
 from typing import Any, Optional
 
 import numpy as np
 
-from ._errors import ChoiceError, HauvError, HauvTypeError, ParameterError, ShapeError  # noqa: F401  (re-exported)
+from .errors import ChoiceError, HauvError, HauvTypeError, ParameterError, ShapeError  # noqa: F401  (re-exported)
 
 
 # numpy counts booleans and time spans among its integers; neither is a number of ours.
@@ -174,3 +177,24 @@ def seed(value: Any) -> int:
     if not 0 <= v < 2**64:
         raise ParameterError(f"seed = {v} is invalid: must be an integer in [0, 2**64)")
     return v
+
+
+def keywords_checked(cls):
+    """Class decorator for a dataclass: a misspelt keyword (`Scenario(durtion=60)`,
+    `PD(kpp=1)`) raises a HauvTypeError that suggests the field meant (the dataclass's own
+    TypeError suggests nothing). Apply it outside `@dataclass`."""
+    init = cls.__init__
+    names = [n for n, p in inspect.signature(init).parameters.items()
+             if n != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+
+    @functools.wraps(init)
+    def __init__(self, *args, **kwargs):
+        for key in kwargs:
+            if key not in names:
+                close = difflib.get_close_matches(key, names, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise HauvTypeError(f"{cls.__name__} has no parameter {key!r}{hint} (parameters: {', '.join(names)})")
+        init(self, *args, **kwargs)
+
+    cls.__init__ = __init__
+    return cls

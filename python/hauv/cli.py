@@ -23,7 +23,9 @@ import numpy as np
 
 from . import HauvError, __version__, _validate as validate, config
 from .config import ConfigError
-from .control import PD, SlidingMode
+from ._optional import require
+from .control import LAWS
+from .control import law_class as control_law_class
 from .faults import RandomFault, ThrusterFault
 from .scenario import Scenario
 from .simulation import METRIC_NAMES, simulate
@@ -36,7 +38,34 @@ class UsageError(Exception):
 
 
 BASE_SCENARIOS = {"simulation": Scenario.paper_simulation, "experiment": Scenario.paper_experiment}
-CONTROLLERS = ("smc", "pd")
+# --controller takes a law's short name or its kind.
+CONTROLLERS = tuple(dict.fromkeys([i["short"] for i in LAWS.values()] + [i["kind"] for i in LAWS.values()]))
+
+
+def _law_options() -> dict:
+    """Each command-line option of the built-in laws' parameters (from the core's
+    definitions, `hauv.control.LAWS`): dest -> (the parameter, the laws that take it)."""
+    options: dict = {}
+    for info in LAWS.values():
+        for p in info["params"]:
+            options.setdefault(p["option"].replace("-", "_"), (p, []))[1].append(info)
+    return options
+
+
+LAW_OPTIONS = _law_options()
+
+
+def add_law_options(g) -> None:
+    """One option per parameter of the built-in laws, derived from their definitions."""
+    for dest, (p, infos) in LAW_OPTIONS.items():
+        laws = "/".join(i["short"].upper() for i in infos)
+        if p["kind"] == "axes":
+            defaults = {" ".join(f"{x:g}" for x in q["default"]) for i in infos for q in i["params"]
+                        if q["name"] == p["name"]}
+            g.add_argument(f"--{p['option'].replace('_', '-')}", dest=dest, type=float, nargs=3, metavar=("X", "Y", "PSI"),
+                           help=f"{laws}: {p['doc']}, {p['unit']} (default {' / '.join(sorted(defaults))})")
+        else:
+            g.add_argument(f"--{p['option']}", dest=dest, action="store_true", help=f"{laws}: {p['doc']}")
 # hauv montecarlo keeps about this many states per run for the watch circle.
 WATCH_CIRCLE_SAMPLES = 200
 WATCH_CIRCLE_BUDGET = 2_000_000
@@ -78,28 +107,16 @@ def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: b
                    help="hold the current at its mean (no Gauss-Markov variation)")
 
     g = parser.add_argument_group("controller", "How the vehicle is controlled. Gains are per axis (surge, sway, yaw).")
-    controller_help = "'smc' = the paper's sliding-mode controller, 'pd' = its PD baseline. Default: smc"
+    controller_help = ("the control law: " + ", ".join(f"'{i['short']}' = hauv.{i['name']}" for i in LAWS.values())
+                       + " (or its kind, as in a scenario file's [controller] table). Default: smc, or the "
+                         "--config file's [controller]")
     if several_controllers:
         g.add_argument("--controller", choices=CONTROLLERS, action="append",
                        help=controller_help + ". Repeat it to compare controllers on the same draws "
                                               "(--controller smc --controller pd)")
     else:
-        g.add_argument("--controller", choices=CONTROLLERS, default="smc", help=controller_help)
-    g.add_argument("--no-feedforward", action="store_true",
-                   help="SMC: do not use the measured current (as in the paper's experiment)")
-    g.add_argument("--offset-free", action="store_true",
-                   help="SMC: integral sliding surface, no steady offset under an unmeasured current")
-    g.add_argument("--lam", type=float, nargs=3, metavar=("A", "B", "C"),
-                   help="SMC sliding-surface slopes Lambda, 1/s (paper: 7 7 10)")
-    g.add_argument("--beta", type=float, nargs=3, metavar=("A", "B", "C"),
-                   help="SMC robust gains beta, N, N, N m (paper: 0.5 0.5 0.5)")
-    g.add_argument("--phi", type=float, nargs=3, metavar=("A", "B", "C"),
-                   help="SMC boundary-layer widths on the sliding variable s = e_dot + Lambda e, m/s, m/s, rad/s "
-                        "(default 0.1 0.1 0.1)")
-    g.add_argument("--kp", type=float, nargs=3, metavar=("A", "B", "C"),
-                   help="PD proportional gains, N/m, N/m, N m/rad (default 100 100 50)")
-    g.add_argument("--kd", type=float, nargs=3, metavar=("A", "B", "C"),
-                   help="PD derivative gains, N s/m, N s/m, N m s/rad (default 200 200 50)")
+        g.add_argument("--controller", choices=CONTROLLERS, help=controller_help)
+    add_law_options(g)
     g = parser.add_argument_group("thruster failures")
     g.add_argument("--fault", type=float, nargs=2, action="append", metavar=("THRUSTER", "AT_S"),
                    help="thruster THRUSTER (index from 0, as in hauv.ThrusterFault) fails at AT_S s; may be repeated")
@@ -125,7 +142,7 @@ def add_seed_option(parser, help: Optional[str] = None) -> None:
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
     """The Scenario the options describe: base, then --config, then individual options."""
     base = BASE_SCENARIOS[args.scenario]()
-    cfg = config.load(args.config) if args.config else {}
+    cfg = _file(args)
     source = f"{args.config} or the options" if args.config else "the options"
     current = {field: getattr(args, option)
                for option, field in (("current_speed", "speed"), ("current_direction_deg", "direction_deg"))
@@ -170,31 +187,51 @@ def _thruster_index(value: float, option: str) -> int:
     return int(value)
 
 
+def _file(args: argparse.Namespace) -> dict:
+    """The --config file, loaded once."""
+    if not hasattr(args, "_loaded_config"):
+        args._loaded_config = config.load(args.config) if args.config else {}
+    return args._loaded_config
+
+
+def file_controller(args: argparse.Namespace):
+    """The law of the --config file's [controller] table, or None."""
+    return config.controller(_file(args), str(args.config)) if args.config else None
+
+
+def controller_names(args: argparse.Namespace) -> list:
+    """The controllers to run, in the order given, each once: --controller's, else the
+    file's [controller], else the paper's SMC."""
+    given = args.controller if isinstance(args.controller, list) else [args.controller] if args.controller else []
+    if given:
+        return list(dict.fromkeys(given))
+    law = file_controller(args)
+    return [law._info["short"] if law is not None else "smc"]
+
+
 def controller_from_args(args: argparse.Namespace, kind: Optional[str] = None):
-    """The SlidingMode or PD the options describe (unset gains keep their defaults);
-    `kind` ("smc" or "pd") overrides args.controller."""
-    def given(*names):
-        return {n: getattr(args, n) for n in names if getattr(args, n) is not None}
-
-    if (kind or args.controller) == "pd":
-        return PD(**given("kp", "kd"))
-    return SlidingMode(current_feedforward=not args.no_feedforward, offset_free=args.offset_free,
-                       **given("lam", "beta", "phi"))
-
-
-# The options each controller reads; given for a controller not run, they would be ignored.
-_CONTROLLER_OPTIONS = {"smc": ("lam", "beta", "phi", "no_feedforward", "offset_free"), "pd": ("kp", "kd")}
+    """The law `kind` (default: the only one `controller_names` gives) with the gains
+    the options give; the --config file's [controller] is the base when it is that law."""
+    kind = kind or controller_names(args)[0]
+    cls = control_law_class(kind)
+    base = file_controller(args)
+    changes = {}
+    for dest, (p, infos) in LAW_OPTIONS.items():
+        value = getattr(args, dest)
+        if any(i["name"] == cls.__name__ for i in infos) and value not in (None, False):
+            changes[p["name"]] = tuple(value) if p["kind"] == "axes" else not p["default"]
+    law = base if isinstance(base, cls) else cls()
+    return dataclasses.replace(law, **changes)
 
 
 def check_controller_options(args: argparse.Namespace, kinds) -> None:
     """Refuse gains for controllers that are not run (--kp with only the SMC, say)."""
-    for kind, options in _CONTROLLER_OPTIONS.items():
-        if kind in kinds:
-            continue
-        for option in options:
-            if getattr(args, option) not in (None, False):
-                raise UsageError(f"--{option.replace('_', '-')} is an option of --controller {kind}, "
-                                 f"which is not run here (controllers: {', '.join(kinds)})")
+    run = {control_law_class(k).__name__ for k in kinds}
+    for dest, (p, infos) in LAW_OPTIONS.items():
+        if getattr(args, dest) not in (None, False) and not any(i["name"] in run for i in infos):
+            owners = ", ".join(f"--controller {i['short']}" for i in infos)
+            raise UsageError(f"--{p['option'].replace('_', '-')} is an option of {owners}, "
+                             f"which is not run here (controllers: {', '.join(kinds)})")
 
 
 def controller_spec(controller) -> dict:
@@ -261,7 +298,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    check_controller_options(args, [args.controller])
+    check_controller_options(args, controller_names(args))
     if args.out is None and args.format is not None:
         raise UsageError("--format applies to the files --out writes: give --out DIR too")
     scenario, controller = scenario_from_args(args), controller_from_args(args)
@@ -310,7 +347,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     from ._validate import seed as check_seed
     from .montecarlo import compare
 
-    names = list(dict.fromkeys(args.controller or ["smc"]))  # in the order given, each once
+    names = controller_names(args)
     check_controller_options(args, names)
     scenario = scenario_from_args(args)
     controllers = {name: controller_from_args(args, name) for name in names}
@@ -427,7 +464,7 @@ def cmd_capability(args: argparse.Namespace) -> int:
         # Both allocations: the gap between them is what saturation-aware allocation buys.
         caps = {alloc: capability(allocation=alloc, **common) for alloc in ("exact", "clip")}
     else:
-        controller = PD() if args.controller == "pd" else SlidingMode()
+        controller = control_law_class(args.controller or "smc")()
         runs = 100 if args.runs is None else args.runs
         allocation = args.allocation or "exact"
         caps = {allocation: capability(
@@ -438,7 +475,7 @@ def cmd_capability(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - start
     for cap in caps.values():
         print(cap.format_numbers())
-    import pandas as pd
+    pd = require("pandas", "to_pandas")
 
     table = pd.concat({alloc: cap.to_pandas() for alloc, cap in caps.items()}, names=["allocation"])
     table.to_csv(out / "capability.csv")
@@ -485,7 +522,7 @@ def _add_capability(sub) -> None:
     g.add_argument("--failed", default="all", metavar="all|none|I",
                    help="single failures to compute: all (default), none, or one thruster index")
     g = p.add_argument_group("simulate only")
-    g.add_argument("--controller", choices=("smc", "pd"), help="default smc")
+    g.add_argument("--controller", choices=CONTROLLERS, help="default smc")
     g.add_argument("--allocation", choices=("exact", "clip"),
                    help="default exact (static computes both)")
     g.add_argument("--runs", type=int, help="Monte Carlo runs per probe (default 100)")
@@ -656,6 +693,20 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the `hauv` script; returns the exit code (2 on bad input)."""
     args = build_parser().parse_args(argv)
+    # The command line writes figures to files: Agg, whatever display there is, unless
+    # the user chose a backend. (The library itself never chooses one.)
+    chose = "matplotlib" not in sys.modules and not os.environ.get("MPLBACKEND")
+    if chose:
+        os.environ["MPLBACKEND"] = "Agg"
+    try:
+        return _run(args)
+    finally:
+        if chose:
+            os.environ.pop("MPLBACKEND", None)
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Runs the subcommand `args` chose; its exit code."""
     try:
         code = args.func(args)
         sys.stdout.flush()  # here, so that a closed pipe is answered below, not at exit

@@ -23,6 +23,10 @@ known_after = 0.5          # or "never"
 
 [current]                  # hauv.Current fields
 speed = 0.4
+
+[controller]               # a built-in law and its parameters (default: the paper's SMC)
+kind = "pd"                # "sliding_mode" | "pd" (or "smc", "pd")
+kp = [50.0, 50.0, 20.0]
 ```
 Instead of `[[thruster]]` tables, `[thrusters]` takes the paper family's `theta_deg, d_f, d_s,
 limit` or `preset = "paper" | "bluerov2_heavy"`. Unknown keys, and values of the wrong kind
@@ -38,6 +42,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ._validate import HauvError, HauvTypeError, instance
+from .control import LAWS, law_class
 from .current import Current
 from .faults import ThrusterFault
 from .scenario import Scenario
@@ -84,12 +89,14 @@ def _check_numbers(value: Any, where: str, source: str) -> None:
 
 
 def _build(kind, kwargs: dict, where: str):
-    """kind(**kwargs), with a plain TypeError/ValueError turned into a ConfigError saying
-    where; hauv's own errors name the field already."""
+    """kind(**kwargs), with an error saying where: hauv's own errors keep their class (and
+    name the field), a plain TypeError/ValueError becomes a ConfigError."""
     try:
         return kind(**kwargs)
-    except HauvError:
-        raise
+    except HauvError as exc:
+        if where in str(exc):
+            raise
+        raise type(exc)(f"{where}: {exc}") from exc
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"invalid value in {where}: {exc}") from exc
 
@@ -110,7 +117,7 @@ def load(path) -> dict:
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{source}: not a UTF-8 text file: {exc}") from exc
     tables = {"current": _fields(Current), "vehicle": ("preset",) + _fields(VehicleParams),
-              "thrusters": ("preset",) + _SYMMETRIC}
+              "thrusters": ("preset",) + _SYMMETRIC, "controller": _CONTROLLER_KEYS}
     arrays = {"thruster": _fields(Thruster), "fault": _fields(ThrusterFault)}
     _check_keys(data, TOP_KEYS + tuple(tables) + tuple(arrays), "the top level", source)
     for key in TOP_KEYS:
@@ -122,6 +129,8 @@ def load(path) -> dict:
                 raise ConfigError(f"{source}: {name!r} must be a table ([{name}]), got {data[name]!r}")
             _check_keys(data[name], allowed, f"[{name}]", source)
             for k, v in data[name].items():
+                if name == "controller" and (k == "kind" or k in _FLAGS):
+                    continue  # a string and booleans: checked when the law is built
                 if k != "preset" and v is not None:
                     _check_numbers(v, f"[{name}] {k}", source)
     for name, allowed in arrays.items():
@@ -136,6 +145,33 @@ def load(path) -> dict:
     if "thruster" in data and "thrusters" in data:
         raise ConfigError(f"{source}: give either [[thruster]] tables or a [thrusters] table, not both")
     return data
+
+
+# Every key a [controller] table may hold: its kind and the parameters of any built-in law
+# (which of them the chosen law has is checked when it is built).
+_CONTROLLER_KEYS = ("kind",) + tuple(dict.fromkeys(p["name"] for info in LAWS.values() for p in info["params"]))
+_FLAGS = tuple(p["name"] for info in LAWS.values() for p in info["params"] if p["kind"] == "flag")
+
+
+def controller(config: Mapping, source: str, default=None):
+    """The built-in law a loaded scenario file's [controller] table describes (its `kind`
+    and that law's parameters), or `default` if the file has none."""
+    instance("config", config, Mapping, "a loaded scenario file (a mapping)")
+    if "controller" not in config:
+        return default
+    table = config["controller"]
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{source}: 'controller' must be a table ([controller]), got {table!r}")
+    table = dict(table)
+    kind = table.pop("kind", None)
+    kinds = ", ".join(repr(i["kind"]) for i in LAWS.values())
+    if not isinstance(kind, str):
+        raise ConfigError(f"{source}: [controller] needs kind = one of {kinds}, got {kind!r}")
+    try:
+        cls = law_class(kind)
+    except HauvError:
+        raise ConfigError(f"{source}: [controller] kind = {kind!r} is unknown; allowed: {kinds}") from None
+    return _build(cls, table, f"[controller] of {source}")
 
 
 def _preset(table: dict, presets: dict, where: str, source: str):
@@ -197,4 +233,4 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
     return _build(base.replace, changes, f"the scenario ({source})")
 
 
-__all__ = ["ConfigError", "load", "apply", "TOP_KEYS"]
+__all__ = ["ConfigError", "load", "apply", "controller", "TOP_KEYS"]

@@ -1,21 +1,29 @@
-"""Station-keeping control laws: the paper's sliding-mode controller and the PD baseline.
+"""Station-keeping control laws: the paper's sliding-mode controller, its PD baseline and
+the super-twisting algorithm.
 
-Each can run in the package's simulator (`hauv.simulate`) or in a caller's own loop via
-`force(...)`, which evaluates the law on the controller's nominal model.
+Each built-in law is defined once, in the Rust core (`crates/hauv_core/src/control/`): its
+parameters, defaults, bounds, units and documentation. The classes here are built from that
+definition (`_hauv.LAWS`): a frozen dataclass per law whose fields, defaults and docstring
+come from the core, so the Python API, scenario files (`[controller]`) and the command line
+cannot drift from it. Each can run in the package's simulator (`hauv.simulate`) or in a
+caller's own loop via `force(...)`, which evaluates the law on the controller's nominal model.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
-from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
 from . import _hauv
-from ._validate import ParameterError, angle_rad, finite_result, flag, instance, real, triple, vector
+from ._validate import ParameterError, angle_rad, finite_result, flag, instance, keywords_checked, real, triple, vector
 from .vehicle import VehicleParams
+
+#: Every built-in law's description from the core, by kind ("sliding_mode", "pd", ...).
+LAWS: dict[str, dict] = {info["kind"]: info for info in _hauv.LAWS}
 
 
 @functools.lru_cache(maxsize=64)
@@ -37,10 +45,22 @@ _STILL_WATER = (0.0, 0.0)
 
 
 class _Law:
-    """What both laws share: validation on construction and evaluation in a caller's loop."""
+    """What every built-in law shares: its fields from the core's definition (see
+    `_builtin`), validation on construction, and evaluation in a caller's loop."""
 
-    def _spec(self) -> dict:  # pragma: no cover - overridden
-        raise NotImplementedError
+    _info: dict = {}
+
+    def __post_init__(self) -> None:
+        for p in self._info["params"]:
+            check = triple if p["kind"] == "axes" else flag
+            object.__setattr__(self, p["name"], check(p["name"], getattr(self, p["name"])))
+        self._validate()
+
+    def _spec(self) -> tuple:
+        """(kind, [(name, value), ...]) as the core reads it."""
+        return (self._info["kind"],
+                [(p["name"], list(v) if isinstance(v, tuple) else v)
+                 for p in self._info["params"] for v in [getattr(self, p["name"])]])
 
     def _validate(self) -> None:
         # Kept: the law bound to the paper's vehicle, which force() uses every step of a
@@ -66,8 +86,8 @@ class _Law:
               integral=None) -> np.ndarray:
         """Commanded body force tau = [X, Y, N] for state [x, y, psi, u, v, r] (psi in rad),
         target (x m, y m, heading deg) and the measured earth-frame current (vx, vy) m/s.
-        integral: the offset-free sliding mode's state z (see SlidingMode.integrate;
-        default zeros, the state it starts from).
+        integral: the law's integral state (the offset-free sliding mode's z, the
+        super-twisting law's w; see `integrate`; default zeros, the state it starts from).
         Fastest with float64 numpy arrays on the nominal vehicle: those are read in place
         and checked in Rust; anything else goes through the checks below."""
         if vehicle is None:
@@ -81,15 +101,71 @@ class _Law:
         return finite_result("force", law.force(x, t, vector("current", current, 2).tolist(), z),
                              "state, target, current and integral")
 
+    def integrate(self, integral, state, target=(0.0, 0.0, 0.0), dt: float = 0.01, saturated: bool = False) -> np.ndarray:
+        """The law's integral state after one control step of dt s at `state`, as the kernel
+        steps it: the offset-free sliding mode's z + e dt, the super-twisting law's
+        w + k2 sign(s) dt; held if `saturated` (the thrusters could not deliver the step's
+        force). For laws without one (the paper's sliding mode, PD) it stays as it is."""
+        d = real("dt", dt)
+        if not (d > 0.0 and math.isfinite(d)):
+            raise ParameterError(f"dt = {dt!r} is invalid: must be finite and > 0")
+        x, t = _state_and_target(state, target)
+        z = vector("integral", integral, 3).tolist()
+        return np.array(self._nominal.integrate(z, x, t, d, flag("saturated", saturated)))
 
-@dataclass(frozen=True)
+
+def _doc(info: dict, notes: str) -> str:
+    """A numpydoc docstring from the core's description of a law."""
+    lines = [info["doc"], "", "Parameters", "----------"]
+    for p in info["params"]:
+        if p["kind"] == "axes":
+            lo, lo_open, hi = p["bounds"]
+            rng = f"{'(' if lo_open else '['}{lo:g}, {'inf' if hi > 1e300 else f'{hi:g}'}]"
+            lines += [f"{p['name']} : float or tuple of 3 floats, default {tuple(p['default'])}",
+                      f"    {p['doc']}; {p['unit']}. Each component in {rng}; a scalar applies to every axis."]
+        else:
+            lines += [f"{p['name']} : bool, default {p['default']}", f"    {p['doc']}."]
+    lines += ["", "Raises", "------", "hauv.HauvTypeError",
+              "    A value of the wrong kind, or a keyword the law does not have.",
+              "hauv.ParameterError", "    A value outside its range."]
+    if notes:
+        lines += ["", "Notes", "-----", notes]
+    return "\n".join(lines)
+
+
+def _builtin(kind: str):
+    """Class decorator: the built-in law `kind` as a frozen dataclass whose fields,
+    defaults and docstring come from the core's definition. The class body adds only what
+    is particular to the law in Python (its own methods; its docstring becomes Notes)."""
+    info = LAWS[kind]
+
+    def make(cls):
+        if cls.__name__ != info["name"]:
+            raise RuntimeError(f"the core names {kind!r} {info['name']}, not {cls.__name__}")
+        cls.__annotations__ = {p["name"]: "tuple" if p["kind"] == "axes" else "bool" for p in info["params"]}
+        for p in info["params"]:
+            setattr(cls, p["name"], tuple(p["default"]) if p["kind"] == "axes" else p["default"])
+        cls._info = info
+        cls.__doc__ = _doc(info, cls.__doc__ or "")
+        cls = dataclasses.dataclass(frozen=True)(cls)
+        keywords_checked(cls)
+        return cls
+
+    return make
+
+
+def law_class(kind: str) -> type:
+    """The built-in law class of a kind or short name ("sliding_mode" or "smc", ...)."""
+    for info in LAWS.values():
+        if kind in (info["kind"], info["short"]):
+            return _CLASSES[info["kind"]]
+    raise ParameterError(f"unknown controller {kind!r}; allowed: "
+                         + ", ".join(f"{i['kind']!r} ({i['short']!r})" for i in LAWS.values()))
+
+
+@_builtin("sliding_mode")
 class SlidingMode(_Law):
-    """Sliding-mode station keeping with a boundary layer (paper Eq. 46, body-frame form):
-
-    tau = M^ nu_ref_dot + C_RB^(nu) nu_ref + C_A^(nu_r^) nu_ref_r + D^(nu_r^) nu_ref_r + R^T beta sat(s / phi),
-    s = e_dot + Lambda e. With `current_feedforward=False` the controller assumes still water.
-
-    `offset_free=True` uses the integral sliding surface s = e_dot + 2 Lambda e + Lambda^2 z
+    """`offset_free=True` uses the integral sliding surface s = e_dot + 2 Lambda e + Lambda^2 z
     with z = int e dt, which removes the steady offset an unmeasured, slowly varying current
     leaves inside the boundary layer. Why it is stable: V = 1/2 s^T M_E s obeys the same
     V_dot = -sigma^T D sigma - s^T beta sat(s/phi) as the paper's law (only eta_r_dot and
@@ -101,29 +177,6 @@ class SlidingMode(_Law):
     yourself: z = law.integrate(z, state, target, dt, saturated) after each step, z = zeros
     to reset, and pass it as force(..., integral=z).
     """
-
-    lam: tuple = (7.0, 7.0, 10.0)
-    beta: tuple = (0.5, 0.5, 0.5)
-    phi: tuple = (0.1, 0.1, 0.1)
-    current_feedforward: bool = True
-    offset_free: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("lam", "beta", "phi"):
-            object.__setattr__(self, name, triple(name, getattr(self, name)))
-        object.__setattr__(self, "current_feedforward", flag("current_feedforward", self.current_feedforward))
-        object.__setattr__(self, "offset_free", flag("offset_free", self.offset_free))
-        self._validate()
-
-    def _spec(self) -> dict:
-        return {
-            "kind": "smc",
-            "lam": list(self.lam),
-            "beta": list(self.beta),
-            "phi": list(self.phi),
-            "current_feedforward": self.current_feedforward,
-            "offset_free": self.offset_free,
-        }
 
     def lyapunov(self, state, target=(0.0, 0.0, 0.0), vehicle: Optional[VehicleParams] = None,
                  integral=None) -> float:
@@ -156,32 +209,17 @@ class SlidingMode(_Law):
                 z = self.integrate(z, x, sc.target, sc.dt, saturated=missed)
         return out
 
-    def integrate(self, integral, state, target=(0.0, 0.0, 0.0), dt: float = 0.01, saturated: bool = False) -> np.ndarray:
-        """The offset-free law's state after one control step of dt s at `state`: z + e dt,
-        or z itself if `saturated` (the thrusters could not deliver the step's force). For
-        the paper's law (offset_free=False) z stays as it is."""
-        d = real("dt", dt)
-        if not (d > 0.0 and math.isfinite(d)):
-            raise ParameterError(f"dt = {dt!r} is invalid: must be finite and > 0")
-        x, t = _state_and_target(state, target)
-        z = vector("integral", integral, 3).tolist()
-        return np.array(self.bind().integrate(z, x, t, d, flag("saturated", saturated)))
 
-
-@dataclass(frozen=True)
+@_builtin("pd")
 class PD(_Law):
-    """The PD baseline: tau = R^T (Kp e + Kd e_dot)."""
-
-    kp: tuple = (100.0, 100.0, 50.0)
-    kd: tuple = (200.0, 200.0, 50.0)
-
-    def __post_init__(self) -> None:
-        for name in ("kp", "kd"):
-            object.__setattr__(self, name, triple(name, getattr(self, name)))
-        self._validate()
-
-    def _spec(self) -> dict:
-        return {"kind": "pd", "kp": list(self.kp), "kd": list(self.kd)}
+    pass
 
 
+_CLASSES = {cls._info["kind"]: cls for cls in (SlidingMode, PD)}
+if set(_CLASSES) != set(LAWS):  # a law registered in the core but given no class here
+    raise RuntimeError(f"hauv.control has no class for the core's laws {sorted(set(LAWS) - set(_CLASSES))}")
+
+#: The base class of the built-in laws (the own-law issue opens it to user laws).
 Controller = _Law
+#: How error messages name the laws a function accepts.
+LAW_NAMES = " or ".join(f"hauv.{cls.__name__}" for cls in _CLASSES.values())

@@ -10,9 +10,10 @@ from typing import Optional, Tuple
 import numpy as np
 
 from . import _hauv
-from ._validate import HauvTypeError, ParameterError, _real_array, angle_deg, real
+from ._validate import HauvTypeError, ParameterError, _real_array, angle_deg, real, keywords_checked
 
 
+@keywords_checked
 @dataclass(frozen=True)
 class Current:
     """`x_dot = -mu (x - mean) + w`, clamped to its bounds, for speed (m/s) and direction (deg).

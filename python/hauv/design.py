@@ -46,8 +46,8 @@ from typing import Optional
 import numpy as np
 
 from . import _hauv
-from ._errors import ParameterError, ShapeError
-from ._validate import MAX_ANGLE_RAD, _real_array, count, finite_result, flag, instance, real, seed as _seed, triple
+from .errors import ParameterError, ShapeError
+from ._validate import MAX_ANGLE_RAD, _real_array, count, finite_result, flag, instance, real, seed as _seed, triple, keywords_checked
 from .control import SlidingMode
 
 MAX_GAIN = 1e9  # the core's bound on beta (control/mod.rs)
@@ -65,6 +65,7 @@ def _positive(name: str, value, upper: float = math.inf, unit: str = "") -> floa
     return v
 
 
+@keywords_checked
 @dataclass(frozen=True)
 class Envelope:
     """The states the guarantee covers: position error |(e_x, e_y)| <= max_position_error (m),

@@ -19,8 +19,9 @@ from typing import Optional
 
 import numpy as np
 
+from ._optional import require
 from ._validate import HauvTypeError, ParameterError, angle_rad, choice, count, flag, instance, real
-from .control import Controller, SlidingMode
+from .control import LAW_NAMES, Controller, SlidingMode
 from .current import Current
 from .faults import ThrusterFault
 from .thrusters import ThrusterLayout, allocate
@@ -176,7 +177,7 @@ class Capability:
 
     def to_pandas(self):
         """One row per direction: intact, each thruster failed, worst failure (m/s)."""
-        import pandas as pd
+        pd = require("pandas", "to_pandas")
 
         cols = {"speed_mps": self.speed}
         cols.update({f"speed_failed_{i}_mps": row for i, row in enumerate(self.speed_failed)})
@@ -300,7 +301,7 @@ def capability(
     simulate_only = dict(controller=controller, runs=runs, radius=radius, duration=duration, dt=dt,
                          uncertainty=uncertainty, current=current, seed=seed, threads=threads)
     # Kinds first, whatever the method: a wrong kind is a TypeError, not an unused option.
-    for name, kind, what in (("controller", Controller, "hauv.SlidingMode or hauv.PD"),
+    for name, kind, what in (("controller", Controller, LAW_NAMES),
                              ("current", Current, "a hauv.Current")):
         if simulate_only[name] is not None:
             instance(name, simulate_only[name], kind, what)
@@ -328,7 +329,7 @@ def capability(
     configurations = [None, *failures]
     bar = None
     if progress:
-        from tqdm.auto import tqdm
+        tqdm = require("tqdm.auto", "a progress bar (progress=True)").tqdm
 
         bar = tqdm(total=len(configurations) * len(directions), unit="direction", desc=f"capability {method}")
     speeds = {}
@@ -369,7 +370,7 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
     from .scenario import Scenario
 
     controller = SlidingMode() if controller is None else instance("controller", controller, Controller,
-                                                                   "hauv.SlidingMode or hauv.PD")
+                                                                   LAW_NAMES)
     runs = count("runs", runs, 1)
     radius = real("radius", radius)
     if not (radius > 0.0 and math.isfinite(radius)):

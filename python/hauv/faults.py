@@ -9,9 +9,10 @@ from typing import Optional, Tuple
 import numpy as np
 
 from . import _hauv
-from ._validate import HauvTypeError, index, optional_real, real
+from ._validate import HauvTypeError, index, optional_real, real, keywords_checked
 
 
+@keywords_checked
 @dataclass(frozen=True)
 class ThrusterFault:
     """Thruster `thruster` (index from 0) can deliver only `remaining` times its limits
@@ -36,6 +37,7 @@ class ThrusterFault:
         return {"thruster": self.thruster, "at": self.at, "remaining": self.remaining, "known_after": self.known_after}
 
 
+@keywords_checked
 @dataclass(frozen=True)
 class RandomFault:
     """One failure per Monte Carlo run: the thruster uniform over the layout and the time

@@ -15,10 +15,11 @@ from typing import Mapping, Optional
 
 import numpy as np
 
+from ._optional import require
 from . import _hauv
 from ._validate import ParameterError, count, flag, instance
 from ._validate import seed as check_seed
-from .control import Controller, SlidingMode
+from .control import LAW_NAMES, Controller, SlidingMode
 from .faults import RandomFault
 from .scenario import Scenario
 from .simulation import METRIC_NAMES, headline, metric_label, run_spec, summary_html
@@ -103,7 +104,7 @@ class MonteCarloResult:
 
     def to_pandas(self):
         """One row per run: its seed, metrics, divergence flag and uncertainty factors."""
-        import pandas as pd
+        pd = require("pandas", "to_pandas")
 
         cols = {"run_seed": self.run_seeds}
         cols.update({name: self.metrics[name] for name in (*METRIC_NAMES, "diverged")})
@@ -229,7 +230,7 @@ def _on_dask(client, spec, seed, runs, threads, every, chunk_size, bar) -> dict:
 def _progress_bar(total: int, enabled: bool, label: str):
     if not enabled:
         return None
-    from tqdm.auto import tqdm
+    tqdm = require("tqdm.auto", "a progress bar (progress=True)").tqdm
 
     class _Bar(tqdm):
         def update_to(self, done: int) -> None:
@@ -246,7 +247,7 @@ class Comparison(dict):
 
     def to_pandas(self):
         """Long format: one row per (controller, run)."""
-        import pandas as pd
+        pd = require("pandas", "to_pandas")
 
         return pd.concat({name: res.to_pandas() for name, res in self.items()}, names=["controller"])
 
@@ -269,7 +270,7 @@ def compare(
     if not controllers:
         raise ParameterError("controllers must name at least one controller")
     for name, c in controllers.items():
-        instance(f"controllers[{name!r}]", c, Controller, "hauv.SlidingMode or hauv.PD")
+        instance(f"controllers[{name!r}]", c, Controller, LAW_NAMES)
     return Comparison(
         (name, monte_carlo(scenario, runs=runs, controller=c, seed=seed, **kwargs)) for name, c in controllers.items()
     )

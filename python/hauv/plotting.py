@@ -8,20 +8,14 @@ horizontal one.
 
 from __future__ import annotations
 
-import os
 import string
-import sys
 from typing import Iterable, Mapping, Optional, Sequence
 
-import matplotlib
+from ._optional import require
 
-# Without a display an interactive backend would fail at the first figure; Agg renders
-# to files. An explicit MPLBACKEND is left alone.
-if sys.platform.startswith("linux") and not (
-    os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or os.environ.get("MPLBACKEND")
-):
-    matplotlib.use("Agg")
-
+# The library chooses no backend: the user's (or matplotlib's own fallback to Agg without
+# a display) stands. The command line chooses Agg.
+require("matplotlib", "hauv's figures")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402

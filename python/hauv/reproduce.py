@@ -12,9 +12,9 @@ from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
 import numpy as np
-from tqdm import tqdm
 
 from . import paper, plotting
+from ._optional import require
 from .control import PD, Controller, SlidingMode
 from .faults import ThrusterFault
 from .montecarlo import monte_carlo
@@ -213,6 +213,7 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     # The runs take milliseconds and the figures seconds, so the bar counts both.
+    tqdm = require("tqdm", "hauv reproduce's progress bar").tqdm
     with tqdm(total=len(PAPER_RUNS) + 1 + len(FIGURES), desc="reproduce", unit="step",
               disable=not progress, file=sys.stderr) as bar:
         runs: dict[tuple[str, str], Run] = {}

@@ -6,13 +6,14 @@ import math
 from dataclasses import dataclass, field
 
 from . import _hauv
-from ._validate import HauvTypeError, angle_deg, instance, real, vector
+from ._validate import HauvTypeError, angle_deg, instance, real, vector, keywords_checked
 from .current import Current
 from .faults import ThrusterFault
 from .thrusters import ThrusterLayout
 from .vehicle import VehicleParams
 
 
+@keywords_checked
 @dataclass(frozen=True)
 class Scenario:
     """What a run is: duration and step (s), start and target as (x m, y m, heading deg),

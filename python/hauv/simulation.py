@@ -8,10 +8,11 @@ from typing import Optional
 
 import numpy as np
 
+from ._optional import require
 from . import _hauv
 from ._validate import choice, instance, vector
 from ._validate import seed as check_seed
-from .control import Controller, SlidingMode
+from .control import LAW_NAMES, Controller, SlidingMode
 from .scenario import Scenario
 from .thrusters import ALLOCATION_METHODS
 from .vehicle import FACTOR_NAMES
@@ -57,7 +58,7 @@ def run_spec(scenario: Scenario, controller: Controller, allocation: str, weight
     from .faults import RandomFault
 
     instance("scenario", scenario, Scenario, "a hauv.Scenario")
-    instance("controller", controller, Controller, "hauv.SlidingMode or hauv.PD")
+    instance("controller", controller, Controller, LAW_NAMES)
     choice("allocation", allocation, ALLOCATION_METHODS)
     if random_fault is not None:
         instance("random_fault", random_fault, RandomFault, "a hauv.RandomFault or None")
@@ -125,7 +126,7 @@ class Run:
 
     def to_pandas(self):
         """One row per sample time; per-step columns (forces, current) are NaN at the last sample."""
-        import pandas as pd
+        pd = require("pandas", "to_pandas")
 
         n = len(self.t)
         cols = {}

@@ -10,11 +10,12 @@ from typing import Iterable, Optional
 import numpy as np
 
 from . import _hauv
-from ._validate import HauvTypeError, _real_array, angle_deg, choice, optional_real, real, vector
+from ._validate import HauvTypeError, _real_array, angle_deg, choice, optional_real, real, vector, keywords_checked
 
 ALLOCATION_METHODS = ("pinv", "clip", "exact")
 
 
+@keywords_checked
 @dataclass(frozen=True)
 class Thruster:
     """One horizontal thruster.
@@ -69,6 +70,7 @@ def _symmetric(theta_deg: float, d_f: float, d_s: float, limit: float) -> tuple[
     )
 
 
+@keywords_checked
 @dataclass(frozen=True, init=False)
 class ThrusterLayout:
     """The horizontal thrusters of a vehicle, 3 to 8 of them.

@@ -8,12 +8,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _hauv
-from ._validate import angle_rad, finite_result, instance, real, vector
+from ._validate import angle_rad, finite_result, instance, real, vector, keywords_checked
 
 PARAM_NAMES: tuple[str, ...] = tuple(_hauv.PARAM_NAMES)
 FACTOR_NAMES: tuple[str, ...] = tuple(_hauv.FACTOR_NAMES)
 
 
+@keywords_checked
 @dataclass(frozen=True)
 class VehicleParams:
     """Rigid-body and hydrodynamic parameters; the defaults are the paper's vehicle.

@@ -109,6 +109,7 @@ impl Vehicle {
             return Err(HauvError::MassMatrix { min_eigenvalue });
         }
         let mass_inv = mass.try_inverse().ok_or(HauvError::MassMatrix { min_eigenvalue })?;
+        params.check_signs()?;
         let p = &params;
         let plant = Plant {
             m: p.m,

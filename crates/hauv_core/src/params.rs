@@ -1,6 +1,6 @@
 //! Vehicle parameters (paper Tables 1 and 2, SNAME names; docs/model.md §2).
 
-use crate::error::{finite, positive, HauvError, Result};
+use crate::error::{finite, positive, show, HauvError, Result};
 
 /// Rigid-body and hydrodynamic parameters of the 3-DOF horizontal-plane model.
 ///
@@ -126,6 +126,36 @@ impl VehicleParams {
         Ok(())
     }
 
+    /// The SNAME sign convention of the diagonal added-mass and damping derivatives: each is
+    /// <= 0 (the vehicle gains mass and loses speed to the water). A positive one is a
+    /// magnitude typed without its sign (`x_u = 13.7` for a linear surge damping of 13.7
+    /// kg/s): it would add energy, and the run diverge, so it is refused here with the fix.
+    /// Checked after M's positive definiteness (`Vehicle::new`), whose message names M. The
+    /// cross terms y_rdot and n_vdot may have either sign.
+    pub fn check_signs(&self) -> Result<()> {
+        let diagonal = [
+            ("x_udot", self.x_udot),
+            ("y_vdot", self.y_vdot),
+            ("n_rdot", self.n_rdot),
+            ("x_u", self.x_u),
+            ("y_v", self.y_v),
+            ("n_r", self.n_r),
+            ("x_uu", self.x_uu),
+            ("y_vv", self.y_vv),
+            ("n_rr", self.n_rr),
+        ];
+        match diagonal.iter().find(|(_, v)| *v > 0.0) {
+            None => Ok(()),
+            Some(&(name, v)) => Err(HauvError::Parameter {
+                name,
+                value: show(v),
+                allowed: "diagonal added-mass and damping derivatives follow the SNAME sign convention and are \
+                          <= 0 (a positive value is a magnitude: enter it with a minus sign); only the cross \
+                          terms y_rdot and n_vdot may be positive",
+            }),
+        }
+    }
+
     /// The perturbed "true" plant: each of the 13 uncertain parameters scaled by its
     /// factor, in `FACTOR_NAMES` order (paper Sec. IV-A).
     pub fn scaled(&self, f: &[f64; N_FACTORS]) -> Self {
@@ -175,6 +205,21 @@ mod tests {
                 assert_eq!(q[j], expect, "factor {name} on {pname}");
             }
         }
+    }
+
+    #[test]
+    fn a_positive_diagonal_derivative_is_refused_naming_the_convention() {
+        for name in ["x_udot", "y_vdot", "n_rdot", "x_u", "y_v", "n_r", "x_uu", "y_vv", "n_rr"] {
+            let mut a = VehicleParams::paper().to_array();
+            let i = PARAM_NAMES.iter().position(|n| *n == name).unwrap();
+            a[i] = -a[i];
+            let err = VehicleParams::from_array(&a).unwrap().check_signs().unwrap_err().to_string();
+            assert!(err.starts_with(name) && err.contains("SNAME"), "{err}");
+        }
+        let mut p = VehicleParams::paper();
+        (p.y_rdot, p.n_vdot) = (-1.0, 2.0); // cross terms are free
+        assert!(p.check_signs().is_ok());
+        assert!(crate::Vehicle::new(p).is_ok());
     }
 
     #[test]

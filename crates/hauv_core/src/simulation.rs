@@ -107,6 +107,40 @@ impl Observer for () {
     const RECORDS: bool = false;
 }
 
+/// The observers of one pack of lanes, type-erased: the kernel is compiled once per law,
+/// thruster count and lane width, not once more per kind of observer (which tripled the
+/// copies). Its calls are made per step only for observers that record (one run of
+/// `simulate`, a sweep's kept paths); a sweep that keeps nothing asks `records` once.
+pub trait Observers {
+    fn records(&self) -> bool;
+    fn start(&mut self, state: &Vector6<f64>);
+    /// Step `rec` of lane `lane`.
+    fn step(&mut self, lane: usize, rec: &StepRecord<'_>);
+    fn keep_going(&mut self) -> bool;
+}
+
+/// One pack's observers, one per lane.
+struct Pack<'a, O>(&'a mut [O]);
+
+impl<O: Observer> Observers for Pack<'_, O> {
+    fn records(&self) -> bool {
+        O::RECORDS
+    }
+    fn start(&mut self, state: &Vector6<f64>) {
+        for o in self.0.iter_mut() {
+            o.start(state);
+        }
+    }
+    fn step(&mut self, lane: usize, rec: &StepRecord<'_>) {
+        if let Some(o) = self.0.get_mut(lane) {
+            o.step(rec);
+        }
+    }
+    fn keep_going(&mut self) -> bool {
+        self.0.iter_mut().all(|o| o.keep_going())
+    }
+}
+
 /// The outcome of one run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunSummary {
@@ -202,8 +236,16 @@ impl ClosedLoop {
         seeds
             .chunks(lanes)
             .zip(obs.chunks_mut(lanes))
-            .flat_map(|(s, o)| simd.run(Kernel { cl: self, seeds: s, obs: o }))
+            .flat_map(|(s, o)| self.run_pack(simd, s, &mut Pack(o)))
             .collect()
+    }
+
+    /// One pack of lanes. Not generic, so its kernels are compiled once, in this crate:
+    /// a generic caller (each observer type, each crate that runs a loop) would otherwise
+    /// instantiate every kernel again.
+    #[inline(never)]
+    pub fn run_pack(&self, simd: Simd, seeds: &[u64], obs: &mut dyn Observers) -> Vec<RunSummary> {
+        simd.run(Kernel { cl: self, seeds, obs })
     }
 
     /// This run's failures: the scenario's, and the one drawn from its seed.
@@ -223,13 +265,14 @@ impl ClosedLoop {
 
     /// Up to L runs, one per lane (spare lanes repeat the first seed).
     #[inline(always)]
-    fn run_with<C: Controller, O: Observer, const N: usize, const L: usize, T: Wide<L>>(
+    fn run_with<C: Controller, const N: usize, const L: usize, T: Wide<L>>(
         &self,
         law: &C,
         seeds: &[u64],
-        obs: &mut [O],
+        obs: &mut dyn Observers,
     ) -> Vec<RunSummary> {
-        assert!(!seeds.is_empty() && seeds.len() <= L && obs.len() == seeds.len());
+        assert!(!seeds.is_empty() && seeds.len() <= L);
+        let records = obs.records();
         let sc = &self.scenario;
         let runs = seeds.len();
         // Spare lanes repeat the first seed: they cost nothing extra and never saturate
@@ -269,14 +312,12 @@ impl ClosedLoop {
             set_lane(&mut x, i, &rest);
         }
         acc.sample(0.0, &x);
-        for o in obs.iter_mut() {
-            o.start(&x0);
-        }
+        obs.start(&x0);
         let mut interrupted = false;
         // Which lanes left their bounds (at any step, the last one included).
         let mut blew_up = [false; L];
         for k in 0..n {
-            if k % POLL_STEPS == POLL_STEPS - 1 && !obs.iter_mut().all(|o| o.keep_going()) {
+            if k % POLL_STEPS == POLL_STEPS - 1 && !obs.keep_going() {
                 interrupted = true;
                 for i in (0..L).filter(|&i| alive[i]) {
                     steps[i] = k;
@@ -308,10 +349,10 @@ impl ClosedLoop {
             // Lanes that diverge leave NaN or huge values in the accumulator; their metrics
             // are reported as NaN below, whatever the accumulator holds.
             acc.step(&tau, &thrust, &actual, &bank.saturated_at_lo, &bank.saturated_at_hi);
-            if O::RECORDS {
-                for (i, o) in obs.iter_mut().enumerate().filter(|(i, _)| alive[*i]) {
+            if records {
+                for i in (0..runs).filter(|&i| alive[i]) {
                     let (u, f) = (lane(&thrust, i), lane(&actual, i));
-                    o.step(&StepRecord {
+                    obs.step(i, &StepRecord {
                         t,
                         tau: &lane(&tau, i),
                         thrust: u.as_slice(),
@@ -361,26 +402,26 @@ impl ClosedLoop {
 /// Up to L runs of one loop, for [`Simd::run`]: the law and the thruster count are
 /// dispatched here, inside the width's `#[target_feature]` copy, so that the whole step loop
 /// is compiled for it.
-struct Kernel<'a, O> {
+struct Kernel<'a> {
     cl: &'a ClosedLoop,
     seeds: &'a [u64],
-    obs: &'a mut [O],
+    obs: &'a mut dyn Observers,
 }
 
-impl<O: Observer> LaneKernel for Kernel<'_, O> {
+impl LaneKernel for Kernel<'_> {
     type Output = Vec<RunSummary>;
     #[inline(always)]
     fn run<const L: usize, T: Wide<L>>(self) -> Vec<RunSummary> {
-        struct ForLaw<'a, O, const L: usize, T>(Kernel<'a, O>, std::marker::PhantomData<T>);
-        impl<O: Observer, const L: usize, T: Wide<L>> WithController for ForLaw<'_, O, L, T> {
+        struct ForLaw<'a, const L: usize, T>(Kernel<'a>, std::marker::PhantomData<T>);
+        impl<const L: usize, T: Wide<L>> WithController for ForLaw<'_, L, T> {
             type Output = Vec<RunSummary>;
             #[inline(always)]
             fn call<C: Controller>(self, law: &C) -> Vec<RunSummary> {
                 let Kernel { cl, seeds, obs } = self.0;
-                with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_with::<C, O, N, L, T>(law, seeds, obs))
+                with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_with::<C, N, L, T>(law, seeds, obs))
             }
         }
-        self.cl.controller.with(ForLaw::<O, L, T>(self, std::marker::PhantomData))
+        self.cl.controller.with(ForLaw::<L, T>(self, std::marker::PhantomData))
     }
 }
 

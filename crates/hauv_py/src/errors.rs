@@ -1,4 +1,4 @@
-//! Core errors as Python exceptions. The classes live in `hauv._errors` (Python): each the
+//! Core errors as Python exceptions. The classes live in `hauv.errors` (Python): each the
 //! core raises is a `HauvError` and also a `ValueError` (the core checks values; wrong kinds
 //! are refused in Python as `HauvTypeError`). Python classes, because an exception class
 //! with two bases cannot be declared with pyo3's `create_exception!`.
@@ -8,9 +8,9 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 
-/// The class `name` of `hauv._errors`.
+/// The class `name` of `hauv.errors`.
 fn class<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyType>> {
-    Ok(py.import("hauv._errors")?.getattr(name)?.cast_into::<PyType>()?)
+    Ok(py.import("hauv.errors")?.getattr(name)?.cast_into::<PyType>()?)
 }
 
 pub fn to_py(e: CoreError) -> PyErr {

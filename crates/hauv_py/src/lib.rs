@@ -125,10 +125,7 @@ impl ControlLaw {
             Some(z) => vector3("integral", &z)?,
             None => hauv_core::nalgebra::Vector3::zeros(),
         };
-        Ok(match &self.law {
-            ControllerSpec::SlidingMode(c) => Some(c.lyapunov(&self.model, &s.into(), &target, &z)),
-            ControllerSpec::Pd(_) => None,
-        })
+        Ok(self.law.lyapunov(&self.model, &z, &s.into(), &target))
     }
 
     /// `V_dot` of the SMC proof on true plants, one per row (the gain design's search):
@@ -144,7 +141,9 @@ impl ControlLaw {
         currents: PyReadonlyArray2<'py, f64>,
         integrals: PyReadonlyArray2<'py, f64>,
     ) -> PyResult<Option<Bound<'py, PyArray1<f64>>>> {
-        let ControllerSpec::SlidingMode(law) = &self.law else { return Ok(None) };
+        if !self.law.has_lyapunov() {
+            return Ok(None);
+        }
         let n = states.shape()[0];
         let rows =
             |name: &'static str, a: &PyReadonlyArray2<'py, f64>, width: usize, expected: &'static str| {
@@ -170,26 +169,27 @@ impl ControlLaw {
         let currents = rows("currents", &currents, 2, "(n, 2)")?;
         let integrals = rows("integrals", &integrals, 3, "(n, 3)")?;
         let model = self.model;
-        let law = *law;
+        let law = self.law;
         let out = py.detach(|| {
             (0..n)
                 .map(|i| {
                     law.lyapunov_rate(
                         &model,
                         &plants[i],
+                        &SVector::<f64, 3>::from_column_slice(&integrals[i]),
                         &SVector::<f64, 6>::from_column_slice(&states[i]),
                         &SVector::<f64, 3>::from_column_slice(&targets[i]),
                         &SVector::<f64, 2>::from_column_slice(&currents[i]),
-                        &SVector::<f64, 3>::from_column_slice(&integrals[i]),
                     )
+                    .unwrap_or(f64::NAN)
                 })
                 .collect::<Vec<f64>>()
         });
         Ok(Some(Array1::from_vec(out).into_pyarray(py)))
     }
 
-    /// The sliding mode's integral after one step of `dt` (held where `saturated`); the
-    /// integral unchanged for laws without one.
+    /// The law's integral after one step of `dt` (held where `saturated`); the integral
+    /// unchanged for laws without one.
     fn integrate(
         &self,
         integral: Vec<f64>,
@@ -201,23 +201,15 @@ impl ControlLaw {
         let z = vector3("integral", &integral)?;
         let s = fixed::<6>("state", &state)?;
         let target = vector3("target", &target)?;
-        Ok(match &self.law {
-            ControllerSpec::SlidingMode(c) => {
-                c.integrate(&z, &s.into(), &target, dt, saturated).iter().copied().collect()
-            }
-            ControllerSpec::Pd(_) => integral,
-        })
+        Ok(self.law.advance(&z, &s.into(), &target, dt, saturated).iter().copied().collect())
     }
 }
 
 impl ControlLaw {
     fn tau(&self, s: [f64; 6], target: Vector3<f64>, c: [f64; 2], z: Option<Vector3<f64>>) -> Vector3<f64> {
-        use hauv_core::Controller;
-        match (&self.law, z) {
-            (ControllerSpec::SlidingMode(law), Some(z)) => {
-                law.force(self.model.plant(), &z, &s.into(), &target, &c.into())
-            }
-            _ => self.law.force_once(self.model.plant(), &s.into(), &target, &c.into()),
+        match z {
+            Some(z) => self.law.force_with(self.model.plant(), &z, &s.into(), &target, &c.into()),
+            None => self.law.force_once(self.model.plant(), &s.into(), &target, &c.into()),
         }
     }
 }
@@ -535,6 +527,49 @@ fn steps(duration: f64, dt: f64) -> usize {
     hauv_core::scenario::steps(duration, dt)
 }
 
+/// Every built-in law's description (`hauv_core::control::LawInfo`) as plain data: the
+/// one definition Python builds its law classes, scenario files and options from.
+fn laws(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    use hauv_core::control::law::Kind;
+    ControllerSpec::LAWS
+        .iter()
+        .map(|info| {
+            let d = PyDict::new(py);
+            d.set_item("kind", info.kind)?;
+            d.set_item("name", info.name)?;
+            d.set_item("short", info.short)?;
+            d.set_item("doc", info.doc)?;
+            let params = info
+                .params
+                .iter()
+                .map(|p| {
+                    let q = PyDict::new(py);
+                    q.set_item("name", p.name)?;
+                    q.set_item("unit", p.unit)?;
+                    q.set_item("doc", p.doc)?;
+                    q.set_item("option", p.option)?;
+                    q.set_item("allowed", p.allowed)?;
+                    match p.kind {
+                        Kind::Axes { default, bounds } => {
+                            q.set_item("kind", "axes")?;
+                            q.set_item("default", default.to_vec())?;
+                            q.set_item("bounds", (bounds.lo, bounds.lo_open, bounds.hi))?;
+                        }
+                        Kind::Flag { default } => {
+                            q.set_item("kind", "flag")?;
+                            q.set_item("default", default)?;
+                        }
+                    }
+                    Ok(q)
+                })
+                .collect::<PyResult<Vec<_>>>()?;
+            d.set_item("params", params)?;
+            d.set_item("lyapunov", ControllerSpec::build(info.kind, |_| None).map_err(to_py)?.has_lyapunov())?;
+            Ok(d)
+        })
+        .collect()
+}
+
 #[pymodule]
 fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Plant>()?;
@@ -555,7 +590,8 @@ fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FACTOR_NAMES", hauv_core::FACTOR_NAMES.to_vec())?;
     m.add("METRIC_NAMES", METRIC_NAMES.to_vec())?;
     m.add("PARAM_NAMES", hauv_core::params::PARAM_NAMES.to_vec())?;
-    m.add("SATURATED_RTOL", hauv_core::control::smc::SATURATED_RTOL)?;
+    m.add("SATURATED_RTOL", hauv_core::control::SATURATED_RTOL)?;
+    m.add("LAWS", laws(m.py())?)?;
     errors::register(m)?;
     Ok(())
 }

@@ -5,9 +5,10 @@
 use crate::convert::fixed;
 use crate::errors::to_py;
 use hauv_core::current::GaussMarkov;
+use hauv_core::control::Value;
 use hauv_core::{
-    AllocationMethod, AllocationSpec, ClosedLoop, ControllerSpec, CurrentModel, Faults, Pd, RandomFault,
-    Scenario, SlidingMode, Thruster, ThrusterFault, ThrusterLayout, VehicleParams,
+    AllocationMethod, AllocationSpec, ClosedLoop, ControllerSpec, CurrentModel, Faults, RandomFault, Scenario,
+    Thruster, ThrusterFault, ThrusterLayout, VehicleParams,
 };
 use pyo3::prelude::*;
 
@@ -128,54 +129,32 @@ pub fn scenario(s: &ScenarioSpec) -> PyResult<Scenario> {
     Ok(scenario)
 }
 
-/// `hauv.SlidingMode._spec()` or `hauv.PD._spec()`: a kind and that law's gains.
+/// A parameter's value as Python gives it: a flag or three per-axis numbers.
 #[derive(FromPyObject)]
-#[pyo3(from_item_all)]
-pub struct LawSpec {
-    kind: String,
-    #[pyo3(default)]
-    lam: Option<[f64; 3]>,
-    #[pyo3(default)]
-    beta: Option<[f64; 3]>,
-    #[pyo3(default)]
-    phi: Option<[f64; 3]>,
-    #[pyo3(default)]
-    current_feedforward: Option<bool>,
-    #[pyo3(default)]
-    offset_free: Option<bool>,
-    #[pyo3(default)]
-    kp: Option<[f64; 3]>,
-    #[pyo3(default)]
-    kd: Option<[f64; 3]>,
+pub enum ParamValue {
+    Flag(bool),
+    Axes([f64; 3]),
 }
 
-fn gains(name: &'static str, v: Option<[f64; 3]>) -> PyResult<[f64; 3]> {
-    let v = v.ok_or_else(|| {
-        pyo3::exceptions::PyKeyError::new_err(format!("controller spec is missing {name:?}"))
-    })?;
-    fixed::<3>(name, &v)
-}
+/// `law._spec()` of a built-in law: its kind and `(name, value)` for each parameter (the
+/// names and kinds Python read from `LAWS`, so every one is known here).
+#[derive(FromPyObject)]
+pub struct LawSpec(String, Vec<(String, ParamValue)>);
 
-/// The law a spec names: each law this crate ships is registered here once.
+/// The law a spec names, each value checked against the law's declared parameters.
 pub fn controller(c: &LawSpec) -> PyResult<ControllerSpec> {
-    match c.kind.as_str() {
-        "smc" => Ok(ControllerSpec::SlidingMode(
-            SlidingMode::new(
-                gains("lam", c.lam)?,
-                gains("beta", c.beta)?,
-                gains("phi", c.phi)?,
-                c.current_feedforward.unwrap_or(true),
-            )
-            .map_err(to_py)?
-            .with_offset_free(c.offset_free.unwrap_or(false)),
-        )),
-        "pd" => Ok(ControllerSpec::Pd(Pd::new(gains("kp", c.kp)?, gains("kd", c.kd)?).map_err(to_py)?)),
-        other => Err(to_py(hauv_core::HauvError::Choice {
-            name: "controller",
-            value: other.to_string(),
-            allowed: "\"smc\", \"pd\"",
-        })),
+    let LawSpec(kind, values) = c;
+    let law = ControllerSpec::build(kind, |p| {
+        values.iter().find(|(name, _)| name == p.name).map(|(_, v)| match v {
+            ParamValue::Flag(b) => Value::Flag(*b),
+            ParamValue::Axes(a) => Value::Axes(*a),
+        })
+    })
+    .map_err(to_py)?;
+    if let Some((name, _)) = values.iter().find(|(name, _)| !law.info().params.iter().any(|p| p.name == name)) {
+        return Err(pyo3::exceptions::PyKeyError::new_err(format!("{kind} has no parameter {name:?}")));
     }
+    Ok(law)
 }
 
 /// `hauv.simulation.run_spec(...)`: a whole run.

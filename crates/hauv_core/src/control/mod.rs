@@ -1,13 +1,16 @@
-//! Station-keeping control laws. Each law is a type implementing [`Controller`]; a new law
-//! is a new file here.
+//! Station-keeping control laws. Each law is a type implementing [`Controller`] and
+//! [`BuiltinLaw`] in a file of its own, registered once in `builtin_laws!` below.
 
+pub mod law;
 pub mod pd;
 pub mod smc;
 
+pub use law::{BuiltinLaw, LawInfo, Param, Value, Values};
 pub use pd::Pd;
 pub use smc::SlidingMode;
 
-use crate::dynamics::Plant;
+use crate::dynamics::{Plant, Vehicle};
+use crate::error::{HauvError, Result};
 use crate::kinematics::{wrap_angle, Heading};
 use crate::lanes::{mat_vec, Real};
 use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
@@ -44,9 +47,66 @@ pub trait Controller {
         vc_ef: &Vector2<T>,
     ) -> Vector3<T>;
 
+    /// The memory after one control step at `state`, held where `hold` (the step's force
+    /// was beyond the thrusters: conditional integration, so an integral cannot wind up).
     #[inline(always)]
-    fn update<T: Real, const N: usize>(&self, _memory: &mut Self::State<T>, _step: &ControlStep<'_, T, N>) {}
+    fn advance<T: Real>(
+        &self,
+        memory: &Self::State<T>,
+        _state: &Vector6<T>,
+        _target: &Vector3<T>,
+        _dt: f64,
+        _hold: T::SimdBool,
+    ) -> Self::State<T> {
+        *memory
+    }
+
+    /// Called once per control step, after allocation. By default `advance` held on the
+    /// steps the allocator could not deliver.
+    #[inline(always)]
+    fn update<T: Real, const N: usize>(&self, memory: &mut Self::State<T>, step: &ControlStep<'_, T, N>) {
+        *memory = self.advance(memory, step.state, step.target, step.dt, step.saturated());
+    }
+
+    /// A caller's loop keeps a law's memory as three numbers (`integral` in Python): the
+    /// memory they stand for. Memoryless laws ignore them.
+    fn memory_from(&self, _integral: &Vector3<f64>) -> Self::State<f64> {
+        self.init()
+    }
+
+    /// The three numbers of `memory_from`.
+    fn memory_to(&self, _memory: &Self::State<f64>) -> Vector3<f64> {
+        Vector3::zeros()
+    }
+
+    /// The law's Lyapunov function on `model`'s M, if it has one a user can follow.
+    fn lyapunov(
+        &self,
+        _model: &Vehicle,
+        _memory: &Self::State<f64>,
+        _state: &Vector6<f64>,
+        _target: &Vector3<f64>,
+    ) -> Option<f64> {
+        None
+    }
+
+    /// Its rate along the true `plant`'s motion under this law's force on `model`.
+    fn lyapunov_rate(
+        &self,
+        _model: &Vehicle,
+        _plant: &Vehicle,
+        _memory: &Self::State<f64>,
+        _state: &Vector6<f64>,
+        _target: &Vector3<f64>,
+        _vc_ef: &Vector2<f64>,
+    ) -> Option<f64> {
+        None
+    }
 }
+
+/// Relative mismatch between the allocated and the commanded force beyond which a step
+/// counts as saturated and a law's integral holds (anti-windup).
+pub const SATURATED_RTOL: f64 = 1e-6;
 
 /// What one control step did, for laws that keep state.
 #[derive(Debug, Clone, Copy)]
@@ -67,6 +127,15 @@ impl<T: Real, const N: usize> ControlStep<'_, T, N> {
     #[inline(always)]
     pub fn allocated(&self) -> Vector3<T> {
         mat_vec(self.t, self.thrust)
+    }
+
+    /// Whether the thrusters were asked for less than commanded, beyond `SATURATED_RTOL`
+    /// relative to the command, on any axis.
+    #[inline(always)]
+    pub fn saturated(&self) -> T::SimdBool {
+        let (cmd, miss) = (self.commanded, self.allocated() - self.commanded);
+        let tol = |i: usize| T::splat(SATURATED_RTOL) * (T::one() + cmd[i].simd_abs());
+        miss[0].simd_abs().simd_gt(tol(0)) | miss[1].simd_abs().simd_gt(tol(1)) | miss[2].simd_abs().simd_gt(tol(2))
     }
 }
 
@@ -91,23 +160,62 @@ pub fn tracking_error<T: Real>(
     (e, -heading.to_earth(&nu), heading)
 }
 
-/// One of the laws this crate ships, chosen at run time and dispatched once per run so the
-/// step loop is monomorphised.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ControllerSpec {
-    SlidingMode(SlidingMode),
-    Pd(Pd),
+/// Registers the laws this crate ships: `ControllerSpec`, the enum that holds one of
+/// them, chosen at run time and dispatched once per run so the step loop is
+/// monomorphised; `ControllerSpec::LAWS`, their descriptions; and construction by kind.
+macro_rules! builtin_laws {
+    ($($variant:ident),* $(,)?) => {
+        /// One of the laws this crate ships.
+        #[derive(Debug, Clone, Copy, PartialEq)]
+        pub enum ControllerSpec {
+            $($variant($variant)),*
+        }
+
+        $(impl From<$variant> for ControllerSpec {
+            fn from(law: $variant) -> Self {
+                Self::$variant(law)
+            }
+        })*
+
+        impl ControllerSpec {
+            /// Every built-in law's description, in registration order.
+            pub const LAWS: &'static [&'static LawInfo] = &[$(<$variant as BuiltinLaw>::INFO),*];
+
+            /// Runs `f` on the law this spec holds.
+            #[inline(always)]
+            pub fn with<F: WithController>(&self, f: F) -> F::Output {
+                match self {
+                    $(Self::$variant(c) => f.call(c)),*
+                }
+            }
+
+            /// The law of kind `kind` (`LawInfo::kind` or `LawInfo::short`) with the values
+            /// `given` names, each checked against the law's parameters.
+            pub fn build(kind: &str, mut given: impl FnMut(&Param) -> Option<Value>) -> Result<Self> {
+                $(
+                    let info = <$variant as BuiltinLaw>::INFO;
+                    if kind == info.kind || kind == info.short {
+                        return Ok(Self::$variant(<$variant as BuiltinLaw>::from_values(&Values::new(info, &mut given)?)?));
+                    }
+                )*
+                Err(HauvError::Choice { name: "controller", value: kind.to_string(), allowed: Self::KINDS })
+            }
+
+            /// The description of the law this spec holds.
+            pub fn info(&self) -> &'static LawInfo {
+                match self {
+                    $(Self::$variant(_) => <$variant as BuiltinLaw>::INFO),*
+                }
+            }
+        }
+    };
 }
 
+builtin_laws!(SlidingMode, Pd);
+
 impl ControllerSpec {
-    /// Runs `f` on the law this spec holds: the one place a new law is registered.
-    #[inline(always)]
-    pub fn with<F: WithController>(&self, f: F) -> F::Output {
-        match self {
-            Self::SlidingMode(c) => f.call(c),
-            Self::Pd(c) => f.call(c),
-        }
-    }
+    /// What `build` accepts, for its error message (a unit test checks it against `LAWS`).
+    const KINDS: &'static str = "\"sliding_mode\" (\"smc\"), \"pd\"";
 
     /// The force of a memoryless evaluation (the law's initial state), for a caller's loop.
     pub fn force_once(
@@ -117,13 +225,129 @@ impl ControllerSpec {
         target: &Vector3<f64>,
         vc_ef: &Vector2<f64>,
     ) -> Vector3<f64> {
-        struct Once<'a>(&'a Plant<f64>, &'a Vector6<f64>, &'a Vector3<f64>, &'a Vector2<f64>);
-        impl WithController for Once<'_> {
+        self.force_with(model, &Vector3::zeros(), state, target, vc_ef)
+    }
+
+    /// The force with the law's memory given as the three numbers a caller keeps
+    /// (`Controller::memory_from`).
+    pub fn force_with(
+        &self,
+        model: &Plant<f64>,
+        integral: &Vector3<f64>,
+        state: &Vector6<f64>,
+        target: &Vector3<f64>,
+        vc_ef: &Vector2<f64>,
+    ) -> Vector3<f64> {
+        struct Force<'a>(&'a Plant<f64>, &'a Vector3<f64>, &'a Vector6<f64>, &'a Vector3<f64>, &'a Vector2<f64>);
+        impl WithController for Force<'_> {
             type Output = Vector3<f64>;
             fn call<C: Controller>(self, law: &C) -> Vector3<f64> {
-                law.force(self.0, &law.init(), self.1, self.2, self.3)
+                law.force(self.0, &law.memory_from(self.1), self.2, self.3, self.4)
             }
         }
-        self.with(Once(model, state, target, vc_ef))
+        self.with(Force(model, integral, state, target, vc_ef))
+    }
+
+    /// The caller's memory after one control step (`Controller::advance`).
+    pub fn advance(
+        &self,
+        integral: &Vector3<f64>,
+        state: &Vector6<f64>,
+        target: &Vector3<f64>,
+        dt: f64,
+        hold: bool,
+    ) -> Vector3<f64> {
+        struct Advance<'a>(&'a Vector3<f64>, &'a Vector6<f64>, &'a Vector3<f64>, f64, bool);
+        impl WithController for Advance<'_> {
+            type Output = Vector3<f64>;
+            fn call<C: Controller>(self, law: &C) -> Vector3<f64> {
+                law.memory_to(&law.advance(&law.memory_from(self.0), self.1, self.2, self.3, self.4))
+            }
+        }
+        self.with(Advance(integral, state, target, dt, hold))
+    }
+
+    /// The law's Lyapunov function (`Controller::lyapunov`), `None` if it has none.
+    pub fn lyapunov(
+        &self,
+        model: &Vehicle,
+        integral: &Vector3<f64>,
+        state: &Vector6<f64>,
+        target: &Vector3<f64>,
+    ) -> Option<f64> {
+        struct Lyapunov<'a>(&'a Vehicle, &'a Vector3<f64>, &'a Vector6<f64>, &'a Vector3<f64>);
+        impl WithController for Lyapunov<'_> {
+            type Output = Option<f64>;
+            fn call<C: Controller>(self, law: &C) -> Option<f64> {
+                law.lyapunov(self.0, &law.memory_from(self.1), self.2, self.3)
+            }
+        }
+        self.with(Lyapunov(model, integral, state, target))
+    }
+
+    /// Whether the law has a Lyapunov function (`lyapunov` answers `Some`).
+    pub fn has_lyapunov(&self) -> bool {
+        self.lyapunov(&Vehicle::paper(), &Vector3::zeros(), &Vector6::zeros(), &Vector3::zeros()).is_some()
+    }
+
+    /// Its rate on a true plant (`Controller::lyapunov_rate`), `None` if it has none.
+    #[allow(clippy::too_many_arguments)]
+    pub fn lyapunov_rate(
+        &self,
+        model: &Vehicle,
+        plant: &Vehicle,
+        integral: &Vector3<f64>,
+        state: &Vector6<f64>,
+        target: &Vector3<f64>,
+        vc_ef: &Vector2<f64>,
+    ) -> Option<f64> {
+        struct Rate<'a>(&'a Vehicle, &'a Vehicle, &'a Vector3<f64>, &'a Vector6<f64>, &'a Vector3<f64>, &'a Vector2<f64>);
+        impl WithController for Rate<'_> {
+            type Output = Option<f64>;
+            fn call<C: Controller>(self, law: &C) -> Option<f64> {
+                law.lyapunov_rate(self.0, self.1, &law.memory_from(self.2), self.3, self.4, self.5)
+            }
+        }
+        self.with(Rate(model, plant, integral, state, target, vc_ef))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::law::Kind;
+
+    #[test]
+    fn every_law_builds_from_its_defaults_under_both_names() {
+        for info in ControllerSpec::LAWS {
+            for name in [info.kind, info.short] {
+                let law = ControllerSpec::build(name, |_| None).unwrap();
+                assert_eq!(law.info(), *info);
+            }
+            assert!(ControllerSpec::KINDS.contains(&format!("{:?}", info.kind)), "{} missing from KINDS", info.kind);
+            assert!(ControllerSpec::KINDS.contains(&format!("{:?}", info.short)), "{} missing from KINDS", info.short);
+        }
+        let names: Vec<&str> = ControllerSpec::LAWS.iter().flat_map(|i| [i.kind, i.short]).collect();
+        let unique: std::collections::BTreeSet<&str> = names.iter().copied().collect();
+        assert_eq!(unique.len(), names.len(), "two laws share a name: {names:?}");
+    }
+
+    #[test]
+    fn a_value_out_of_its_declared_bounds_is_refused_naming_it() {
+        for info in ControllerSpec::LAWS {
+            for p in info.params {
+                if let Kind::Axes { default, bounds } = p.kind {
+                    let mut bad = default;
+                    bad[1] = if bounds.lo_open { bounds.lo } else { bounds.lo - 1.0 };
+                    let err = ControllerSpec::build(info.kind, |q| (q.name == p.name).then_some(Value::Axes(bad)))
+                        .unwrap_err()
+                        .to_string();
+                    assert!(err.starts_with(p.name), "{}: {err}", info.kind);
+                    bad[1] = f64::NAN;
+                    assert!(ControllerSpec::build(info.kind, |q| (q.name == p.name).then_some(Value::Axes(bad))).is_err());
+                }
+            }
+        }
+        assert!(ControllerSpec::build("lqr", |_| None).unwrap_err().to_string().contains("sliding_mode"));
     }
 }

@@ -1,8 +1,9 @@
 //! The PD baseline (paper Sec. IV-B; docs/model.md §7).
 
+use super::law::{Bounds, BuiltinLaw, LawInfo, Param, Value, Values};
 use super::{tracking_error, Controller, MAX_GAIN};
 use crate::dynamics::Plant;
-use crate::error::{check, Result};
+use crate::error::Result;
 use crate::lanes::{splat_matrix, Real};
 use nalgebra::{Vector2, Vector3, Vector6};
 
@@ -13,22 +14,53 @@ pub struct Pd {
     pub kd: Vector3<f64>,
 }
 
+impl BuiltinLaw for Pd {
+    const INFO: &'static LawInfo = &LawInfo {
+        kind: "pd",
+        name: "PD",
+        short: "pd",
+        doc: "The PD baseline (paper Sec. IV-B): tau = R^T (Kp e + Kd e_dot).",
+        params: &[
+            Param::axes(
+                "kp",
+                [100.0, 100.0, 50.0],
+                Bounds::open_closed(0.0, MAX_GAIN),
+                "N/m, N/m, N m/rad",
+                "the proportional gains Kp per axis",
+                "every gain must be in (0, 1e9]",
+            ),
+            Param::axes(
+                "kd",
+                [200.0, 200.0, 50.0],
+                Bounds::closed(0.0, MAX_GAIN),
+                "N s/m, N s/m, N m s/rad",
+                "the derivative gains Kd per axis",
+                "every gain must be in [0, 1e9]",
+            ),
+        ],
+    };
+
+    fn from_values(v: &Values) -> Result<Self> {
+        Ok(Self { kp: v.axes("kp").into(), kd: v.axes("kd").into() })
+    }
+}
+
 impl Default for Pd {
-    /// docs/model.md defaults: Kp = diag(100, 100, 50), Kd = diag(200, 200, 50).
+    /// The defaults its parameters declare: Kp = diag(100, 100, 50), Kd = diag(200, 200, 50).
     fn default() -> Self {
-        Self { kp: Vector3::new(100.0, 100.0, 50.0), kd: Vector3::new(200.0, 200.0, 50.0) }
+        Self::from_values(&Values::defaults(Self::INFO)).unwrap_or(Self { kp: Vector3::zeros(), kd: Vector3::zeros() })
     }
 }
 
 impl Pd {
+    /// The PD law with these gains, each checked against its declared range.
     pub fn new(kp: [f64; 3], kd: [f64; 3]) -> Result<Self> {
-        for v in kp {
-            check("kp", v, |x| x > 0.0 && x <= MAX_GAIN, "every gain must be in (0, 1e9]")?;
-        }
-        for v in kd {
-            check("kd", v, |x| (0.0..=MAX_GAIN).contains(&x), "every gain must be in [0, 1e9]")?;
-        }
-        Ok(Self { kp: kp.into(), kd: kd.into() })
+        let given = |p: &Param| match p.name {
+            "kp" => Some(Value::Axes(kp)),
+            "kd" => Some(Value::Axes(kd)),
+            _ => None,
+        };
+        Self::from_values(&Values::new(Self::INFO, given)?)
     }
 }
 
@@ -71,6 +103,11 @@ mod tests {
             &Vector2::zeros(),
         );
         assert_relative_eq!(tau, Vector3::new(0.0, -100.0, 0.0), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn default_is_the_declared_defaults() {
+        assert_eq!(Pd::default(), Pd { kp: Vector3::new(100.0, 100.0, 50.0), kd: Vector3::new(200.0, 200.0, 50.0) });
     }
 
     #[test]

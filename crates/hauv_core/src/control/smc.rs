@@ -1,12 +1,33 @@
 //! Sliding-mode station keeping with a boundary layer (paper Eqs. 37-47), in the body-frame
 //! form of docs/model.md §7.
 
+use super::law::{Bounds, BuiltinLaw, LawInfo, Param, Value, Values};
 use super::{tracking_error, ControlStep, Controller, MAX_BANDWIDTH, MAX_GAIN, MIN_LAYER};
 use crate::dynamics::{Plant, Vehicle};
-use crate::error::{check, Result};
+use crate::error::Result;
 use crate::kinematics::{yaw_cross, Heading};
 use crate::lanes::{clamp_each, mat_vec, splat_matrix, Real};
 use nalgebra::{Vector2, Vector3, Vector6};
+
+pub use super::SATURATED_RTOL;
+
+/// Lambda, the sliding surface's slope per axis, as every sliding-mode law here declares it.
+pub(crate) const LAMBDA: Param = Param::axes(
+    "lam",
+    [7.0, 7.0, 10.0],
+    Bounds::open_closed(0.0, MAX_BANDWIDTH),
+    "1/s, 1/s, 1/s",
+    "Lambda, the slope of the sliding surface s = e_dot + Lambda e per axis (paper Table 1: 7, 7, 10)",
+    "every component of Lambda must be in (0, 1e6] 1/s",
+);
+
+/// Whether a sliding-mode law uses the measured current.
+pub(crate) const FEEDFORWARD: Param = Param::flag(
+    "current_feedforward",
+    true,
+    "no-feedforward",
+    "use the measured current as the disturbance estimate; off, the law assumes still water (the paper's experiment)",
+);
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlidingMode {
@@ -25,10 +46,6 @@ pub struct SlidingMode {
     pub offset_free: bool,
 }
 
-/// Relative mismatch between the allocated and the commanded force beyond which a step
-/// counts as saturated and the integral of the offset-free law holds (anti-windup).
-pub const SATURATED_RTOL: f64 = 1e-6;
-
 /// The sliding variables at one state: `s = e_dot + Lambda e` (Eq. 39) and the body-frame
 /// reference velocity and acceleration it defines.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,34 +57,65 @@ pub struct SlidingState<T> {
     pub nu_ref_dot: Vector3<T>,
 }
 
-impl SlidingMode {
-    pub fn new(lam: [f64; 3], beta: [f64; 3], phi: [f64; 3], current_feedforward: bool) -> Result<Self> {
-        for v in lam {
-            check(
-                "lam",
-                v,
-                |x| x > 0.0 && x <= MAX_BANDWIDTH,
-                "every component of Lambda must be in (0, 1e6] 1/s",
-            )?;
-        }
-        for v in beta {
-            check(
+impl BuiltinLaw for SlidingMode {
+    const INFO: &'static LawInfo = &LawInfo {
+        kind: "sliding_mode",
+        name: "SlidingMode",
+        short: "smc",
+        doc: "Sliding-mode station keeping with a boundary layer (paper Eq. 46, body-frame form):\n\n\
+              tau = M^ nu_ref_dot + C_RB^(nu) nu_ref + C_A^(nu_r^) nu_ref_r + D^(nu_r^) nu_ref_r + R^T beta sat(s / phi),\n\
+              s = e_dot + Lambda e. With `current_feedforward=False` the controller assumes still water.",
+        params: &[
+            LAMBDA,
+            Param::axes(
                 "beta",
-                v,
-                |x| (0.0..=MAX_GAIN).contains(&x),
+                [0.5, 0.5, 0.5],
+                Bounds::closed(0.0, MAX_GAIN),
+                "N, N, N m",
+                "beta, the robust (switching) gain per axis (paper Table 1 'K': 0.5)",
                 "every component of beta must be in [0, 1e9]",
-            )?;
-        }
-        for v in phi {
-            check("phi", v, |x| x >= MIN_LAYER, "every boundary-layer width must be finite and >= 1e-9")?;
-        }
+            ),
+            Param::axes(
+                "phi",
+                [0.1, 0.1, 0.1],
+                Bounds::closed(MIN_LAYER, f64::MAX),
+                "m/s, m/s, rad/s",
+                "phi, the boundary-layer width on the sliding variable s per axis",
+                "every boundary-layer width must be finite and >= 1e-9",
+            ),
+            FEEDFORWARD,
+            Param::flag(
+                "offset_free",
+                false,
+                "offset-free",
+                "the integral sliding surface s = e_dot + 2 Lambda e + Lambda^2 z, z = int e dt, which removes \
+                 the steady offset an unmeasured current leaves",
+            ),
+        ],
+    };
+
+    fn from_values(v: &Values) -> Result<Self> {
         Ok(Self {
-            lam: lam.into(),
-            beta: beta.into(),
-            phi: phi.into(),
-            current_feedforward,
-            offset_free: false,
+            lam: v.axes("lam").into(),
+            beta: v.axes("beta").into(),
+            phi: v.axes("phi").into(),
+            current_feedforward: v.flag("current_feedforward"),
+            offset_free: v.flag("offset_free"),
         })
+    }
+}
+
+impl SlidingMode {
+    /// The paper's law with these gains, each checked against its declared range.
+    pub fn new(lam: [f64; 3], beta: [f64; 3], phi: [f64; 3], current_feedforward: bool) -> Result<Self> {
+        let given = |p: &Param| match p.name {
+            "lam" => Some(Value::Axes(lam)),
+            "beta" => Some(Value::Axes(beta)),
+            "phi" => Some(Value::Axes(phi)),
+            "current_feedforward" => Some(Value::Flag(current_feedforward)),
+            _ => None,
+        };
+        Self::from_values(&Values::new(Self::INFO, given)?)
     }
 
     /// The same law with the integral sliding surface on or off.
@@ -175,6 +223,31 @@ impl SlidingMode {
     }
 }
 
+/// Everything of Eq. 46 but its switching term: the nominal model's force along the
+/// reference motion that `ss` defines, `M^ nu_ref_dot + C_RB^(nu) nu_ref + C_A^(nu_r^)
+/// nu_ref_r + D^(nu_r^) nu_ref_r`, with the current estimate (`feedforward`) or still water.
+/// Every sliding-mode law here adds its own switching term to it.
+#[inline(always)]
+pub fn model_force<T: Real>(
+    m: &Plant<T>,
+    ss: &SlidingState<T>,
+    state: &Vector6<T>,
+    vc_ef: &Vector2<T>,
+    feedforward: bool,
+) -> Vector3<T> {
+    let nu = Vector3::new(state[3], state[4], state[5]);
+    let nu_c = if feedforward {
+        ss.heading.to_body(&Vector3::new(vc_ef.x, vc_ef.y, T::zero()))
+    } else {
+        Vector3::zeros()
+    };
+    let nu_r = nu - nu_c;
+    let nu_ref_r = ss.nu_ref - nu_c;
+    mat_vec(&m.mass, &ss.nu_ref_dot)
+        + m.coriolis_rigid_body_times(&nu, &ss.nu_ref)
+        + m.added_mass_and_damping_times(&nu_r, &nu_ref_r)
+}
+
 impl Controller for SlidingMode {
     /// The integral z of the tracking error (zero, and never stepped, for the paper's law).
     type State<T: Real> = Vector3<T>;
@@ -186,15 +259,10 @@ impl Controller for SlidingMode {
 
     #[inline(always)]
     fn update<T: Real, const N: usize>(&self, z: &mut Vector3<T>, step: &ControlStep<'_, T, N>) {
-        if !self.offset_free {
-            return;
+        // The paper's law never steps z: skip the saturation test its step would need.
+        if self.offset_free {
+            *z = self.integrate(z, step.state, step.target, step.dt, step.saturated());
         }
-        let (cmd, miss) = (step.commanded, step.allocated() - step.commanded);
-        let tol = |i: usize| T::splat(SATURATED_RTOL) * (T::one() + cmd[i].simd_abs());
-        let hold = miss[0].simd_abs().simd_gt(tol(0))
-            | miss[1].simd_abs().simd_gt(tol(1))
-            | miss[2].simd_abs().simd_gt(tol(2));
-        *z = self.integrate(z, step.state, step.target, step.dt, hold);
     }
 
     /// `tau = M^ nu_ref_dot + C_RB^(nu) nu_ref + C_A^(nu_r^) nu_ref_r + D^(nu_r^) nu_ref_r
@@ -209,21 +277,46 @@ impl Controller for SlidingMode {
         vc_ef: &Vector2<T>,
     ) -> Vector3<T> {
         let ss = self.sliding_state(state, target, z);
-        let nu = Vector3::new(state[3], state[4], state[5]);
-        let nu_c = if self.current_feedforward {
-            ss.heading.to_body(&Vector3::new(vc_ef.x, vc_ef.y, T::zero()))
-        } else {
-            Vector3::zeros()
-        };
-        let nu_r = nu - nu_c;
-        let nu_ref_r = ss.nu_ref - nu_c;
         let (one, phi, beta): (T, Vector3<T>, Vector3<T>) =
             (T::one(), splat_matrix(&self.phi), splat_matrix(&self.beta));
         let sat = clamp_each(&ss.s.component_div(&phi), &Vector3::repeat(-one), &Vector3::repeat(one));
-        mat_vec(&m.mass, &ss.nu_ref_dot)
-            + m.coriolis_rigid_body_times(&nu, &ss.nu_ref)
-            + m.added_mass_and_damping_times(&nu_r, &nu_ref_r)
-            + ss.heading.to_body(&beta.component_mul(&sat))
+        model_force(m, &ss, state, vc_ef, self.current_feedforward) + ss.heading.to_body(&beta.component_mul(&sat))
+    }
+
+    #[inline(always)]
+    fn advance<T: Real>(
+        &self,
+        z: &Vector3<T>,
+        state: &Vector6<T>,
+        target: &Vector3<T>,
+        dt: f64,
+        hold: T::SimdBool,
+    ) -> Vector3<T> {
+        self.integrate(z, state, target, dt, hold)
+    }
+
+    fn memory_from(&self, integral: &Vector3<f64>) -> Vector3<f64> {
+        *integral
+    }
+
+    fn memory_to(&self, z: &Vector3<f64>) -> Vector3<f64> {
+        *z
+    }
+
+    fn lyapunov(&self, model: &Vehicle, z: &Vector3<f64>, state: &Vector6<f64>, target: &Vector3<f64>) -> Option<f64> {
+        Some(SlidingMode::lyapunov(self, model, state, target, z))
+    }
+
+    fn lyapunov_rate(
+        &self,
+        model: &Vehicle,
+        plant: &Vehicle,
+        z: &Vector3<f64>,
+        state: &Vector6<f64>,
+        target: &Vector3<f64>,
+        vc_ef: &Vector2<f64>,
+    ) -> Option<f64> {
+        Some(SlidingMode::lyapunov_rate(self, model, plant, state, target, vc_ef, z))
     }
 }
 
