@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 import hauv
-from hauv.envelopes import capability, holding_force
+from hauv.engines.capability import capability, holding_force
 
 P = hauv.VehicleParams()
 
@@ -236,7 +236,7 @@ def test_cli_bad_options_are_errors(tmp_path, capsys, args, word):
 def test_reproduce_puts_the_paper_currents_on_the_envelope():
     """The least speed held over the relative directions each paper current sweeps through
     in its turn (60 to -30 deg; 90 to -30 deg), from an envelope computed on just that arc."""
-    from hauv.reproduce import capability_on_paper_currents
+    from hauv.paper.reproduce import capability_on_paper_currents
 
     _, out = capability_on_paper_currents()
     for label, arc in (("simulation", np.arange(-30, 61, 5.0)), ("experiment", np.arange(-30, 91, 5.0))):

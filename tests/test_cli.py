@@ -12,7 +12,7 @@ import pytest
 
 import hauv
 from hauv.cli import main
-from hauv.reproduce import FIGURES
+from hauv.paper.reproduce import FIGURES
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -72,7 +72,7 @@ def test_reproduce_failure_study_is_the_median_of_its_runs(reproduced):
     """The failure rows compare statistics over a Monte Carlo with the same draws for both
     allocations; recomputed here from hauv.monte_carlo, and the figure's run is the one at
     exact's median heading error, reproducible on its own with hauv.simulate."""
-    from hauv.reproduce import FAILURE_RUNS, LOST_HEADING_DEG, failure_scenario
+    from hauv.paper.reproduce import FAILURE_RUNS, LOST_HEADING_DEG, failure_scenario
 
     m = _strict_json(reproduced / "metrics.json")
     about = m["failure_study"]
@@ -189,7 +189,7 @@ known_after = "never"
 def test_a_vehicle_file_with_its_own_thrusters_and_faults(tmp_path):
     cfg = tmp_path / "rov.toml"
     cfg.write_text(BLUEROV2_TOML)
-    scn = hauv.Scenario.from_toml(cfg)
+    scn = hauv.read_scenario(cfg)
     assert scn.vehicle == dataclasses.replace(hauv.VehicleParams.bluerov2_heavy(), m=14.0)
     assert [t.time_constant for t in scn.thrusters.thrusters] == [0.03, 0.0, 0.0, 0.0]
     assert scn.thrusters.thrusters[3].rate_limit == 200.0
@@ -347,7 +347,7 @@ def test_help_exits_zero(capsys, argv):
 
 def test_paper_comparison_without_values():
     """A missing or diverged run (null metrics) never counts as agreeing with the paper."""
-    from hauv.paper import CLAIMS, compare, format_table
+    from hauv.paper.claims import CLAIMS, compare, format_table
 
     diverged = dict.fromkeys(hauv.METRIC_NAMES)
     rows = compare({"simulation": {"smc": diverged}, "experiment": {}})

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 import hauv
 from hauv import design
-from hauv.vehicle import FACTOR_NAMES
+from hauv.model.vehicle import FACTOR_NAMES
 
 
 def vdot_fd(law: hauv.SlidingMode, plant: hauv.VehicleParams, state, target_rad, current, nominal=None) -> float:

@@ -96,7 +96,7 @@ SHORT = hauv.Scenario(duration=0.1)
         (lambda: hauv.RandomFault(at={0.1: 0, 0.2: 0}), "at"),
         (lambda: hauv.compare(SHORT, {"a": None}, runs=2), "controllers"),
         (lambda: hauv.SlidingMode().force(np.zeros(6), vehicle=0), "vehicle"),
-        (lambda: hauv.Scenario.from_toml("x.toml", base=0), "base"),
+        (lambda: hauv.read_scenario("x.toml", base=0), "base"),
     ],
 )
 def test_wrong_kind_raises_type_error_naming_it(make, name):

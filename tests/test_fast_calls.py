@@ -96,7 +96,7 @@ def test_other_arrays_get_the_checked_paths_answer(kind, monkeypatch):
     ]
     fast = [_outcome(c) for c, _ in cases]
     # The same calls with the fast path refusing everything: the checked path alone.
-    monkeypatch.setattr(hauv.thrusters, "_prebuilt", lambda layout, method: None)
+    monkeypatch.setattr(hauv.model.thrusters, "_prebuilt", lambda layout, method: None)
     monkeypatch.setattr(type(law), "__getattribute__", _without_fast_path)
     for (c, label), got in zip(cases, fast):
         assert got == _outcome(c), f"{kind} {label}"

@@ -79,8 +79,8 @@ from hypothesis.extra import numpy as hnp
 
 import hauv
 from hauv import cli
-from hauv import config as hconfig
-from hauv.control import Controller
+from hauv import io as hconfig
+from hauv.model.control import Controller
 
 NAN, INF = math.nan, math.inf
 ROOT = Path(tempfile.mkdtemp(prefix="hauv-fuzz-"))
@@ -1654,7 +1654,7 @@ def test_scenario_files(case):
         loaded = check_rule(lambda: hconfig.load(path), key, aliases=(str(path), *key_aliases(key)), label="config.load")
         if not isinstance(loaded, Refused):
             assert repr(loaded) == repr(parsed), f"config.load changed the file's values: {loaded!r}"  # NaN != NaN
-        s = check_rule(lambda: hauv.Scenario.from_toml(path), key, aliases=(str(path), *key_aliases(key)),
+        s = check_rule(lambda: hauv.read_scenario(path), key, aliases=(str(path), *key_aliases(key)),
                        sanity=lambda r, c: check_scenario_matches_doc(r, parsed), label="Scenario.from_toml")
         if key is None:
             assert not isinstance(s, Refused)
@@ -1675,7 +1675,7 @@ APPLY_KINDS = {"base": INST(hauv.Scenario), "config": K("mapping"), "current": K
 
 @given(data=st.data())
 def test_config_apply(data):
-    """hauv.config.apply(base, config, source, current, **overrides), a public function that
+    """hauv.io.apply(base, config, source, current, **overrides), a public function that
     takes unchecked mappings: one argument, or one value inside `config`, replaced."""
     doc = data.draw(toml_docs(), label="config")
     kw = {"base": TINY, "config": doc, "source": "test.toml", "current": {}}
@@ -2275,9 +2275,9 @@ KNOWN = [
      "vehicle", True),
     ("SlidingMode().force(zeros(6), vehicle=0)", lambda: hauv.SlidingMode().force(np.zeros(6), vehicle=0), "vehicle",
      True),
-    ("Scenario.from_toml(path, base='x')", lambda: hauv.Scenario.from_toml(_toml_path("duration = 1.0\n"), base="x"),
+    ("Scenario.from_toml(path, base='x')", lambda: hauv.read_scenario(_toml_path("duration = 1.0\n"), base="x"),
      "base", True),
-    ("Scenario.from_toml(path, base=0)", lambda: hauv.Scenario.from_toml(_toml_path("duration = 1.0\n"), base=0),
+    ("Scenario.from_toml(path, base=0)", lambda: hauv.read_scenario(_toml_path("duration = 1.0\n"), base=0),
      "base", True),
     ("config.apply('x', {}, 'src')", lambda: hconfig.apply("x", {}, "src"), "base", True),
     # (the contents of a scenario mapping are judged as file content: any HauvError naming the key)
@@ -2382,7 +2382,7 @@ def test_known_problem_cases(label, call, param, kind):
 
 def test_config_non_utf8_file():
     path = _non_utf8_toml()
-    for call in (lambda: hconfig.load(path), lambda: hauv.Scenario.from_toml(path)):
+    for call in (lambda: hconfig.load(path), lambda: hauv.read_scenario(path)):
         r = check_rule(call, str(path), label="non-UTF-8 TOML")
         assert isinstance(r, Refused)
     code, out, err = run_cli(["simulate", "--config", str(path)])
@@ -2404,19 +2404,19 @@ def test_config_load_unreadable_path(label, path):
     names = (str(p), "path") if str(p) else ("path", "empty")
     kind = not isinstance(p, (str, os.PathLike))
     check_rule(lambda: hconfig.load(p), names, wrong_kind=kind, label=f"config.load({label})")
-    check_rule(lambda: hauv.Scenario.from_toml(p), names, wrong_kind=kind, label=f"Scenario.from_toml({label})")
+    check_rule(lambda: hauv.read_scenario(p), names, wrong_kind=kind, label=f"Scenario.from_toml({label})")
 
 
 @pytest.mark.parametrize("value", ["0", "False", "True"])
 def test_config_load_int_is_not_a_path(value):
     """open() takes an int as a file descriptor: config.load(0) reads stdin (and closes it)."""
-    code = ("import hauv.config, sys\n"
-            f"try:\n    r = hauv.config.load({value})\n"
+    code = ("import hauv.io, sys\n"
+            f"try:\n    r = hauv.io.load({value})\n"
             "except hauv.HauvError as e:\n    print('refused', type(e).__mro__[1:4], e); sys.exit(0)\n"
             "print('accepted', r); sys.exit(3)\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
-    assert p.returncode == 0, f"hauv.config.load({value}) with stdin empty: {p.stdout.strip()} {p.stderr.strip()[-300:]}"
-    assert "TypeError" in p.stdout, f"hauv.config.load({value}): refused, but not with a TypeError: {p.stdout}"
+    assert p.returncode == 0, f"hauv.io.load({value}) with stdin empty: {p.stdout.strip()} {p.stderr.strip()[-300:]}"
+    assert "TypeError" in p.stdout, f"hauv.io.load({value}): refused, but not with a TypeError: {p.stdout}"
 
 
 @pytest.mark.parametrize("text, key", [
@@ -2439,12 +2439,12 @@ def test_config_known_cases(text, key):
     path = _toml_path(text)
     try:
         parsed = tomllib.loads(text)
-        check_rule(lambda: hauv.Scenario.from_toml(path), key, aliases=(str(path),),
+        check_rule(lambda: hauv.read_scenario(path), key, aliases=(str(path),),
                    sanity=lambda r, c: (check_scenario_matches_doc(r, parsed), simulate_ok(r.replace(duration=0.5, dt=0.05))
                                         if key in ("target", "direction_deg") else None),
                    label=f"from_toml({text!r})")
         if key in ("target", "direction_deg"):
-            s = hauv.Scenario.from_toml(path).replace(duration=0.5, dt=0.05)
+            s = hauv.read_scenario(path).replace(duration=0.5, dt=0.05)
             fixed = {"target": lambda: s.replace(target=(0.0, 0.0, reduced(1e20))),
                      "direction_deg": lambda: s.replace(current=dataclasses.replace(s.current, direction_deg=reduced(1e20),
                                                                                      direction_bounds_deg=None))}

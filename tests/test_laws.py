@@ -9,7 +9,7 @@ import pytest
 import hauv
 from hauv import _hauv
 from hauv.cli import build_parser, main
-from hauv.control import LAWS, law_class
+from hauv.model.control import LAWS, law_class
 
 KINDS = sorted(LAWS)
 
@@ -115,7 +115,7 @@ def test_a_controller_table_builds_the_law(tmp_path, kind):
     body = f'[controller]\nkind = "{kind}"\n' + "".join(f"{k} = {_toml_value(v)}\n" for k, v in values.items())
     f = tmp_path / "law.toml"
     f.write_text(body)
-    law = hauv.config.controller(hauv.config.load(f), str(f))
+    law = hauv.io.controller(hauv.io.load(f), str(f))
     assert law == _cls(kind)(**values)
 
 
@@ -123,13 +123,13 @@ def test_a_controller_table_with_a_wrong_key_names_file_and_key(tmp_path):
     f = tmp_path / "law.toml"
     f.write_text('[controller]\nkind = "pd"\nlam = [1.0, 1.0, 1.0]\n')
     with pytest.raises(hauv.HauvTypeError, match=r"law\.toml.*'lam'"):
-        hauv.config.controller(hauv.config.load(f), str(f))
+        hauv.io.controller(hauv.io.load(f), str(f))
     f.write_text('[controller]\nkind = "lqr"\n')
     with pytest.raises(hauv.HauvError, match="lqr"):
-        hauv.config.controller(hauv.config.load(f), str(f))
+        hauv.io.controller(hauv.io.load(f), str(f))
     f.write_text('[controller]\nkind = "pd"\nkp = [1.0, "2", 3.0]\n')
     with pytest.raises(hauv.HauvError, match="kp"):
-        hauv.config.load(f)
+        hauv.io.load(f)
 
 
 def test_the_cli_runs_the_files_controller(tmp_path, capsys):

@@ -19,7 +19,8 @@ from matplotlib.path import Path as MplPath  # noqa: E402
 from matplotlib.text import Annotation  # noqa: E402
 
 import hauv  # noqa: E402
-from hauv import plotting, reproduce  # noqa: E402
+from hauv import plotting  # noqa: E402
+from hauv.paper import reproduce  # noqa: E402
 
 SEED = 3  # not the default 0, so a title cannot name the seed by accident
 

@@ -6,27 +6,31 @@ failures), a bounded Gauss-Markov ocean current and +-35 % model uncertainty, on
 core. The model is written out in the repository's docs/model.md.
 """
 
-from .errors import ChoiceError, HauvError, HauvTypeError, ModelError, ParameterError, ShapeError
-from .control import PD, SlidingMode
-from .current import Current
-from .faults import RandomFault, ThrusterFault
-from .envelopes import Capability, capability
-from .montecarlo import Comparison, MonteCarloResult, compare, monte_carlo, run_seed
-from .scenario import Scenario
-from .simulation import METRIC_NAMES, Run, simulate
-from .thrusters import ALLOCATION_METHODS, Thruster, ThrusterLayout, allocate
-from .vehicle import FACTOR_NAMES, PARAM_NAMES, Vehicle, VehicleParams
-
-from . import config  # noqa: E402  (scenario files; imports the classes above)
-from . import design  # noqa: E402  (switching-gain design: hauv.design.switching_gain)
-
-__version__ = "0.1.0"
+# The layers, bottom up (pyproject.toml's import-linter contract keeps them so): errors,
+# model types, plotting, results, engines, io (scenario files), paper, cli.
+from .errors import ChoiceError, ConfigError, HauvError, HauvTypeError, ModelError, ParameterError, ShapeError
+from .model.control import PD, SlidingMode
+from .model.current import Current
+from .model.faults import RandomFault, ThrusterFault
+from .model.metrics import METRIC_NAMES
+from .model.scenario import Scenario
+from .model.thrusters import ALLOCATION_METHODS, Thruster, ThrusterLayout, allocate
+from .model.vehicle import FACTOR_NAMES, PARAM_NAMES, Vehicle, VehicleParams
+from .results import Capability, Comparison, MonteCarloResult, Run
+from .engines.simulation import simulate
+from .engines.montecarlo import compare, monte_carlo, run_seed
+from .engines.capability import capability
+from .engines import design
+from . import io
+from .io import read_controller, read_scenario
+from ._version import __version__
 
 __all__ = [
     "ALLOCATION_METHODS",
     "Capability",
     "ChoiceError",
     "Comparison",
+    "ConfigError",
     "Current",
     "FACTOR_NAMES",
     "HauvError",
@@ -51,6 +55,8 @@ __all__ = [
     "capability",
     "compare",
     "monte_carlo",
+    "read_controller",
+    "read_scenario",
     "run_seed",
     "simulate",
 ]

@@ -27,3 +27,8 @@ class ChoiceError(HauvError, ValueError):
 class HauvTypeError(HauvError, TypeError):
     """A value of the wrong kind (a string, a boolean or a complex number where a real number
     belongs, a string where a layout belongs)."""
+
+
+class ConfigError(HauvError, ValueError):
+    """A scenario file that cannot be read as a Scenario (unknown key, wrong type, a path
+    that is not a readable file)."""

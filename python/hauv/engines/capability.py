@@ -19,18 +19,19 @@ from typing import Optional
 
 import numpy as np
 
-from ._optional import require
-from ._validate import HauvTypeError, ParameterError, angle_rad, choice, count, flag, instance, real
-from .control import LAW_NAMES, Controller, SlidingMode
-from .current import Current
-from .faults import ThrusterFault
-from .thrusters import ThrusterLayout, allocate
-from .vehicle import Vehicle, VehicleParams
+from .._optional import require
+from .._validate import HauvTypeError, ParameterError, angle_rad, choice, count, flag, instance, real
+from ..model.control import LAW_NAMES, Controller, SlidingMode
+from ..model.current import Current
+from ..model.faults import ThrusterFault
+from ..model.scenario import Scenario
+from ..model.thrusters import ThrusterLayout, allocate
+from ..model.vehicle import Vehicle, VehicleParams
+from ..results.capability import BOW_SECTOR_DEG, Capability
+from .montecarlo import monte_carlo
 
 METHODS = ("static", "simulate")
 ALLOCATIONS = ("exact", "clip")
-# DNV-ST-0111's capability numbers: A and C look within this of the bow.
-BOW_SECTOR_DEG = 30.0
 # Relative force mismatch below which the exact allocator's answer counts as delivering
 # the holding force (its solve is exact to rounding).
 FEASIBILITY_RTOL = 1e-9
@@ -120,85 +121,6 @@ def _largest_speed(holds, max_speed: float, tolerance: float, scan: int) -> floa
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if holds(mid) else (lo, mid)
     return lo
-
-
-@dataclass(frozen=True)
-class Capability:
-    """A capability envelope: `speed` (K,) the strongest current held intact, per direction
-    (`directions_deg`, relative to the bow, toward starboard); `speed_failed` (N, K) the same
-    with thruster i dead (a row of NaN where that failure was not computed); `worst_failure`
-    (K,) the least over the computed failures. Speeds in m/s; a value equal to `max_speed`
-    means "at least this"."""
-
-    directions_deg: np.ndarray
-    speed: np.ndarray
-    speed_failed: np.ndarray
-    method: str
-    allocation: str
-    margin: float
-    max_speed: float
-    tolerance: float
-    vehicle: VehicleParams
-    thrusters: ThrusterLayout
-    options: dict = field(default_factory=dict)
-
-    @property
-    def worst_failure(self) -> np.ndarray:
-        rows = self.speed_failed[~np.all(np.isnan(self.speed_failed), axis=1)]
-        return rows.min(axis=0) if len(rows) else np.full(self.speed.shape, np.nan)
-
-    @property
-    def numbers(self) -> dict:
-        """DNV-ST-0111's capability numbers with current in place of wind, m/s: A the least
-        within +-30 deg of the bow intact, B the least over all directions intact, C and D
-        the same with the worst single failure. NaN where no direction (or no failure)
-        was computed for it."""
-        rel = (self.directions_deg + 180.0) % 360.0 - 180.0
-        bow = np.abs(rel) <= BOW_SECTOR_DEG + 1e-9
-
-        def least(v: np.ndarray, where: np.ndarray) -> float:
-            v = v[where]
-            return float(np.min(v)) if v.size and not np.all(np.isnan(v)) else math.nan
-
-        worst = self.worst_failure
-        everywhere = np.ones_like(bow)
-        return {"A": least(self.speed, bow), "B": least(self.speed, everywhere),
-                "C": least(worst, bow), "D": least(worst, everywhere)}
-
-    def format_numbers(self) -> str:
-        """One line: capability-L(A, B, C, D) = (..) m/s."""
-        n = self.numbers
-        # ">=" marks a number at max_speed: every speed probed held, so the limit is higher.
-        shown = [(">=" if n[k] >= self.max_speed else "") + f"{n[k]:.3f}" for k in "ABCD"]
-        computed = int(np.sum(~np.all(np.isnan(self.speed_failed), axis=1)))
-        failures = "" if computed in (0, len(self.speed_failed)) else f", C and D over {computed} failure(s) only"
-        return (f"capability-L(A, B, C, D) = ({', '.join(shown)}) m/s  "
-                f"[{self.method}, {self.allocation}, margin {self.margin:g}{failures}]")
-
-    def to_pandas(self):
-        """One row per direction: intact, each thruster failed, worst failure (m/s)."""
-        pd = require("pandas", "to_pandas")
-
-        cols = {"speed_mps": self.speed}
-        cols.update({f"speed_failed_{i}_mps": row for i, row in enumerate(self.speed_failed)})
-        cols["worst_failure_mps"] = self.worst_failure
-        return pd.DataFrame(cols, index=pd.Index(self.directions_deg, name="direction_deg"))
-
-    def to_dict(self) -> dict:
-        """Plain numbers for JSON (NaN as None is the caller's business: see reproduce.json_safe)."""
-        return {
-            "method": self.method, "allocation": self.allocation, "margin": self.margin,
-            "max_speed_mps": self.max_speed, "tolerance_mps": self.tolerance, "options": self.options,
-            "numbers_mps": self.numbers, "directions_deg": self.directions_deg.tolist(),
-            "speed_mps": self.speed.tolist(), "speed_failed_mps": self.speed_failed.tolist(),
-            "worst_failure_mps": self.worst_failure.tolist(),
-        }
-
-    def plot(self, **kwargs):
-        """Polar plot: intact, each failure and the worst-failure envelope (hauv.plotting)."""
-        from .plotting import plot_capability
-
-        return plot_capability({self.allocation: self}, **kwargs)
 
 
 def _directions(directions_deg) -> np.ndarray:
@@ -366,8 +288,6 @@ def _static_probe(vehicle, thrusters, allocation, margin, weights):
 
 def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller, runs, radius, duration, dt,
                      uncertainty, current, seed, threads):
-    from .montecarlo import monte_carlo
-    from .scenario import Scenario
 
     controller = SlidingMode() if controller is None else instance("controller", controller, Controller,
                                                                    LAW_NAMES)

@@ -9,8 +9,8 @@ from typing import Iterable, Optional
 
 import numpy as np
 
-from . import _hauv
-from ._validate import HauvTypeError, _real_array, angle_deg, choice, optional_real, real, vector, keywords_checked
+from .. import _hauv
+from .._validate import HauvTypeError, _real_array, angle_deg, choice, optional_real, real, vector, keywords_checked
 
 ALLOCATION_METHODS = ("pinv", "clip", "exact")
 

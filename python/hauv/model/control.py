@@ -18,8 +18,8 @@ from typing import Any, Optional
 
 import numpy as np
 
-from . import _hauv
-from ._validate import ParameterError, angle_rad, finite_result, flag, instance, keywords_checked, real, triple, vector
+from .. import _hauv
+from .._validate import HauvTypeError, ParameterError, angle_rad, finite_result, flag, instance, keywords_checked, real, triple, vector
 from .vehicle import VehicleParams
 
 #: Every built-in law's description from the core, by kind ("sliding_mode", "pd", ...).
@@ -192,9 +192,9 @@ class SlidingMode(_Law):
         `vehicle`'s M (default the run's nominal vehicle; give the true plant's to follow
         the proof's V). The offset-free law's integral is replayed from the run as the
         kernel stepped it (held on steps whose allocated force missed the command)."""
-        from .simulation import Run
-
-        instance("run", run, Run, "a hauv.Run")
+        # A Run is recognised by what it holds: the model layer imports no results.
+        if not all(hasattr(run, a) for a in ("state", "tau", "thrust", "scenario", "controller")):
+            raise HauvTypeError(f"run must be a hauv.Run, got {type(run).__name__}")
         if run.controller != self:
             raise ParameterError(f"run was made by {run.controller!r}, not by this law")
         vehicle = run.scenario.vehicle if vehicle is None else vehicle

@@ -11,7 +11,7 @@ from __future__ import annotations
 import string
 from typing import Iterable, Mapping, Optional, Sequence
 
-from ._optional import require
+from .._optional import require
 
 # The library chooses no backend: the user's (or matplotlib's own fallback to Agg without
 # a display) stands. The command line chooses Agg.
@@ -26,11 +26,9 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 from matplotlib.text import OffsetFrom  # noqa: E402
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter  # noqa: E402
 
-from ._validate import HauvTypeError, ParameterError, flag, real  # noqa: E402
-from .envelopes import Capability  # noqa: E402
-from .montecarlo import MonteCarloResult  # noqa: E402
-from .simulation import METRIC_NAMES, Run  # noqa: E402
-from .vehicle import FACTOR_NAMES  # noqa: E402
+from .._validate import HauvTypeError, ParameterError, flag, real  # noqa: E402
+from ..model.metrics import METRIC_NAMES  # noqa: E402
+from ..model.vehicle import FACTOR_NAMES  # noqa: E402
 
 HULL_LENGTH = 0.56  # m, along body x (paper: 560 x 750 mm hull)
 HULL_WIDTH = 0.75  # m, along body y
@@ -83,6 +81,18 @@ def _thrust_panel(ax, t, lines: Mapping[str, np.ndarray], hi: float, lo: Optiona
 def _limits(layout) -> tuple[float, float]:
     """The largest forward limit and the most negative reverse limit of a layout, N."""
     return float(np.max(layout.forward_max)), -float(np.max(layout.reverse_max))
+
+
+# Results are recognised by what they hold, not by their class: plotting sits below the
+# results layer and imports none of it.
+def _is_sweep(x) -> bool:
+    """A hauv.MonteCarloResult (or anything shaped like one)."""
+    return all(hasattr(x, a) for a in ("run_seeds", "metrics", "factors", "scenario", "controller"))
+
+
+def _is_capability(x) -> bool:
+    """A hauv.Capability (or anything shaped like one)."""
+    return all(hasattr(x, a) for a in ("directions_deg", "speed", "speed_failed", "thrusters", "numbers"))
 
 
 def _heading_deg(run: Run) -> np.ndarray:
@@ -349,7 +359,7 @@ def _check_metric(metric: str) -> None:
 
 def _sweep_results(results, what: str) -> dict:
     """Name -> MonteCarloResult; a single result is named after its controller."""
-    if isinstance(results, MonteCarloResult):
+    if _is_sweep(results):
         return {type(results.controller).__name__: results}
     if not results:
         raise ParameterError(f"{what} needs at least one Monte Carlo result")
@@ -644,7 +654,7 @@ def plot_capability(caps: Mapping[str, "Capability"], failures: bool = True, tit
     envelope (solid) and worst single failure (dashed, shaded); with `failures` and one
     envelope, each thruster's failure too (thin). `marks`: (direction_deg, speed, label)
     points, e.g. a scenario's current."""
-    if not isinstance(caps, Mapping) or not all(isinstance(c, Capability) for c in caps.values()):
+    if not isinstance(caps, Mapping) or not all(_is_capability(c) for c in caps.values()):
         raise HauvTypeError(f"caps must map labels to hauv.Capability, got {type(caps).__name__}")
     if not caps:
         raise ParameterError("caps is empty: plot_capability needs at least one envelope")

@@ -13,13 +13,16 @@ from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
-from . import paper, plotting
-from ._optional import require
-from .control import PD, Controller, SlidingMode
-from .faults import ThrusterFault
-from .montecarlo import monte_carlo
-from .scenario import Scenario
-from .simulation import Run, simulate
+from .. import plotting
+from .._optional import require
+from ..io import json_safe, write_json
+from . import claims as paper
+from ..model.control import PD, Controller, SlidingMode
+from ..model.faults import ThrusterFault
+from ..engines.montecarlo import monte_carlo
+from ..model.scenario import Scenario
+from ..engines.simulation import simulate
+from ..results.run import Run
 
 
 class PaperRun(NamedTuple):
@@ -83,7 +86,7 @@ def failure_study(seed: int) -> tuple[dict, dict[str, Run], dict]:
 def designed_gain(current_feedforward: bool):
     """The switching gain hauv.design derives for the paper's +-35 % and a current up to
     0.6 m/s (measured or not) in the default envelope: what Eq. 47 asks of beta."""
-    from .design import switching_gain
+    from ..engines.design import switching_gain
 
     return switching_gain(uncertainty=0.35, current_speed_max=0.6, current_feedforward=current_feedforward)
 
@@ -123,7 +126,7 @@ def capability_on_paper_currents() -> tuple[Any, dict]:
     each of the paper's currents, the least speed the envelope holds over the relative
     directions the current sweeps through during the turn, intact and with the worst
     failure, and the current's share of it (above 1: not held there)."""
-    from .envelopes import capability
+    from ..engines.capability import capability
 
     cap = capability(directions_deg=range(0, 360, 5))
     rel = (cap.directions_deg + 180.0) % 360.0 - 180.0
@@ -150,24 +153,6 @@ def design_metrics() -> dict:
                     "paper_beta_worst_lyapunov_rate": paper_check.worst.lyapunov_rate,
                     "designed_beta_counterexample": g.check().counterexample}
     return out
-
-
-def json_safe(obj: Any) -> Any:
-    """obj with NaN and infinities as None and numpy scalars/arrays as Python values, so
-    that the JSON is standard (a diverged run's metrics are NaN)."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if hasattr(obj, "tolist"):  # numpy scalar or array
-        return json_safe(obj.tolist())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def write_json(path, obj: Any) -> None:
-    Path(path).write_text(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
 
 
 def _figure_makers(runs: dict[tuple[str, str], Run], failure_run: int) -> list[tuple[str, Callable]]:

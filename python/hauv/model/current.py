@@ -9,8 +9,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from . import _hauv
-from ._validate import HauvTypeError, ParameterError, _real_array, angle_deg, real, keywords_checked
+from .. import _hauv
+from .._validate import HauvTypeError, ParameterError, _real_array, angle_deg, real, keywords_checked
 
 
 @keywords_checked

@@ -45,13 +45,14 @@ from typing import Optional
 
 import numpy as np
 
-from . import _hauv
-from .errors import ParameterError, ShapeError
-from ._validate import MAX_ANGLE_RAD, _real_array, count, finite_result, flag, instance, real, seed as _seed, triple, keywords_checked
-from .control import SlidingMode
+from .. import _hauv
+from ..errors import ParameterError, ShapeError
+from .._validate import MAX_ANGLE_RAD, _real_array, count, finite_result, flag, instance, real, seed as _seed, triple, keywords_checked
+from ..model.control import LAWS, SlidingMode
+from ..model.vehicle import FACTOR_NAMES, PARAM_NAMES, VehicleParams
 
-MAX_GAIN = 1e9  # the core's bound on beta (control/mod.rs)
-from .vehicle import FACTOR_NAMES, PARAM_NAMES, VehicleParams
+# The core's bound on beta, as its sliding-mode law declares it.
+MAX_GAIN = next(p["bounds"][2] for p in LAWS["sliding_mode"]["params"] if p["name"] == "beta")
 
 AXES: tuple[str, ...] = ("x", "y", "psi")
 TERM_NAMES: tuple[str, ...] = ("delta M", "delta C", "delta D", "current", "asymmetry")

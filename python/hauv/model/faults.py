@@ -8,8 +8,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from . import _hauv
-from ._validate import HauvTypeError, index, optional_real, real, keywords_checked
+from .. import _hauv
+from .._validate import HauvTypeError, index, optional_real, real, keywords_checked
 
 
 @keywords_checked

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from . import _hauv
-from ._validate import HauvTypeError, angle_deg, instance, real, vector, keywords_checked
+from .. import _hauv
+from .._validate import HauvTypeError, angle_deg, instance, real, vector, keywords_checked
 from .current import Current
 from .faults import ThrusterFault
 from .thrusters import ThrusterLayout
@@ -62,15 +62,6 @@ class Scenario:
         """Fig. 10: heading 0 -> 120 deg for 90 s, 1 knot (0.514 m/s) at 90 deg, +-35 %.
         The paper's SMC ran here without current feed-forward (the current was not measured)."""
         return cls(duration=90.0, target=(0.0, 0.0, 120.0), current=Current.gauss_markov(0.514, 90.0))
-
-    @classmethod
-    def from_toml(cls, path, base: "Scenario | None" = None) -> "Scenario":
-        """A scenario file (see hauv.config): `base` (default the paper simulation) with the
-        file's keys, tables [current], [vehicle], [thrusters] and arrays [[thruster]], [[fault]]."""
-        from . import config
-
-        base = cls() if base is None else instance("base", base, Scenario, "a hauv.Scenario or None")
-        return config.apply(base, config.load(path), str(path))
 
     @property
     def steps(self) -> int:

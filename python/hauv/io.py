@@ -36,28 +36,26 @@ limit` or `preset = "paper" | "bluerov2_heavy"`. Unknown keys, and values of the
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
 import os
 import sys
 from pathlib import Path
 from typing import Any, Mapping
 
 from ._validate import HauvError, HauvTypeError, instance
-from .control import LAWS, law_class
-from .current import Current
-from .faults import ThrusterFault
-from .scenario import Scenario
-from .thrusters import Thruster, ThrusterLayout
-from .vehicle import VehicleParams
+from .errors import ConfigError
+from .model.control import LAWS, law_class
+from .model.current import Current
+from .model.faults import ThrusterFault
+from .model.scenario import Scenario
+from .model.thrusters import Thruster, ThrusterLayout
+from .model.vehicle import VehicleParams
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on Python < 3.11 only
     import tomli as tomllib
-
-
-class ConfigError(HauvError, ValueError):
-    """A scenario file that cannot be read as a Scenario (unknown key, wrong type, a path
-    that is not a readable file): a hauv.HauvError and a ValueError."""
 
 
 TOP_KEYS = ("duration", "dt", "start", "target", "uncertainty")
@@ -174,6 +172,37 @@ def controller(config: Mapping, source: str, default=None):
     return _build(cls, table, f"[controller] of {source}")
 
 
+def read_scenario(path, base: "Scenario | None" = None) -> Scenario:
+    """A scenario file: `base` (default the paper simulation) with the file's keys, tables
+    [current], [vehicle], [thrusters] and arrays [[thruster]], [[fault]]."""
+    base = Scenario() if base is None else instance("base", base, Scenario, "a hauv.Scenario or None")
+    return apply(base, load(path), str(path))
+
+
+def read_controller(path, default=None):
+    """The built-in law of a scenario file's [controller] table, or `default` without one."""
+    return controller(load(path), str(path), default)
+
+
+def json_safe(obj: Any) -> Any:
+    """obj with NaN and infinities as None and numpy scalars/arrays as Python values, so
+    that the JSON is standard (a diverged run's metrics are NaN)."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if hasattr(obj, "tolist"):  # numpy scalar or array
+        return json_safe(obj.tolist())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_json(path, obj: Any) -> None:
+    """obj as standard JSON (see json_safe) in the file `path`."""
+    Path(path).write_text(json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+
+
 def _preset(table: dict, presets: dict, where: str, source: str):
     name = table.get("preset", "paper")
     if not isinstance(name, str) or name not in presets:
@@ -233,4 +262,4 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
     return _build(base.replace, changes, f"the scenario ({source})")
 
 
-__all__ = ["ConfigError", "load", "apply", "controller", "TOP_KEYS"]
+__all__ = ["ConfigError", "load", "apply", "controller", "read_scenario", "read_controller", "TOP_KEYS"]

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _hauv
-from ._validate import angle_rad, finite_result, instance, real, vector, keywords_checked
+from .. import _hauv
+from .._validate import angle_rad, finite_result, instance, real, vector, keywords_checked
 
 PARAM_NAMES: tuple[str, ...] = tuple(_hauv.PARAM_NAMES)
 FACTOR_NAMES: tuple[str, ...] = tuple(_hauv.FACTOR_NAMES)

@@ -21,15 +21,19 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from . import HauvError, __version__, _validate as validate, config
-from .config import ConfigError
-from ._optional import require
-from .control import LAWS
-from .control import law_class as control_law_class
-from .faults import RandomFault, ThrusterFault
-from .scenario import Scenario
-from .simulation import METRIC_NAMES, simulate
-from .thrusters import ALLOCATION_METHODS
+from .. import _validate as validate
+from .. import io as config
+from ..io import json_safe, write_json
+from .._optional import require
+from .._version import __version__
+from ..engines.simulation import simulate
+from ..errors import ConfigError, HauvError
+from ..model.control import LAWS
+from ..model.control import law_class as control_law_class
+from ..model.faults import RandomFault, ThrusterFault
+from ..model.metrics import METRIC_NAMES
+from ..model.scenario import Scenario
+from ..model.thrusters import ALLOCATION_METHODS
 
 
 class UsageError(Exception):
@@ -283,8 +287,8 @@ def output_dir(path: str) -> Path:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from .paper import format_table
-    from .reproduce import FIGURES, reproduce
+    from ..paper.claims import format_table
+    from ..paper.reproduce import FIGURES, reproduce
 
     start = time.perf_counter()
     out = output_dir(args.out)
@@ -309,8 +313,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print(format_metrics(run.metrics))
     if out is None:
         return 0
-    from .plotting import plot_run, save
-    from .reproduce import write_json
+    from ..plotting import plot_run, save
 
     fmt = args.format or "csv"
     table = out / f"run.{fmt}"
@@ -343,9 +346,9 @@ def _connect(address: str):
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
-    from ._validate import count
-    from ._validate import seed as check_seed
-    from .montecarlo import compare
+    from .._validate import count
+    from .._validate import seed as check_seed
+    from ..engines.montecarlo import compare
 
     names = controller_names(args)
     check_controller_options(args, names)
@@ -383,8 +386,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
           + (f", on {args.scheduler}" if args.scheduler else "") + "\n")
     print(format_sweep_summary(results), flush=True)
 
-    from .plotting import plot_error_vs_factors, plot_error_vs_fault, plot_montecarlo, plot_watch_circle, save
-    from .reproduce import write_json
+    from ..plotting import plot_error_vs_factors, plot_error_vs_fault, plot_montecarlo, plot_watch_circle, save
 
     df = results.to_pandas().reset_index()  # columns controller and run, then run_seed, metrics, factors
     df.to_parquet(out / "runs.parquet", index=False)
@@ -441,9 +443,8 @@ def _failed_option(value: str):
 
 
 def cmd_capability(args: argparse.Namespace) -> int:
-    from .envelopes import capability
-    from .plotting import plot_capability, save
-    from .reproduce import json_safe, write_json
+    from ..engines.capability import capability
+    from ..plotting import plot_capability, save
 
     sc = _capability_vehicle(args)
     if args.method == "static":
@@ -538,7 +539,7 @@ def _add_capability(sub) -> None:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    from . import design
+    from ..engines import design
 
     base = _capability_vehicle(args)
     env = design.Envelope(max_position_error=args.max_position_error, max_heading_error_deg=args.max_heading_error,

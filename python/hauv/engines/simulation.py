@@ -1,0 +1,79 @@
+"""One closed-loop run: `simulate`, and the run description every engine hands the core."""
+
+from __future__ import annotations
+
+import warnings
+from typing import Optional
+
+from .. import _hauv
+from .._validate import choice, instance, vector
+from .._validate import seed as check_seed
+from ..model.control import LAW_NAMES, Controller, SlidingMode
+from ..model.faults import RandomFault
+from ..model.scenario import Scenario
+from ..model.thrusters import ALLOCATION_METHODS
+from ..results.run import Run
+
+
+def run_spec(scenario: Scenario, controller: Controller, allocation: str, weights=None, priority=None,
+             random_fault=None) -> dict:
+    """The run description the Rust core reads (shared by `simulate` and the Monte Carlo)."""
+    instance("scenario", scenario, Scenario, "a hauv.Scenario")
+    instance("controller", controller, Controller, LAW_NAMES)
+    choice("allocation", allocation, ALLOCATION_METHODS)
+    if random_fault is not None:
+        instance("random_fault", random_fault, RandomFault, "a hauv.RandomFault or None")
+    n = len(scenario.thrusters)
+    return {
+        "scenario": scenario._spec(),
+        "controller": controller._spec(),
+        "allocation": allocation,
+        "weights": None if weights is None else vector("weights", weights, n).tolist(),
+        "priority": None if priority is None else vector("priority", priority, 3).tolist(),
+        "random_fault": None if random_fault is None else random_fault._spec(),
+    }
+
+
+def simulate(
+    scenario: Optional[Scenario] = None,
+    controller: Optional[Controller] = None,
+    allocation: str = "exact",
+    seed: int = 0,
+    weights=None,
+    priority=None,
+) -> Run:
+    """Simulate one closed-loop run.
+
+    The plant uses the nominal parameters scaled by this seed's uncertainty draw; the
+    controller uses the nominal ones. Current, control and allocation are held over each
+    RK4 step; the thrusters follow their commands within their limits, rate limits, lag and
+    the scenario's failures. weights (N,) and priority (3,) are hauv.allocate's. The same
+    seed gives bit-identical results.
+    """
+    scenario = Scenario() if scenario is None else scenario
+    controller = SlidingMode() if controller is None else controller
+    s = check_seed(seed)
+    out = _hauv.simulate(run_spec(scenario, controller, allocation, weights, priority), s)
+    run = Run(
+        t=out["t"],
+        state=out["state"],
+        tau=out["tau"],
+        thrust=out["thrust"],
+        thrust_actual=out["thrust_actual"],
+        current=out["current"],
+        factors=out["factors"],
+        metrics=dict(out["metrics"]),
+        diverged=bool(out["diverged"]),
+        scenario=scenario,
+        controller=controller,
+        allocation=allocation,
+        seed=s,
+    )
+    if run.diverged:
+        warnings.warn(
+            f"run with seed {s} diverged at t = {run.t[-1]:.3f} s (state non-finite or out of bounds); "
+            "its metrics are NaN. A smaller dt or gentler gains usually help.",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return run

@@ -1,0 +1,39 @@
+"""What a run is measured by: the metric names the core computes, their labels and units."""
+
+from __future__ import annotations
+
+from .. import _hauv
+
+METRIC_NAMES: tuple[str, ...] = tuple(_hauv.METRIC_NAMES)
+# The metrics a one-line summary shows, with their units split off the name.
+HEADLINE_METRICS = ("max_position_error_m", "final_position_error_m", "max_heading_error_deg", "max_thrust_n")
+
+
+def metric_label(name: str) -> tuple[str, str]:
+    """("max position error", "m") from "max_position_error_m"; unitless metrics get ""."""
+    words = name.split("_")
+    units = {"m": "m", "deg": "deg", "n": "N", "n2s": "N²s"}
+    if words[-1] in units:
+        return " ".join(words[:-1]), units[words[-1]]
+    return " ".join(words), ""
+
+
+def headline(value) -> str:
+    """The HEADLINE_METRICS as "label value unit, ...", `value(name)` giving each value's text."""
+    parts = []
+    for name in HEADLINE_METRICS:
+        label, unit = metric_label(name)
+        parts.append(f"{label} {value(name)}{' ' + unit if unit else ''}")
+    return ", ".join(parts)
+
+
+def summary_html(title: str, header: tuple[str, ...], rows) -> str:
+    """A small HTML table for notebooks (the `_repr_html_` of Run and MonteCarloResult);
+    rows are (metric name, values...) with the values already formatted."""
+    import html
+
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>" for row in rows
+    )
+    return f"<div><b>{html.escape(title)}</b><table><tr>{head}</tr>{body}</table></div>"
