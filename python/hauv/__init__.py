@@ -9,7 +9,7 @@ core. The model is written out in the repository's docs/model.md.
 # The layers, bottom up (pyproject.toml's import-linter contract keeps them so): errors,
 # model types, plotting, results, engines, io (scenario files), paper, cli.
 from .errors import ChoiceError, ConfigError, HauvError, HauvTypeError, ModelError, ParameterError, ShapeError
-from .model.control import PD, SlidingMode
+from .model.control import PD, SlidingMode, SuperTwisting
 from .model.current import Current
 from .model.faults import RandomFault, ThrusterFault
 from .model.metrics import METRIC_NAMES
@@ -46,6 +46,7 @@ __all__ = [
     "Scenario",
     "ShapeError",
     "SlidingMode",
+    "SuperTwisting",
     "Thruster",
     "ThrusterFault",
     "ThrusterLayout",

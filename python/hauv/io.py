@@ -25,8 +25,8 @@ known_after = 0.5          # or "never"
 speed = 0.4
 
 [controller]               # a built-in law and its parameters (default: the paper's SMC)
-kind = "pd"                # "sliding_mode" | "pd" (or "smc", "pd")
-kp = [50.0, 50.0, 20.0]
+kind = "super_twisting"    # "sliding_mode" | "pd" | "super_twisting" (or "smc", "pd", "sta")
+k1 = [30.0, 30.0, 8.0]
 ```
 Instead of `[[thruster]]` tables, `[thrusters]` takes the paper family's `theta_deg, d_f, d_s,
 limit` or `preset = "paper" | "bluerov2_heavy"`. Unknown keys, and values of the wrong kind

@@ -28,7 +28,7 @@ pub mod thruster_dynamics;
 pub mod thrusters;
 
 pub use allocation::{AllocationMethod, AllocationSpec, Allocator};
-pub use control::{BuiltinLaw, Controller, ControllerSpec, Pd, SlidingMode};
+pub use control::{BuiltinLaw, Controller, ControllerSpec, Pd, SlidingMode, SuperTwisting};
 pub use current::{CurrentModel, GaussMarkov};
 pub use dynamics::Vehicle;
 pub use error::{HauvError, Result};

@@ -215,7 +215,12 @@ class PD(_Law):
     pass
 
 
-_CLASSES = {cls._info["kind"]: cls for cls in (SlidingMode, PD)}
+@_builtin("super_twisting")
+class SuperTwisting(_Law):
+    pass
+
+
+_CLASSES = {cls._info["kind"]: cls for cls in (SlidingMode, PD, SuperTwisting)}
 if set(_CLASSES) != set(LAWS):  # a law registered in the core but given no class here
     raise RuntimeError(f"hauv.control has no class for the core's laws {sorted(set(LAWS) - set(_CLASSES))}")
 

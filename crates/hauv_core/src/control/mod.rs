@@ -4,10 +4,12 @@
 pub mod law;
 pub mod pd;
 pub mod smc;
+pub mod super_twisting;
 
 pub use law::{BuiltinLaw, LawInfo, Param, Value, Values};
 pub use pd::Pd;
 pub use smc::SlidingMode;
+pub use super_twisting::SuperTwisting;
 
 use crate::dynamics::{Plant, Vehicle};
 use crate::error::{HauvError, Result};
@@ -211,11 +213,11 @@ macro_rules! builtin_laws {
     };
 }
 
-builtin_laws!(SlidingMode, Pd);
+builtin_laws!(SlidingMode, Pd, SuperTwisting);
 
 impl ControllerSpec {
     /// What `build` accepts, for its error message (a unit test checks it against `LAWS`).
-    const KINDS: &'static str = "\"sliding_mode\" (\"smc\"), \"pd\"";
+    const KINDS: &'static str = "\"sliding_mode\" (\"smc\"), \"pd\", \"super_twisting\" (\"sta\")";
 
     /// The force of a memoryless evaluation (the law's initial state), for a caller's loop.
     pub fn force_once(
@@ -348,6 +350,6 @@ mod tests {
                 }
             }
         }
-        assert!(ControllerSpec::build("lqr", |_| None).unwrap_err().to_string().contains("sliding_mode"));
+        assert!(ControllerSpec::build("lqr", |_| None).unwrap_err().to_string().contains("super_twisting"));
     }
 }
