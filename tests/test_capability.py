@@ -247,3 +247,17 @@ def test_reproduce_puts_the_paper_currents_on_the_envelope():
         assert got["share_of_intact"] == got["speed_mps"] / cap.speed.min()
     # The paper's currents sit inside the intact envelope but beyond the worst failure's.
     assert out["simulation"]["share_of_intact"] < 1 < out["simulation"]["share_of_worst_failure"]
+
+
+def test_clip_after_a_failure_that_leaves_a_singular_loop_holds_what_the_live_thrusters_can():
+    """Three thrusters, two pushing sideways and one fore-and-aft; with the bow one dead,
+    T P T+ is singular, yet a current from ahead needs surge only, which the stern-facing
+    one gives. Both allocations hold the speed at which the surge drag (docs/model.md,
+    holding force) equals its 100 N: x_uu V^2 + x_u V + 100 = 0."""
+    t = lambda x, a: hauv.Thruster(x=x, y=0.0, angle_deg=a, forward_max=100.0, reverse_max=100.0)  # noqa: E731
+    lay = hauv.ThrusterLayout.from_thrusters([t(0.3, 90.0), t(-0.3, 90.0), t(0.0, 0.0)])
+    p = hauv.VehicleParams()
+    closed_form = (p.x_u + np.sqrt(p.x_u**2 - 400.0 * p.x_uu)) / (-2.0 * p.x_uu)
+    for allocation in ("clip", "exact"):
+        cap = capability(thrusters=lay, directions_deg=[180.0], allocation=allocation, failed=[0])
+        np.testing.assert_allclose(cap.speed_failed[0], [closed_form], atol=2e-4)

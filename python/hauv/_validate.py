@@ -65,7 +65,7 @@ def index(name: str, value: Any) -> int:
     if isinstance(value, _NOT_NUMBERS) or not isinstance(value, (int, np.integer)):
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be an integer, got {type(value).__name__}")
     if not 0 <= int(value) < 2**32:
-        raise ParameterError(f"{name} = {value!r} is invalid: must be an index >= 0")
+        raise ParameterError(f"{name} = {value!r} is invalid: must be an index in [0, 2**32)")
     return int(value)
 
 

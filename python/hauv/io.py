@@ -231,6 +231,10 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
         preset = _preset(table, VEHICLE_PRESETS, "[vehicle]", source)
         table.pop("preset", None)
         changes["vehicle"] = _build(VehicleParams, {**dataclasses.asdict(preset), **table}, f"[vehicle] of {source}")
+        # A preset is the whole vehicle: its thrusters come with it unless the file gives
+        # its own (a BlueROV2's hull with the paper's 100 N thrusters overstated what it holds).
+        if "thrusters" not in config and "thruster" not in config:
+            changes["thrusters"] = LAYOUT_PRESETS[config["vehicle"].get("preset", "paper")]()
     if "thrusters" in config:
         table = dict(config["thrusters"])
         if "preset" in table:

@@ -122,7 +122,7 @@ def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: b
         g.add_argument("--controller", choices=CONTROLLERS, help=controller_help)
     add_law_options(g)
     g = parser.add_argument_group("thruster failures")
-    g.add_argument("--fault", type=float, nargs=2, action="append", metavar=("THRUSTER", "AT_S"),
+    g.add_argument("--fault", nargs=2, action="append", metavar=("THRUSTER", "AT_S"),
                    help="thruster THRUSTER (index from 0, as in hauv.ThrusterFault) fails at AT_S s; may be repeated")
     g.add_argument("--fault-remaining", type=float, metavar="FRACTION",
                    help="fraction of its limits a failed thruster keeps (default 0: dead)")
@@ -157,7 +157,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     _check_fault_options(args, given=bool(args.fault) or bool(getattr(args, "random_fault", None)))
     if args.fault:
         top["extra_faults"] = tuple(
-            ThrusterFault(thruster=_thruster_index(i, "--fault"), at=at, remaining=_remaining(args),
+            ThrusterFault(thruster=_thruster_index(i, "--fault"), at=_seconds(at, "--fault"), remaining=_remaining(args),
                           known_after=_known_after(args))
             for i, at in args.fault)
     return config.apply(base, cfg, source, current, **top)
@@ -184,11 +184,20 @@ def _known_after(args: argparse.Namespace) -> Optional[float]:
     return 0.5 if args.fault_known_after is None else args.fault_known_after
 
 
-def _thruster_index(value: float, option: str) -> int:
-    """A thruster index (from 0) given as a number on the command line."""
-    if not math.isfinite(value) or value != int(value) or value < 0:
-        raise ConfigError(f"{option}: thruster {value:g} is invalid: thruster indices are whole numbers from 0")
+def _thruster_index(value: str, option: str) -> int:
+    """A thruster index (from 0) as typed: digits only, as hauv.ThrusterFault takes an int
+    and refuses 1.0."""
+    if not re.fullmatch(r"[0-9]+", value.strip()):
+        raise ConfigError(f"{option}: thruster {value!r} is invalid: thruster indices are whole numbers from 0")
     return int(value)
+
+
+def _seconds(value: str, option: str) -> float:
+    """A time in s as typed."""
+    try:
+        return float(value)
+    except ValueError:
+        raise ConfigError(f"{option}: time {value!r} is invalid: must be a number of seconds") from None
 
 
 def _file(args: argparse.Namespace) -> dict:
@@ -275,6 +284,8 @@ def format_sweep_summary(results) -> str:
 def output_dir(path: str) -> Path:
     """The --out directory, created if missing and checked to be writable before any work
     starts, so that a bad path fails in a second rather than after the runs."""
+    if not path.strip():
+        raise UsageError("--out '' is invalid: give a directory (use --out . for the current one)")
     out = Path(path)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -310,6 +321,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     run = simulate(scenario, controller, allocation=args.allocation, seed=args.seed)
     print(f"{type(controller).__name__}, allocation {args.allocation!r}, seed {args.seed}, "
           f"{scenario.steps} steps of {scenario.dt:g} s{' (DIVERGED)' if run.diverged else ''}:")
+    print(f"  scenario: {scenario.describe()}")
     print(format_metrics(run.metrics))
     if out is None:
         return 0
@@ -383,7 +395,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     swept = time.perf_counter()
     print(f"Monte Carlo: {runs} runs per controller of {scenario.steps} steps of {scenario.dt:g} s, seed {args.seed}, "
           f"allocation {args.allocation!r}, uncertainty ±{100 * scenario.uncertainty:g} %"
-          + (f", on {args.scheduler}" if args.scheduler else "") + "\n")
+          + (f", on {args.scheduler}" if args.scheduler else ""))
+    print(f"scenario: {scenario.describe()}\n")
     print(format_sweep_summary(results), flush=True)
 
     from ..plotting import plot_error_vs_factors, plot_error_vs_fault, plot_montecarlo, plot_watch_circle, save
@@ -447,6 +460,11 @@ def cmd_capability(args: argparse.Namespace) -> int:
     from ..plotting import plot_capability, save
 
     sc = _capability_vehicle(args)
+    given = config.load(args.vehicle) if args.vehicle else {}
+    if given.get("fault"):
+        # A file's failures would otherwise be dropped without a word.
+        raise UsageError(f"{args.vehicle}: [[fault]] tables do not apply to hauv capability, which fails each "
+                         "thruster in turn itself (see --failed); remove them from the file")
     if args.method == "static":
         for name in ("controller", "allocation", "runs", "radius", "duration", "seed", "threads"):
             if getattr(args, name) is not None:
@@ -471,7 +489,7 @@ def cmd_capability(args: argparse.Namespace) -> int:
         caps = {allocation: capability(
             allocation=allocation, controller=controller, runs=runs,
             radius=1.0 if args.radius is None else args.radius,
-            duration=60.0 if args.duration is None else args.duration, dt=sc.dt, uncertainty=sc.uncertainty,
+            duration=(sc.duration if "duration" in given else 60.0) if args.duration is None else args.duration, dt=sc.dt, uncertainty=sc.uncertainty,
             current=sc.current, seed=0 if args.seed is None else args.seed, threads=args.threads, **common)}
     elapsed = time.perf_counter() - start
     for cap in caps.values():
@@ -528,7 +546,7 @@ def _add_capability(sub) -> None:
                    help="default exact (static computes both)")
     g.add_argument("--runs", type=int, help="Monte Carlo runs per probe (default 100)")
     g.add_argument("--radius", type=float, metavar="M", help="p95 of the max position error allowed (default 1)")
-    g.add_argument("--duration", type=float, metavar="S", help="run length (default 60)")
+    g.add_argument("--duration", type=float, metavar="S", help="run length (default: the --vehicle file's duration, else 60)")
     g.add_argument("--seed", type=int, help="default 0")
     g.add_argument("--threads", type=int)
     g = p.add_argument_group("output")
@@ -542,13 +560,17 @@ def cmd_design(args: argparse.Namespace) -> int:
     from ..engines import design
 
     base = _capability_vehicle(args)
+    # The file's uncertainty is the design's unless --uncertainty says otherwise.
+    uncertainty = base.uncertainty if args.uncertainty is None else args.uncertainty
     env = design.Envelope(max_position_error=args.max_position_error, max_heading_error_deg=args.max_heading_error,
                           max_speed=args.max_speed, max_yaw_rate=args.max_yaw_rate)
-    g = design.switching_gain(uncertainty=args.uncertainty, current_speed_max=args.current_speed_max,
+    g = design.switching_gain(uncertainty=uncertainty, current_speed_max=args.current_speed_max,
                               current_feedforward=not args.no_feedforward, envelope=env, lam=tuple(args.lam),
                               phi=tuple(args.phi), vehicle=base.vehicle)
     # Every input is checked before anything is printed.
     checks = [None] + ([validate.triple("check", tuple(args.check))] if args.check else [])
+    for beta in checks[1:]:
+        g.law(beta)  # its range, before anything is printed
     seed = validate.seed(args.seed)
     validate.count("samples", args.samples, 1, 1_000_000)
     ff = "measured (feed-forward)" if g.current_feedforward else "unmeasured"
@@ -557,6 +579,16 @@ def cmd_design(args: argparse.Namespace) -> int:
           f"|(u, v)| <= {env.max_speed:g} m/s, |r| <= {env.max_yaw_rate:g} rad/s, Lambda = {_fmt_triple(g.lam)}, "
           f"phi = {_fmt_triple(g.phi)}")
     print(g.table())
+    # The most force each axis can get from the thrusters, the others left free: a separable
+    # linear programme, each thruster at whichever of its limits pushes that axis more.
+    t, hi, lo = base.thrusters.matrix(), base.thrusters.forward_max, -base.thrusters.reverse_max
+    most = np.maximum(t * hi, t * lo).sum(axis=1)
+    # beta's x and y act in the earth frame, so at some heading along either body axis.
+    most[:2] = most[:2].min()
+    for axis, b, m, unit in zip(("x", "y", "psi"), g.beta, most, ("N", "N", "N m")):
+        if b > m:
+            print(f"note: beta_{axis} = {b:.4g} {unit} exceeds the {m:.4g} {unit} the thrusters can give on that "
+                  "axis at most: the law would saturate them, and the bound's premise fails")
     for beta in checks:
         print(g.check(beta, samples=args.samples, seed=seed))
     return 0
@@ -576,7 +608,8 @@ def _add_design(sub) -> None:
                     "a state where V rises, with the designed beta and with --check's.")
     _add_vehicle_options(p, "a vehicle file (its [vehicle] table is the nominal model)", "the vehicle")
     g = p.add_argument_group("what the gain must cover")
-    g.add_argument("--uncertainty", type=float, default=0.35, help="+- fraction per parameter (default %(default)g)")
+    g.add_argument("--uncertainty", type=float,
+                   help="+- fraction per parameter (default: the --vehicle file's uncertainty, else 0.35)")
     g.add_argument("--current-speed-max", type=float, default=0.6, metavar="M/S", help="default %(default)g")
     g.add_argument("--no-feedforward", action="store_true", help="the current is not measured")
     g.add_argument("--max-position-error", type=float, default=0.5, metavar="M", help="default %(default)g")

@@ -69,13 +69,19 @@ def clip_thrusts(layout: ThrusterLayout, tau: np.ndarray, dead: np.ndarray, weig
     a dead thruster's share is lost, nothing is redistributed) and a controller's feedback
     raises its command tau' until the thrusters deliver tau: T P T_W^+ tau' = tau, with P
     zeroing the dead thrusters. Where T P T_W^+ is invertible this gives one command, and
-    its thrusts U = P T_W^+ (T P T_W^+)^-1 tau; intact, U = T_W^+ tau itself."""
+    its thrusts U = P T_W^+ (T P T_W^+)^-1 tau; intact, U = T_W^+ tau itself. Where it is
+    singular (a failure leaves too few thrusters for every direction), tau is held if it lies
+    in its range: every command tau' that solves the loop then gives the same thrusts (the
+    live thrusters' columns are independent), and the least-squares one is taken."""
     pinv = np.column_stack([allocate(e, layout, method="pinv", weights=weights) for e in np.eye(3)])
     keep = np.diag((~np.asarray(dead, dtype=bool)).astype(float))
     loop = layout.matrix() @ keep @ pinv
-    if np.linalg.cond(loop) > 1e12:
-        return None
-    return keep @ pinv @ np.linalg.solve(loop, tau)
+    if np.linalg.cond(loop) <= 1e12:
+        return keep @ pinv @ np.linalg.solve(loop, tau)
+    command, *_ = np.linalg.lstsq(loop, tau, rcond=1e-12)
+    if np.max(np.abs(loop @ command - tau)) > FEASIBILITY_RTOL * max(1.0, float(np.max(np.abs(tau)))):
+        return None  # beyond what the live thrusters can push in any amount
+    return keep @ pinv @ command
 
 
 def can_deliver(layout: ThrusterLayout, tau: np.ndarray, lo: np.ndarray, hi: np.ndarray, allocation: str,
@@ -144,13 +150,18 @@ def _directions(directions_deg) -> np.ndarray:
 
 
 def _failures(failed, n: int) -> list:
-    """Which single failures to compute: "all" (default), None (intact only) or one index."""
+    """Which single failures to compute: "all" (default), None (intact only), one thruster
+    index or a list of them (each once, in the order given)."""
     if failed is None:
         return []
     if isinstance(failed, str):
         if failed != "all":
-            raise ParameterError(f"failed = {failed!r} is invalid: must be 'all', None or a thruster index")
+            raise ParameterError(f"failed = {failed!r} is invalid: must be 'all', None, a thruster index or a list of them")
         return list(range(n))
+    if isinstance(failed, (list, tuple, np.ndarray)):
+        if len(failed) == 0:
+            raise ParameterError("failed = [] is invalid: give None for the intact vehicle only")
+        return list(dict.fromkeys(count(f"failed[{i}]", f, 0, n - 1) for i, f in enumerate(failed)))
     return [count("failed", failed, 0, n - 1)]
 
 
@@ -193,8 +204,8 @@ def capability(
     position error within `radius` m. A diverged run counts as not holding. Every probe
     uses the same `seed`, so the same seed gives the same envelope.
 
-    failed: "all" (every single failure, the default), None (intact only) or one thruster
-    index. A failed thruster is dead from the start and known to the allocator.
+    failed: "all" (every single failure, the default), None (intact only), one thruster
+    index or a list of them (the single failures to compute). A failed thruster is dead from the start and known to the allocator.
 
     The time-domain options default to runs 100, radius 1 m, duration 60 s, dt 0.01 s,
     uncertainty 0.35, the paper's current statistics and seed 0; given with

@@ -444,6 +444,18 @@ def _sample(g: SwitchingGain, n: int, rng: np.random.Generator):
         e = (s + _rotate(psi, nu)) / lam
         return psi, nu, e, inside(e)
 
+    def near_from_position(m: int):
+        # The same layer, reached from the position error: where the envelope's speeds are
+        # so large that a velocity drawn first almost never leaves e inside it (max_speed
+        # 50 m/s gives |e| ~ 7 m against 0.5 m), e is drawn inside and nu follows from s.
+        psi = rng.uniform(-math.pi, math.pi, m)
+        rho, ang = P * np.sqrt(rng.uniform(0, 1, m)), rng.uniform(-math.pi, math.pi, m)
+        e = np.stack([rho * np.cos(ang), rho * np.sin(ang), rng.uniform(-H, H, m)], -1)
+        s = rng.choice([-1.0, 1.0], (m, 3)) * phi * (1.0 + 0.05 * rng.uniform(0, 1, (m, 3)))
+        nu = _rotate(psi, lam * e - s, sign=-1.0)
+        ok = (np.hypot(nu[:, 0], nu[:, 1]) <= U) & (np.abs(nu[:, 2]) <= Rr)
+        return psi, nu, e, ok
+
     def anywhere(m: int):
         psi, nu = rng.uniform(-math.pi, math.pi, m), velocities(m)
         rho, ang = P * np.sqrt(rng.uniform(0, 1, m)), rng.uniform(-math.pi, math.pi, m)
@@ -459,6 +471,8 @@ def _sample(g: SwitchingGain, n: int, rng: np.random.Generator):
                 raise ParameterError(f"phi = {g.phi}: too few states of the envelope lie outside the boundary layer "
                                      "to search; choose a smaller phi or a larger envelope")
             psi, nu, e, ok = draw(4 * (quota - have) + 64)
+            if draw is near and tries > 1 and not ok.any():
+                draw = near_from_position  # the velocity-first draw cannot reach this envelope
             psi, nu, e = psi[ok][:quota - have], nu[ok][:quota - have], e[ok][:quota - have]
             xs.append(np.c_[np.zeros((len(psi), 2)), psi, nu])
             ts.append(np.c_[e[:, :2], psi + e[:, 2]])

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from .. import _hauv
-from .._validate import HauvTypeError, angle_deg, instance, real, vector, keywords_checked
+from .._validate import HauvTypeError, ParameterError, angle_deg, instance, real, vector, keywords_checked
 from .current import Current
 from .faults import ThrusterFault
 from .thrusters import ThrusterLayout
@@ -50,6 +50,11 @@ class Scenario:
         object.__setattr__(self, "faults", faults)
         for name in ("duration", "dt", "uncertainty"):
             object.__setattr__(self, name, real(name, getattr(self, name)))
+        n = len(self.thrusters)
+        for i, f in enumerate(self.faults):
+            if f.thruster >= n:
+                raise ParameterError(f"faults[{i}].thruster = {f.thruster} is invalid: this layout has {n} thrusters, "
+                                     f"numbered 0 to {n - 1}")
         _hauv.check_scenario(self._spec())
 
     @classmethod
@@ -62,6 +67,20 @@ class Scenario:
         """Fig. 10: heading 0 -> 120 deg for 90 s, 1 knot (0.514 m/s) at 90 deg, +-35 %.
         The paper's SMC ran here without current feed-forward (the current was not measured)."""
         return cls(duration=90.0, target=(0.0, 0.0, 120.0), current=Current.gauss_markov(0.514, 90.0))
+
+    def describe(self) -> str:
+        """The scenario in one line, in the units it was given in (headings in degrees), so
+        that a heading typed in radians shows: what the command line echoes before a run."""
+        c = self.current
+        varies = "constant" if c.speed_sigma == 0 and c.direction_sigma_deg == 0 else "Gauss-Markov"
+
+        def pose(p) -> str:
+            return f"({p[0]:g} m, {p[1]:g} m, {p[2]:g} deg)"
+
+        faults = ", ".join(f"thruster {f.thruster} at {f.at:g} s" for f in self.faults) or "no failures"
+        return (f"{self.duration:g} s at dt = {self.dt:g} s, start {pose(self.start)}, target {pose(self.target)}, "
+                f"current {c.speed:g} m/s toward {c.direction_deg:g} deg ({varies}), uncertainty +-{100 * self.uncertainty:g} %, "
+                f"vehicle m = {self.vehicle.m:g} kg, {len(self.thrusters)} thrusters, {faults}")
 
     @property
     def steps(self) -> int:

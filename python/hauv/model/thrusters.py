@@ -96,6 +96,10 @@ class ThrusterLayout:
         if thrusters is not None:
             if any(v is not None for v in symmetric):
                 raise HauvTypeError("give either thrusters= or the symmetric layout's theta_deg, d_f, d_s, limit, not both")
+            # A set has no order, so the indices faults and plots name would be arbitrary.
+            if isinstance(thrusters, (set, frozenset)):
+                raise HauvTypeError("thrusters must be an ordered sequence of hauv.Thruster (a list or tuple), "
+                                    "not a set: thruster indices (faults, figures) follow its order")
             if isinstance(thrusters, (str, bytes, Thruster, dict)) or not hasattr(thrusters, "__iter__"):
                 raise HauvTypeError(f"thrusters must be a sequence of hauv.Thruster, got {type(thrusters).__name__}")
             try:
