@@ -14,7 +14,7 @@ also the current's earth-frame direction (from north toward east), as hauv.Curre
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Optional
 
 import numpy as np
@@ -27,7 +27,7 @@ from ..model.faults import ThrusterFault
 from ..model.scenario import Scenario
 from ..model.thrusters import ThrusterLayout, allocate
 from ..model.vehicle import Vehicle, VehicleParams
-from ..results.capability import BOW_SECTOR_DEG, Capability
+from ..results.capability import Capability
 from .montecarlo import monte_carlo
 
 METHODS = ("static", "simulate")

@@ -45,7 +45,6 @@ from typing import Optional
 
 import numpy as np
 
-from .. import _hauv
 from ..errors import ParameterError, ShapeError
 from .._validate import MAX_ANGLE_RAD, _real_array, count, finite_result, flag, instance, real, seed as _seed, triple, keywords_checked
 from ..model.control import LAWS, SlidingMode

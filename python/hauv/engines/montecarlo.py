@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from typing import Mapping, Optional
 
 import numpy as np
@@ -23,7 +22,7 @@ from ..model.control import LAW_NAMES, Controller, SlidingMode
 from ..model.faults import RandomFault
 from ..model.metrics import METRIC_NAMES
 from ..model.scenario import Scenario
-from ..results.montecarlo import PERCENTILES, Comparison, MonteCarloResult
+from ..results.montecarlo import Comparison, MonteCarloResult
 from .simulation import run_spec
 # Per-run results take about 200 bytes; beyond this a single call would need tens of GB.
 MAX_RUNS = 50_000_000

@@ -4,8 +4,6 @@ figures, their metrics and the comparison with what the paper reports."""
 from __future__ import annotations
 
 import functools
-import json
-import math
 import sys
 import time
 from pathlib import Path

@@ -9,7 +9,7 @@ horizontal one.
 from __future__ import annotations
 
 import string
-from typing import Iterable, Mapping, Optional, Sequence
+from typing import Any, Iterable, Mapping, Optional, Sequence
 
 from .._optional import require
 
@@ -29,6 +29,10 @@ from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormat
 from .._validate import HauvTypeError, ParameterError, flag, real  # noqa: E402
 from ..model.metrics import METRIC_NAMES  # noqa: E402
 from ..model.vehicle import FACTOR_NAMES  # noqa: E402
+
+# The results these functions draw, by what they hold (duck-typed): this layer sits below
+# hauv.results and imports none of it; the names are for the reader of a signature.
+Run = MonteCarloResult = Capability = Any
 
 HULL_LENGTH = 0.56  # m, along body x (paper: 560 x 750 mm hull)
 HULL_WIDTH = 0.75  # m, along body y

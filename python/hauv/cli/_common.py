@@ -1,0 +1,269 @@
+"""What the subcommands share: the options that describe a run (scenario, law, failures,
+allocation) and how they become a Scenario and a law, the vehicle options, --out."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+import tempfile
+from pathlib import Path
+from typing import Optional
+
+from .. import io as config
+from ..errors import ConfigError
+from ..model.control import LAWS
+from ..model.control import law_class as control_law_class
+from ..model.faults import ThrusterFault
+from ..model.metrics import METRIC_NAMES
+from ..model.scenario import Scenario
+from ..model.thrusters import ALLOCATION_METHODS
+
+
+class UsageError(Exception):
+    """Options that cannot be carried out: a missing optional dependency, an unreachable
+    Dask scheduler."""
+
+
+BASE_SCENARIOS = {"simulation": Scenario.paper_simulation, "experiment": Scenario.paper_experiment}
+# --controller takes a law's short name or its kind.
+CONTROLLERS = tuple(dict.fromkeys([i["short"] for i in LAWS.values()] + [i["kind"] for i in LAWS.values()]))
+
+
+def _law_options() -> dict:
+    """Each command-line option of the built-in laws' parameters (from the core's
+    definitions, `hauv.control.LAWS`): dest -> (the parameter, the laws that take it)."""
+    options: dict = {}
+    for info in LAWS.values():
+        for p in info["params"]:
+            options.setdefault(p["option"].replace("-", "_"), (p, []))[1].append(info)
+    return options
+
+
+LAW_OPTIONS = _law_options()
+
+
+def add_law_options(g) -> None:
+    """One option per parameter of the built-in laws, derived from their definitions."""
+    for dest, (p, infos) in LAW_OPTIONS.items():
+        laws = "/".join(i["short"].upper() for i in infos)
+        if p["kind"] == "axes":
+            defaults = {" ".join(f"{x:g}" for x in q["default"]) for i in infos for q in i["params"]
+                        if q["name"] == p["name"]}
+            g.add_argument(f"--{p['option'].replace('_', '-')}", dest=dest, type=float, nargs=3, metavar=("X", "Y", "PSI"),
+                           help=f"{laws}: {p['doc']}, {p['unit']} (default {' / '.join(sorted(defaults))})")
+        else:
+            g.add_argument(f"--{p['option']}", dest=dest, action="store_true", help=f"{laws}: {p['doc']}")
+# hauv montecarlo keeps about this many states per run for the watch circle.
+
+
+def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: bool = False) -> None:
+    """Options that describe a run: the scenario, the controller and the allocation.
+    Applied in this order: --scenario, then --config, then the individual options.
+    With `several_controllers`, --controller may be repeated (args.controller is then a
+    list, or None when not given)."""
+    g = parser.add_argument_group("scenario", "What to simulate. Positions in m, headings in deg (0 = north, 90 = east).")
+    g.add_argument("--scenario", choices=sorted(BASE_SCENARIOS), default="simulation",
+                   help="base scenario: 'simulation' = paper Figs. 5-8 (60 s, heading 0 -> 90 deg, 0.5 m/s "
+                        "current at 60 deg); 'experiment' = paper Fig. 10 (90 s, 0 -> 120 deg, 0.514 m/s at 90 deg). "
+                        "Default: %(default)s")
+    g.add_argument("--config", metavar="FILE.toml", type=Path,
+                   help="TOML file overriding the base scenario: top-level keys duration, dt, start, target, "
+                        "uncertainty; [vehicle] with hauv.VehicleParams fields or preset = 'bluerov2_heavy'; "
+                        "[[thruster]] tables with hauv.Thruster fields (x, y, angle_deg, forward_max, reverse_max, "
+                        "time_constant, rate_limit), or [thrusters] with theta_deg, d_f, d_s, limit or a preset; "
+                        "[[fault]] tables with hauv.ThrusterFault fields; [current] with hauv.Current fields "
+                        "(see hauv.config)")
+    g.add_argument("--duration", type=float, metavar="S", help="length of the run, s")
+    g.add_argument("--dt", type=float, metavar="S", help="integration and control step, s (paper: 0.01)")
+    g.add_argument("--uncertainty", type=float, metavar="U",
+                   help="model uncertainty: each plant parameter scaled by a random factor in [1-U, 1+U] "
+                        "(paper: 0.35; 0 = exact model)")
+    g.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "HEADING_DEG"),
+                   help="initial position (m north, m east) and heading (deg); the vehicle starts at rest")
+    g.add_argument("--target", type=float, nargs=3, metavar=("X", "Y", "HEADING_DEG"),
+                   help="position (m, m) and heading (deg) to hold")
+    g.add_argument("--current-speed", type=float, metavar="M_PER_S", help="mean current speed, m/s")
+    g.add_argument("--current-direction-deg", type=float, metavar="DEG",
+                   help="mean direction the current flows towards, deg from north")
+    g.add_argument("--constant-current", action="store_true",
+                   help="hold the current at its mean (no Gauss-Markov variation)")
+
+    g = parser.add_argument_group("controller", "How the vehicle is controlled. Gains are per axis (surge, sway, yaw).")
+    controller_help = ("the control law: " + ", ".join(f"'{i['short']}' = hauv.{i['name']}" for i in LAWS.values())
+                       + " (or its kind, as in a scenario file's [controller] table). Default: smc, or the "
+                         "--config file's [controller]")
+    if several_controllers:
+        g.add_argument("--controller", choices=CONTROLLERS, action="append",
+                       help=controller_help + ". Repeat it to compare controllers on the same draws "
+                                              "(--controller smc --controller pd)")
+    else:
+        g.add_argument("--controller", choices=CONTROLLERS, help=controller_help)
+    add_law_options(g)
+    g = parser.add_argument_group("thruster failures")
+    g.add_argument("--fault", nargs=2, action="append", metavar=("THRUSTER", "AT_S"),
+                   help="thruster THRUSTER (index from 0, as in hauv.ThrusterFault) fails at AT_S s; may be repeated")
+    g.add_argument("--fault-remaining", type=float, metavar="FRACTION",
+                   help="fraction of its limits a failed thruster keeps (default 0: dead)")
+    g.add_argument("--fault-known-after", type=float, metavar="S",
+                   help="seconds after the failure from which the allocator knows of it (default 0.5)")
+    g.add_argument("--fault-never-known", action="store_true",
+                   help="the allocator never learns of failures")
+    g = parser.add_argument_group("allocation")
+    g.add_argument("--allocation", choices=ALLOCATION_METHODS, default="exact",
+                   help="thrust allocation: 'pinv' = pseudo-inverse ignoring limits, 'clip' = pseudo-inverse "
+                        "then each thruster clipped to its limit, 'exact' = saturation-aware (delivers the "
+                        "commanded force whenever the thrusters can). Default: %(default)s")
+
+
+def add_seed_option(parser, help: Optional[str] = None) -> None:
+    parser.add_argument("--seed", type=int, default=0,
+                        help=help or "seed of the random model-uncertainty draw and current; the same seed gives "
+                                     "the same run (default 0)")
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The Scenario the options describe: base, then --config, then individual options."""
+    base = BASE_SCENARIOS[args.scenario]()
+    cfg = _file(args)
+    source = f"{args.config} or the options" if args.config else "the options"
+    current = {field: getattr(args, option)
+               for option, field in (("current_speed", "speed"), ("current_direction_deg", "direction_deg"))
+               if getattr(args, option) is not None}
+    if args.constant_current:
+        current.update(speed_sigma=0.0, direction_sigma_deg=0.0)
+    top = {name: getattr(args, name) for name in config.TOP_KEYS if getattr(args, name) is not None}
+    _check_fault_options(args, given=bool(args.fault) or bool(getattr(args, "random_fault", None)))
+    if args.fault:
+        top["extra_faults"] = tuple(
+            ThrusterFault(thruster=_thruster_index(i, "--fault"), at=_seconds(at, "--fault"), remaining=_remaining(args),
+                          known_after=_known_after(args))
+            for i, at in args.fault)
+    return config.apply(base, cfg, source, current, **top)
+
+
+def _check_fault_options(args: argparse.Namespace, given: bool) -> None:
+    """The failure's options describe a --fault or --random-fault; alone they would be ignored."""
+    if not given:
+        for option in ("fault_remaining", "fault_known_after", "fault_never_known"):
+            if getattr(args, option) not in (None, False):
+                raise UsageError(f"--{option.replace('_', '-')} describes a failure: give --fault "
+                                 "(or, for hauv montecarlo, --random-fault) with it")
+    if args.fault_never_known and args.fault_known_after is not None:
+        raise UsageError("--fault-never-known and --fault-known-after contradict each other")
+
+
+def _remaining(args: argparse.Namespace) -> float:
+    return 0.0 if args.fault_remaining is None else args.fault_remaining
+
+
+def _known_after(args: argparse.Namespace) -> Optional[float]:
+    if args.fault_never_known:
+        return None
+    return 0.5 if args.fault_known_after is None else args.fault_known_after
+
+
+def _thruster_index(value: str, option: str) -> int:
+    """A thruster index (from 0) as typed: digits only, as hauv.ThrusterFault takes an int
+    and refuses 1.0."""
+    if not re.fullmatch(r"[0-9]+", value.strip()):
+        raise ConfigError(f"{option}: thruster {value!r} is invalid: thruster indices are whole numbers from 0")
+    return int(value)
+
+
+def _seconds(value: str, option: str) -> float:
+    """A time in s as typed."""
+    try:
+        return float(value)
+    except ValueError:
+        raise ConfigError(f"{option}: time {value!r} is invalid: must be a number of seconds") from None
+
+
+def _file(args: argparse.Namespace) -> dict:
+    """The --config file, loaded once."""
+    if not hasattr(args, "_loaded_config"):
+        args._loaded_config = config.load(args.config) if args.config else {}
+    return args._loaded_config
+
+
+def file_controller(args: argparse.Namespace):
+    """The law of the --config file's [controller] table, or None."""
+    return config.controller(_file(args), str(args.config)) if args.config else None
+
+
+def controller_names(args: argparse.Namespace) -> list:
+    """The controllers to run, in the order given, each once: --controller's, else the
+    file's [controller], else the paper's SMC."""
+    given = args.controller if isinstance(args.controller, list) else [args.controller] if args.controller else []
+    if given:
+        return list(dict.fromkeys(given))
+    law = file_controller(args)
+    return [law._info["short"] if law is not None else "smc"]
+
+
+def controller_from_args(args: argparse.Namespace, kind: Optional[str] = None):
+    """The law `kind` (default: the only one `controller_names` gives) with the gains
+    the options give; the --config file's [controller] is the base when it is that law."""
+    kind = kind or controller_names(args)[0]
+    cls = control_law_class(kind)
+    base = file_controller(args)
+    changes = {}
+    for dest, (p, infos) in LAW_OPTIONS.items():
+        value = getattr(args, dest)
+        if any(i["name"] == cls.__name__ for i in infos) and value not in (None, False):
+            changes[p["name"]] = tuple(value) if p["kind"] == "axes" else not p["default"]
+    law = base if isinstance(base, cls) else cls()
+    return dataclasses.replace(law, **changes)
+
+
+def check_controller_options(args: argparse.Namespace, kinds) -> None:
+    """Refuse gains for controllers that are not run (--kp with only the SMC, say)."""
+    run = {control_law_class(k).__name__ for k in kinds}
+    for dest, (p, infos) in LAW_OPTIONS.items():
+        if getattr(args, dest) not in (None, False) and not any(i["name"] in run for i in infos):
+            owners = ", ".join(f"--controller {i['short']}" for i in infos)
+            raise UsageError(f"--{p['option'].replace('_', '-')} is an option of {owners}, "
+                             f"which is not run here (controllers: {', '.join(kinds)})")
+
+
+def controller_spec(controller) -> dict:
+    """A controller as plain data for JSON: its kind and gains."""
+    return {"kind": type(controller).__name__, **dataclasses.asdict(controller)}
+
+
+def format_metrics(metrics: dict) -> str:
+    width = max(map(len, METRIC_NAMES))
+    return "\n".join(f"  {name.ljust(width)}  {metrics[name]:.6g}" for name in METRIC_NAMES)
+
+
+def output_dir(path: str) -> Path:
+    """The --out directory, created if missing and checked to be writable before any work
+    starts, so that a bad path fails in a second rather than after the runs."""
+    if not path.strip():
+        raise UsageError("--out '' is invalid: give a directory (use --out . for the current one)")
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        raise UsageError(f"--out {path!r} is not a directory hauv can write to: "
+                         f"{exc.strerror or exc}") from exc
+    return out
+
+
+def _capability_vehicle(args: argparse.Namespace) -> Scenario:
+    """The vehicle, thrusters, current statistics and uncertainty a capability study uses:
+    --preset's, then --vehicle's file."""
+    base = Scenario(vehicle=config.VEHICLE_PRESETS[args.preset](), thrusters=config.LAYOUT_PRESETS[args.preset]())
+    if args.vehicle is None:
+        return base
+    return config.apply(base, config.load(args.vehicle), str(args.vehicle))
+
+
+def _add_vehicle_options(p, file_help: str, what: str) -> None:
+    """--vehicle FILE and --preset, which `_capability_vehicle` reads."""
+    g = p.add_argument_group("vehicle")
+    g.add_argument("--vehicle", metavar="FILE.toml", help=file_help)
+    g.add_argument("--preset", choices=tuple(config.VEHICLE_PRESETS), default="paper",
+                   help=what + " the file starts from (default %(default)s)")

@@ -1,0 +1,175 @@
+"""`hauv montecarlo`: many runs under random model uncertainty and currents, per controller."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import time
+
+from .._version import __version__
+from ..io import write_json
+from ..model.faults import RandomFault
+from ..model.metrics import METRIC_NAMES
+from ._common import (UsageError, _known_after, _remaining, add_scenario_options, add_seed_option,
+                      check_controller_options, controller_from_args, controller_names, controller_spec, output_dir,
+                      scenario_from_args)
+
+WATCH_CIRCLE_SAMPLES = 200
+WATCH_CIRCLE_BUDGET = 2_000_000
+SCHEDULER_TIMEOUT_S = 5.0
+
+
+def format_sweep_summary(results) -> str:
+    """The table `hauv montecarlo` prints: percentiles and max of every metric per
+    controller (over the runs that did not diverge), then failure rate and speed."""
+    summaries = {name: res.summary() for name, res in results.items()}
+    mw, cw = max(map(len, METRIC_NAMES)), max(len("controller"), *map(len, results))
+    cols = ("p5", "p50", "p95", "max")
+    lines = [f"  {'metric'.ljust(mw)}  {'controller'.ljust(cw)}" + "".join(f"{c:>11}" for c in cols)]
+    for metric in METRIC_NAMES:
+        for i, (name, summary) in enumerate(summaries.items()):
+            row = summary[metric]
+            lines.append(f"  {(metric if i == 0 else '').ljust(mw)}  {name.ljust(cw)}"
+                         + "".join(f"{row[c]:>11.4g}" for c in cols))
+    lines.append("")
+    lines.append(f"  {'controller'.ljust(cw)}  {'failure rate':>12}  {'diverged':>12}  {'elapsed':>9}  {'runs/s':>9}")
+    for name, res in results.items():
+        diverged = int(res.metrics["diverged"].sum())
+        lines.append(f"  {name.ljust(cw)}  {100 * res.failure_rate:>11.2f}%  {f'{diverged}/{res.runs}':>12}  "
+                     f"{res.elapsed_s:>8.2f}s  {res.runs / res.elapsed_s:>9.0f}")
+    return "\n".join(lines)
+
+
+# --- subcommands ------------------------------------------------------------------------
+
+
+def _connect(address: str):
+    """A dask.distributed Client of the scheduler at `address`, or a UsageError saying why not."""
+    try:
+        from dask.distributed import Client
+    except ImportError as exc:
+        raise UsageError("--scheduler needs dask.distributed, which is not installed; "
+                         "install it with: pip install 'hauv[distributed]'") from exc
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, ValueError, TypeError) as exc:  # unreachable (OSError, incl. timeouts) or malformed
+        raise UsageError(f"cannot connect to the Dask scheduler at {address!r} "
+                         f"(waited up to {SCHEDULER_TIMEOUT_S:g} s): {exc}") from exc
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    from .._validate import count
+    from .._validate import seed as check_seed
+    from ..engines.montecarlo import compare
+
+    names = controller_names(args)
+    check_controller_options(args, names)
+    scenario = scenario_from_args(args)
+    controllers = {name: controller_from_args(args, name) for name in names}
+    # Check every number before connecting to a cluster or starting minutes of work.
+    runs = count("runs", args.runs, 1)
+    check_seed(args.seed)
+    threads = None if args.threads is None else count("threads", args.threads, 1)
+    if args.keep_every is None:
+        # About WATCH_CIRCLE_SAMPLES states per run, fewer for huge sweeps so that the kept
+        # paths stay near WATCH_CIRCLE_BUDGET states (~100 MB) in all.
+        per_run = max(2, min(WATCH_CIRCLE_SAMPLES, WATCH_CIRCLE_BUDGET // runs))
+        keep_every = max(1, scenario.steps // per_run)
+    else:
+        keep_every = count("keep_every", args.keep_every, 0) or None
+    random_fault = None
+    if args.random_fault:
+        random_fault = RandomFault(at=tuple(args.random_fault), remaining=_remaining(args),
+                                   known_after=_known_after(args))
+    out = output_dir(args.out)
+
+    start = time.perf_counter()
+    client = _connect(args.scheduler) if args.scheduler else None
+    try:
+        results = compare(scenario, controllers, runs=runs, seed=args.seed, allocation=args.allocation,
+                          threads=threads, client=client, progress=not args.no_progress, keep_every=keep_every,
+                          random_fault=random_fault)
+    finally:
+        if client is not None:
+            client.close()
+    swept = time.perf_counter()
+    print(f"Monte Carlo: {runs} runs per controller of {scenario.steps} steps of {scenario.dt:g} s, seed {args.seed}, "
+          f"allocation {args.allocation!r}, uncertainty ±{100 * scenario.uncertainty:g} %"
+          + (f", on {args.scheduler}" if args.scheduler else ""))
+    print(f"scenario: {scenario.describe()}\n")
+    print(format_sweep_summary(results), flush=True)
+
+    from ..plotting import plot_error_vs_factors, plot_error_vs_fault, plot_montecarlo, plot_watch_circle, save
+
+    df = results.to_pandas().reset_index()  # columns controller and run, then run_seed, metrics, factors
+    df.to_parquet(out / "runs.parquet", index=False)
+    df.to_csv(out / "runs.csv", index=False)
+    options = {
+        "runs": runs, "seed": args.seed, "allocation": args.allocation, "keep_every": keep_every,
+        "threads": threads, "scheduler": args.scheduler, "base_scenario": args.scenario,
+        "random_fault": None if random_fault is None else dataclasses.asdict(random_fault),
+        "config": None if args.config is None else str(args.config),
+    }
+    write_json(out / "summary.json", {
+        "controllers": {
+            name: {"controller": controller_spec(res.controller), **res.summary(),
+                   "elapsed_s": res.elapsed_s, "runs_per_s": res.runs / res.elapsed_s}
+            for name, res in results.items()
+        },
+        "scenario": dataclasses.asdict(scenario),
+        "options": options,
+        "hauv_version": __version__,
+    })
+    figures = {"ecdf.png": functools.partial(plot_montecarlo, results),
+               "watch_circle.png": functools.partial(plot_watch_circle, results)}
+    figures.update({f"error_vs_factors_{name}.png": functools.partial(plot_error_vs_factors, res)
+                    for name, res in results.items()})
+    if random_fault is not None:
+        figures.update({f"error_vs_fault_{name}.png": functools.partial(plot_error_vs_fault, res)
+                        for name, res in results.items()})
+    for file, make in figures.items():
+        save(make(), out / file)
+    print(f"\nwrote to {out.resolve()}/ (sweeps {swept - start:.1f} s, then files and figures "
+          f"{time.perf_counter() - swept:.1f} s):")
+    for file in ("runs.parquet", "runs.csv", "summary.json", *figures):
+        print(f"  {file}")
+    return 0
+
+
+def add(sub) -> None:
+    p = sub.add_parser(
+        "montecarlo", help="run many simulations under random model uncertainty and currents (robustness study)",
+        description="Run the scenario many times: each run draws its own plant (every uncertain vehicle "
+                    "parameter scaled by a random factor in [1-U, 1+U], see --uncertainty) and its own current, "
+                    "and is reduced to its metrics. Several --controller options see the same draws run by run. "
+                    "Prints percentiles of each metric and the failure (divergence) rate per controller, and "
+                    "writes per-run tables, summary.json and figures to --out. Run i is reproducible on its own: "
+                    "'hauv simulate --seed RUN_SEED' with the same scenario options, RUN_SEED from the run_seed "
+                    "column of runs.csv.")
+    add_scenario_options(p, several_controllers=True)
+    g = p.add_argument_group("sweep and output")
+    g.add_argument("--runs", type=int, default=1000, metavar="N",
+                   help="number of runs (random draws) per controller (default %(default)s)")
+    add_seed_option(g, help="seed of the sweep: run i draws from a run seed derived from (seed, i) alone, so "
+                            "results do not depend on --threads or --scheduler (default 0)")
+    g.add_argument("--threads", type=int, metavar="N",
+                   help="threads on this machine (default: every core); with --scheduler, threads per Dask task")
+    g.add_argument("--keep-every", type=int, metavar="N",
+                   help="keep every N-th step of each run's trajectory for watch_circle.png (default: about "
+                        f"{WATCH_CIRCLE_SAMPLES} samples per run, fewer beyond {WATCH_CIRCLE_BUDGET // WATCH_CIRCLE_SAMPLES:,} runs "
+                        f"to keep {WATCH_CIRCLE_BUDGET:,} states in all; "
+                        "0 = keep none, to save memory on very large sweeps)")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786 (needs pip install 'hauv[distributed]' "
+                        f"here and hauv on the workers; gives up after {SCHEDULER_TIMEOUT_S:g} s if unreachable)")
+    g.add_argument("--random-fault", type=float, nargs=2, metavar=("FROM_S", "TO_S"),
+                   help="give every run one thruster failure, the thruster and the time (uniform in "
+                        "[FROM_S, TO_S]) drawn from its run seed; --fault-remaining and --fault-known-after "
+                        "apply; writes error_vs_fault_<controller>.png")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    g.add_argument("--out", required=True, metavar="DIR",
+                   help="directory (created if missing) for runs.parquet and runs.csv (one row per controller "
+                        "and run: run seed, metrics, diverged, the 13 uncertainty factors), summary.json, "
+                        "ecdf.png, watch_circle.png and error_vs_factors_<controller>.png")
+    p.set_defaults(func=cmd_montecarlo)

@@ -1,0 +1,56 @@
+"""`hauv simulate`: one run, its metrics, and with --out its table, metrics.json and figure."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from ..engines.simulation import simulate
+from ..io import write_json
+from ._common import (UsageError, add_scenario_options, add_seed_option, check_controller_options, controller_from_args,
+                      controller_names, controller_spec, format_metrics, output_dir, scenario_from_args)
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    check_controller_options(args, controller_names(args))
+    if args.out is None and args.format is not None:
+        raise UsageError("--format applies to the files --out writes: give --out DIR too")
+    scenario, controller = scenario_from_args(args), controller_from_args(args)
+    out = None if args.out is None else output_dir(args.out)
+    run = simulate(scenario, controller, allocation=args.allocation, seed=args.seed)
+    print(f"{type(controller).__name__}, allocation {args.allocation!r}, seed {args.seed}, "
+          f"{scenario.steps} steps of {scenario.dt:g} s{' (DIVERGED)' if run.diverged else ''}:")
+    print(f"  scenario: {scenario.describe()}")
+    print(format_metrics(run.metrics))
+    if out is None:
+        return 0
+    from ..plotting import plot_run, save
+
+    fmt = args.format or "csv"
+    table = out / f"run.{fmt}"
+    df = run.to_pandas()
+    if fmt == "csv":
+        df.to_csv(table)
+    else:
+        df.to_parquet(table)
+    write_json(out / "metrics.json", {
+        "metrics": run.metrics, "diverged": run.diverged, "seed": run.seed, "allocation": run.allocation,
+        "controller": controller_spec(controller), "scenario": dataclasses.asdict(scenario),
+    })
+    save(plot_run(run), out / "run.png")
+    print(f"wrote {table}, {out / 'metrics.json'}, {out / 'run.png'}")
+    return 0
+
+
+def add(sub) -> None:
+    p = sub.add_parser(
+        "simulate", help="simulate one station-keeping run and print its metrics",
+        description="Simulate one closed-loop run and print its metrics (position errors in m, heading error "
+                    "in deg over the second half of the run, thrust in N). With --out, also write the time "
+                    "series, metrics.json and a figure.")
+    add_scenario_options(p)
+    g = p.add_argument_group("run and output")
+    add_seed_option(g)
+    g.add_argument("--out", metavar="DIR", help="directory for run.csv/run.parquet, metrics.json and run.png")
+    g.add_argument("--format", choices=("csv", "parquet"),
+                   help="format of the time series (one row per sample; default csv)")
+    p.set_defaults(func=cmd_simulate)
