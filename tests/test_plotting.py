@@ -278,3 +278,50 @@ def test_capability_plot_has_the_bow_up_starboard_right_and_the_envelopes_data()
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
     assert legend == ["exact: intact", "exact: worst single failure", "clip: intact", "clip: worst single failure"]
     plt.close(fig)
+
+
+def test_forces_mark_each_failure_and_each_thrusters_own_limits():
+    """Read back from the artists: a vertical line at the failure time in every panel of
+    the forces group, and a dotted line at thruster 0's own 60 N limit in its colour."""
+    import dataclasses
+
+    t = hauv.ThrusterLayout.paper().thrusters
+    lay = hauv.ThrusterLayout.from_thrusters([dataclasses.replace(t[0], forward_max=60.0), *t[1:]])
+    sc = hauv.Scenario.paper_simulation().replace(duration=4.0, thrusters=lay,
+                                                  faults=(hauv.ThrusterFault(thruster=2, at=1.5),))
+    fig = hauv.simulate(sc).plot(panels=("forces",))
+    axes = [ax for ax in fig.axes if ax.get_lines()]
+    assert len(axes) == 3
+    def at(line, values) -> bool:
+        return len(line.get_xdata()) == 2 and np.allclose(values(line), [1.5, 1.5])
+
+    for ax in axes:
+        assert any(at(line, lambda ln: ln.get_xdata()) for line in ax.get_lines())
+    thrust_ax = axes[2]
+    u0 = next(line for line in thrust_ax.get_lines() if line.get_label() == "$U_0$")
+    own = [line for line in thrust_ax.get_lines() if line.get_linestyle() == ":"
+           and len(line.get_ydata()) == 2 and np.allclose(line.get_ydata(), [60.0, 60.0])]
+    assert own and own[0].get_color() == u0.get_color()
+    assert any("thruster 2 fails" in text.get_text() for text in axes[0].texts)
+    assert any("largest limit" in text.get_text() for text in thrust_ax.get_legend().get_texts())
+    plt.close(fig)
+
+
+def test_the_hull_drawn_is_the_vehicle_in_use():
+    """The paper's layout gives the paper's 0.56 x 0.75 m hull; a BlueROV2's is the box
+    around its own thrusters (read back from the drawn polygons' side lengths)."""
+    from hauv.plotting.figures import HULL_MARGIN, hull_size
+
+    assert hull_size(hauv.ThrusterLayout.paper()) == pytest.approx((plotting.HULL_LENGTH, plotting.HULL_WIDTH))
+    lay = hauv.ThrusterLayout.bluerov2_heavy()
+    xs, ys = np.array([t.x for t in lay.thrusters]), np.array([t.y for t in lay.thrusters])
+    want = (2 * np.abs(xs).max() + 2 * HULL_MARGIN[0], 2 * np.abs(ys).max() + 2 * HULL_MARGIN[1])
+    sc = hauv.Scenario(duration=3.0, vehicle=hauv.VehicleParams.bluerov2_heavy(), thrusters=lay,
+                       current=hauv.Current.constant(0.1, 60.0))
+    fig = hauv.simulate(sc).plot(panels=("trajectory",))
+    hulls = [p for ax in fig.axes for p in ax.patches if isinstance(p, Polygon)]
+    assert hulls
+    v = hulls[0].get_xy()[:4]
+    sides = sorted(np.hypot(*(v[(i + 1) % 4] - v[i])) for i in range(4))
+    np.testing.assert_allclose(sides, sorted([want[0], want[0], want[1], want[1]]), rtol=1e-9)
+    plt.close(fig)

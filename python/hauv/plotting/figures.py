@@ -36,6 +36,9 @@ Run = MonteCarloResult = Capability = Any
 
 HULL_LENGTH = 0.56  # m, along body x (paper: 560 x 750 mm hull)
 HULL_WIDTH = 0.75  # m, along body y
+# The hull drawn for any vehicle: the box around its thrusters, this far beyond them
+# (the paper's hull around its thrusters at (+-0.2, +-0.3) m; hull_size checks it).
+HULL_MARGIN = (0.08, 0.075)  # m, ahead/astern and abeam
 HULL_SNAPSHOTS = 8  # at most; fewer when the vehicle barely moves (see _hull_poses)
 # A hull is drawn only where it has moved or turned this much from the ones drawn before
 # (the last one, half as much): closer outlines would print on top of each other.
@@ -66,15 +69,17 @@ def _series(ax, t, lines: Mapping[str, np.ndarray], ylabel: str, title: str, ref
 
 
 def _thrust_panel(ax, t, lines: Mapping[str, np.ndarray], hi: float, lo: Optional[float], title: str,
-                  distinct: bool = False) -> None:
+                  distinct: bool = False, largest: bool = False) -> None:
     """Thruster forces with the limits: the largest forward limit `hi` and, unless `lo` is
-    None (for |U|), the largest reverse limit `lo` (negative)."""
+    None (for |U|), the largest reverse limit `lo` (negative); `largest` says so in the
+    legend when the thrusters' limits differ."""
+    word = "largest limit" if largest else "limit"
     if lo is None:
-        refs = [(hi, f"limit {hi:g} N")]
+        refs = [(hi, f"{word} {hi:g} N")]
     elif lo == -hi:
-        refs = [(hi, f"limit ±{hi:g} N"), (lo, None)]
+        refs = [(hi, f"{word} ±{hi:g} N"), (lo, None)]
     else:
-        refs = [(hi, f"limits {hi:g} N, {lo:g} N"), (lo, None)]
+        refs = [(hi, f"{word}s {hi:g} N, {lo:g} N"), (lo, None)]
     _series(ax, t, lines, "thrust [N]", title, refs=refs, distinct=distinct)
     # Thrusters often sit at the limit: keep a band above it free for a one-row legend.
     ax.set_ylim(1.15 * lo if lo is not None else 0.0, 1.5 * hi)
@@ -192,14 +197,24 @@ def _hull_poses(run: Run) -> np.ndarray:
     return chosen[np.linspace(0, chosen.size - 1, min(chosen.size, HULL_SNAPSHOTS)).round().astype(int)]
 
 
-def _draw_hull(ax, x: float, y: float, psi: float, color) -> None:
-    """The hull rectangle at (x, y) with heading psi, and a line from its centre to the bow."""
+def hull_size(layout) -> tuple[float, float]:
+    """The (length, width) of the hull drawn for a vehicle with these thrusters, m: the box
+    around them, HULL_MARGIN beyond (0.56 x 0.75 m, the paper's hull, for its layout)."""
+    xs = np.array([t.x for t in layout.thrusters])
+    ys = np.array([t.y for t in layout.thrusters])
+    return (float(2 * np.max(np.abs(xs)) + 2 * HULL_MARGIN[0]), float(2 * np.max(np.abs(ys)) + 2 * HULL_MARGIN[1]))
+
+
+def _draw_hull(ax, x: float, y: float, psi: float, color, size=(HULL_LENGTH, HULL_WIDTH)) -> None:
+    """The hull rectangle (length, width = `size`) at (x, y) with heading psi, and a line from
+    its centre to the bow."""
+    length, width = size
     c, s = np.cos(psi), np.sin(psi)
-    bx = np.array([1, 1, -1, -1]) * HULL_LENGTH / 2
-    by = np.array([1, -1, -1, 1]) * HULL_WIDTH / 2
+    bx = np.array([1, 1, -1, -1]) * length / 2
+    by = np.array([1, -1, -1, 1]) * width / 2
     north, east = x + c * bx - s * by, y + s * bx + c * by
     ax.add_patch(Polygon(np.column_stack([east, north]), closed=True, fill=False, ec=color, lw=1.3))
-    ax.plot([y, y + s * HULL_LENGTH / 2], [x, x + c * HULL_LENGTH / 2], color=color, lw=1.3)
+    ax.plot([y, y + s * length / 2], [x, x + c * length / 2], color=color, lw=1.3)
 
 
 # --- panel groups: one per paper figure; each fills one subfigure and returns its panels
@@ -228,14 +243,15 @@ def _group_trajectory(sf, run: Run, hull: bool) -> list:
     ax = axes[1]
     idx = _hull_poses(run)
     norm, cmap = Normalize(run.t[0], run.t[-1]), plt.get_cmap("viridis")
+    size = hull_size(run.scenario.thrusters)
     for k in idx:
-        _draw_hull(ax, run.state[k, 0], run.state[k, 1], run.state[k, 2], cmap(norm(run.t[k])))
+        _draw_hull(ax, run.state[k, 0], run.state[k, 1], run.state[k, 2], cmap(norm(run.t[k])), size)
     ax.plot(run.state[:, 1], run.state[:, 0], "k-", lw=0.8)
     ax.plot(run.scenario.target[1], run.scenario.target[0], "k+", ms=14, mew=2)
     x_d, y_d, _ = run.scenario.target
-    reach = 0.6 + np.nanmax(run.position_error())
+    reach = 0.8 * max(size) + np.nanmax(run.position_error())
     ax.set(xlim=(y_d - reach, y_d + reach), ylim=(x_d - reach, x_d + reach))
-    _marine_axes(ax, f"hull {HULL_LENGTH:g} x {HULL_WIDTH:g} m at {len(idx)} times (line: bow)", "box")
+    _marine_axes(ax, f"hull {size[0]:.2g} x {size[1]:.2g} m at {len(idx)} times (line: bow)", "box")
     sf.colorbar(ScalarMappable(norm, cmap), ax=ax, label="time [s]")
     return axes
 
@@ -259,14 +275,37 @@ def _group_states(sf, run: Run, hull: bool) -> list:
     return list(axes)
 
 
+def _mark_failures(axes, scenario) -> None:
+    """A vertical line at each of the scenario's failures, labelled with its thruster."""
+    for f in scenario.faults:
+        for ax in axes:
+            ax.axvline(f.at, color="firebrick", ls="-.", lw=0.9, alpha=0.8)
+        axes[0].annotate(f"thruster {f.thruster} fails", (f.at, 0.0), xycoords=("data", "axes fraction"),
+                         xytext=(3, 4), textcoords="offset points", fontsize="small", color="firebrick")
+
+
+def _own_limits(ax, layout, lines) -> None:
+    """Each thruster's own limits, dotted in its line's colour, where they differ."""
+    fwd, rev = layout.forward_max, layout.reverse_max
+    if np.all(fwd == fwd[0]) and np.all(rev == rev[0]):
+        return  # the panel's one limit line says it all
+    for line, f, r in zip(lines, fwd, rev):
+        for value in (f, -r):
+            ax.axhline(value, color=line.get_color(), ls=":", lw=1.0)
+
+
 def _group_forces(sf, run: Run, hull: bool) -> list:
     ax_f, ax_n, ax_u = axes = sf.subplots(1, 3)
     _series(ax_f, run.t, {"X (surge)": run.tau[:, 0], "Y (sway)": run.tau[:, 1]}, "force [N]",
             "commanded force")
     _series(ax_n, run.t, {"N (yaw)": run.tau[:, 2]}, "moment [N m]", "commanded moment")
     hi, lo = _limits(run.scenario.thrusters)
-    _thrust_panel(ax_u, run.t, {f"$U_{i}$": run.thrust_actual[:, i] for i in range(run.thrust.shape[1])},
-                  hi, lo, "thruster forces (index from 0)")
+    n, lay = run.thrust.shape[1], run.scenario.thrusters
+    differ = not (np.all(lay.forward_max == lay.forward_max[0]) and np.all(lay.reverse_max == lay.reverse_max[0]))
+    _thrust_panel(ax_u, run.t, {f"$U_{i}$": run.thrust_actual[:, i] for i in range(n)},
+                  hi, lo, "thruster forces (index from 0)", largest=differ)
+    _own_limits(ax_u, run.scenario.thrusters, ax_u.get_lines()[:n])
+    _mark_failures(list(axes), run.scenario)
     return list(axes)
 
 
