@@ -107,3 +107,16 @@ def test_the_layers_contract_holds():
     out = subprocess.run([cmd, "--no-cache"], capture_output=True, text=True, timeout=300, cwd=root)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "0 broken" in out.stdout
+
+
+def test_one_version_everywhere():
+    """hauv.__version__ (python/hauv/_version.py) is pyproject's and the Rust workspace's."""
+    import pathlib
+
+    import hauv
+
+    tomllib = pytest.importorskip("tomllib" if sys.version_info >= (3, 11) else "tomli")
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    assert tomllib.loads((root / "pyproject.toml").read_text())["project"]["version"] == hauv.__version__
+    assert tomllib.loads((root / "Cargo.toml").read_text())["workspace"]["package"]["version"] == hauv.__version__
