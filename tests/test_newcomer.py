@@ -112,3 +112,13 @@ def test_a_files_field_error_names_the_file_and_the_table(tmp_path):
     f.write_text("[[fault]]\nthruster = 1\nat = 1.0\n[[fault]]\nthruster = 2\nat = -1.0\n")
     with pytest.raises(hauv.ParameterError, match=r"\[\[fault\]\] number 2 of .*bad\.toml.*at"):
         hauv.read_scenario(f)
+
+
+def test_messages_name_the_value_typed():
+    # A duration shorter than one step is named as the duration (it blamed dt).
+    with pytest.raises(hauv.ParameterError, match=r"^duration = 1e-300 s is shorter than dt = 0.01 s"):
+        hauv.Scenario(duration=1e-300)
+    # A huge integer is shown in exponent form, not as its 301 digits.
+    with pytest.raises(hauv.ParameterError, match=r"seed = 1\.000e300 is invalid") as err:
+        hauv.simulate(seed=10**300)
+    assert len(str(err.value)) < 100

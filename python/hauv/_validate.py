@@ -18,6 +18,15 @@ from .errors import ChoiceError, HauvError, HauvTypeError, ParameterError, Shape
 _NOT_NUMBERS = (bool, np.bool_, np.timedelta64, np.datetime64)
 
 
+def shown(value: Any) -> str:
+    """A value as an error message shows it: a whole number beyond 1e16 in exponent form
+    (10**300 would print as 301 digits), anything else as its repr."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and abs(int(value)) >= 10**16:
+        digits = len(str(abs(int(value))))
+        return f"{int(value) / 10 ** (digits - 1):.3f}e{digits - 1}" if digits < 400 else f"a {digits}-digit integer"
+    return repr(value)
+
+
 def real(name: str, value: Any) -> float:
     """A real number as a float. Booleans, strings, complex numbers, times and other objects
     are refused rather than converted (True is not 1.0 N, "100" is not 100 N)."""
@@ -27,7 +36,7 @@ def real(name: str, value: Any) -> float:
     try:
         return float(value)
     except OverflowError as exc:  # an int beyond 1.8e308
-        raise ParameterError(f"{name} = {value!r} is invalid: beyond the range of a double") from exc
+        raise ParameterError(f"{name} = {shown(value)} is invalid: beyond the range of a double") from exc
 
 
 def flag(name: str, value: Any) -> bool:
@@ -65,7 +74,7 @@ def index(name: str, value: Any) -> int:
     if isinstance(value, _NOT_NUMBERS) or not isinstance(value, (int, np.integer)):
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be an integer, got {type(value).__name__}")
     if not 0 <= int(value) < 2**32:
-        raise ParameterError(f"{name} = {value!r} is invalid: must be an index in [0, 2**32)")
+        raise ParameterError(f"{name} = {shown(value)} is invalid: must be an index in [0, 2**32)")
     return int(value)
 
 
@@ -107,7 +116,7 @@ def _real_array(name: str, value: Any) -> np.ndarray:
     try:
         return raw.astype(float)
     except OverflowError as exc:
-        raise ParameterError(f"{name} = {value!r} is invalid: beyond the range of a double") from exc
+        raise ParameterError(f"{name} = {shown(value)} is invalid: beyond the range of a double") from exc
 
 
 def vector(name: str, value: Any, n: int) -> np.ndarray:
@@ -166,7 +175,7 @@ def count(name: str, value: Any, minimum: int, maximum: Optional[int] = None) ->
     if isinstance(value, _NOT_NUMBERS) or not isinstance(value, (int, np.integer)):
         raise HauvTypeError(f"{name} = {value!r} is invalid: must be {allowed}, got {type(value).__name__}")
     if int(value) < minimum or (maximum is not None and int(value) > maximum):
-        raise ParameterError(f"{name} = {value!r} is invalid: must be {allowed}")
+        raise ParameterError(f"{name} = {shown(value)} is invalid: must be {allowed}")
     return int(value)
 
 
@@ -175,7 +184,7 @@ def seed(value: Any) -> int:
         raise HauvTypeError(f"seed = {value!r} is invalid: must be an integer in [0, 2**64), got {type(value).__name__}")
     v = int(value)
     if not 0 <= v < 2**64:
-        raise ParameterError(f"seed = {v} is invalid: must be an integer in [0, 2**64)")
+        raise ParameterError(f"seed = {shown(v)} is invalid: must be an integer in [0, 2**64)")
     return v
 
 

@@ -50,6 +50,10 @@ class Scenario:
         object.__setattr__(self, "faults", faults)
         for name in ("duration", "dt", "uncertainty"):
             object.__setattr__(self, name, real(name, getattr(self, name)))
+        if 0.0 < self.duration < self.dt:
+            # Named for both: which one was mistyped only the caller knows (1e-300 s is not a run).
+            raise ParameterError(f"duration = {self.duration!r} s is shorter than dt = {self.dt!r} s: a run needs at "
+                                 "least one step (duration >= dt)")
         n = len(self.thrusters)
         for i, f in enumerate(self.faults):
             if f.thruster >= n:
