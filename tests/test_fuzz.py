@@ -365,6 +365,8 @@ def kind_of(value, k: K) -> str:
             return "value"
         if is_int(value):
             return "ok" if 0 <= int(value) < k.n else "value"
+        if isinstance(value, (list, tuple)) and value and all(is_int(v) for v in value):  # single failures to compute
+            return "ok" if all(0 <= int(v) < k.n for v in value) else "value"
         return "grey" if is_grey(value) else "type"
     if b == "only":  # a parameter that does not apply: only its default is accepted
         d = k.choices[0]
@@ -684,7 +686,10 @@ def vec_of(s, n):
 smc_kwargs = st.fixed_dictionaries({"lam": triple_of(fl(1, 10)), "beta": triple_of(fl(0, 2)),
                                     "phi": triple_of(fl(0.05, 0.5)), "current_feedforward": st.booleans()})
 pd_kwargs = st.fixed_dictionaries({"kp": triple_of(fl(10, 300)), "kd": triple_of(fl(0, 300))})
-controllers = st.one_of(smc_kwargs.map(lambda kw: hauv.SlidingMode(**kw)), pd_kwargs.map(lambda kw: hauv.PD(**kw)))
+sta_kwargs = st.fixed_dictionaries({"lam": triple_of(fl(1, 10)), "k1": triple_of(fl(0, 60)), "k2": triple_of(fl(0, 100)),
+                                    "current_feedforward": st.booleans()})
+controllers = st.one_of(smc_kwargs.map(lambda kw: hauv.SlidingMode(**kw)), pd_kwargs.map(lambda kw: hauv.PD(**kw)),
+                        sta_kwargs.map(lambda kw: hauv.SuperTwisting(**kw)))
 
 
 @st.composite
@@ -1176,7 +1181,8 @@ def check_capability(cap, kw, caught) -> None:
     top = cap.max_speed
     assert finite(cap.speed) and np.all((cap.speed >= 0) & (cap.speed <= top)), cap.speed
     failed = kw.get("failed", "all")
-    rows = range(N) if isinstance(failed, str) else ([] if failed is None else [int(failed)])
+    rows = (range(N) if isinstance(failed, str) else [] if failed is None
+            else [int(f) for f in failed] if isinstance(failed, (list, tuple)) else [int(failed)])
     for i in range(N):
         if i in rows:
             # Only exact allocation is monotone: clipping's intact pseudo-inverse can saturate a

@@ -143,5 +143,24 @@ def test_the_cli_runs_the_files_controller(tmp_path, capsys):
 
 
 def test_the_core_refuses_a_parameter_the_law_does_not_have():
-    with pytest.raises(KeyError, match="lam"):
+    with pytest.raises(hauv.ParameterError, match="lam"):
         _hauv.ControlLaw(("pd", [("lam", [1.0, 1.0, 1.0])]), hauv.VehicleParams().to_list())
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_integrate_steps_only_a_laws_own_memory(kind):
+    """A law without memory (PD, the paper's sliding mode) leaves the caller's integral as
+    it is; one with memory steps it (and holds it when saturated)."""
+    law = _cls(kind)()
+    z, state = np.array([1.0, 2.0, 3.0]), [-0.1, 0.2, 0.0, 0.0, 0.0, 0.0]
+    stepped = law.integrate(z, state, dt=0.01)
+    np.testing.assert_array_equal(law.integrate(z, state, dt=0.01, saturated=True), z)
+    has_memory = kind == "super_twisting"
+    assert (not np.array_equal(stepped, z)) == has_memory
+
+
+def test_positional_arguments_are_checked_too():
+    with pytest.raises(hauv.HauvTypeError, match="at most 2"):
+        hauv.PD(1.0, 2.0, 3.0)
+    with pytest.raises(hauv.HauvTypeError, match="twice"):
+        hauv.PD(1.0, kp=2.0)

@@ -198,6 +198,12 @@ def keywords_checked(cls):
 
     @functools.wraps(init)
     def __init__(self, *args, **kwargs):
+        if len(args) > len(names):
+            raise HauvTypeError(f"{cls.__name__} takes at most {len(names)} arguments ({', '.join(names)}), "
+                                f"got {len(args)}")
+        for key in names[:len(args)]:
+            if key in kwargs:
+                raise HauvTypeError(f"{cls.__name__} got {key!r} twice: by position and by keyword")
         for key in kwargs:
             if key not in names:
                 close = difflib.get_close_matches(key, names, n=1)

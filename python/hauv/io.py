@@ -233,8 +233,8 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
         changes["vehicle"] = _build(VehicleParams, {**dataclasses.asdict(preset), **table}, f"[vehicle] of {source}")
         # A preset is the whole vehicle: its thrusters come with it unless the file gives
         # its own (a BlueROV2's hull with the paper's 100 N thrusters overstated what it holds).
-        if "thrusters" not in config and "thruster" not in config:
-            changes["thrusters"] = LAYOUT_PRESETS[config["vehicle"].get("preset", "paper")]()
+        if "preset" in config["vehicle"] and "thrusters" not in config and "thruster" not in config:
+            changes["thrusters"] = _preset(dict(config["vehicle"]), LAYOUT_PRESETS, "[vehicle]", source)
     if "thrusters" in config:
         table = dict(config["thrusters"])
         if "preset" in table:

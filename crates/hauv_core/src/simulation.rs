@@ -244,7 +244,7 @@ impl ClosedLoop {
     /// a generic caller (each observer type, each crate that runs a loop) would otherwise
     /// instantiate every kernel again.
     #[inline(never)]
-    pub fn run_pack(&self, simd: Simd, seeds: &[u64], obs: &mut dyn Observers) -> Vec<RunSummary> {
+    fn run_pack(&self, simd: Simd, seeds: &[u64], obs: &mut dyn Observers) -> Vec<RunSummary> {
         simd.run(Kernel { cl: self, seeds, obs })
     }
 

@@ -152,7 +152,11 @@ pub fn controller(c: &LawSpec) -> PyResult<ControllerSpec> {
     })
     .map_err(to_py)?;
     if let Some((name, _)) = values.iter().find(|(name, _)| !law.info().params.iter().any(|p| p.name == name)) {
-        return Err(pyo3::exceptions::PyKeyError::new_err(format!("{kind} has no parameter {name:?}")));
+        return Err(to_py(hauv_core::HauvError::Parameter {
+            name: "controller",
+            value: format!("{kind} with {name:?}"),
+            allowed: "only the law's own parameters (hauv.model.control.LAWS)",
+        }));
     }
     Ok(law)
 }

@@ -72,7 +72,8 @@ def _run(args: argparse.Namespace) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141  # 128 + SIGPIPE: what a shell reports for a writer whose pipe closed
     # Bad input, not bugs: hauv's errors name the bad value; anything else keeps its traceback.
-    except (HauvError, ConfigError, UsageError, OSError) as exc:
+    except (HauvError, ConfigError, UsageError, OSError, ImportError) as exc:
+        # ImportError: an optional dependency missing (its message names the pip install).
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -32,7 +32,7 @@ CONTROLLERS = tuple(dict.fromkeys([i["short"] for i in LAWS.values()] + [i["kind
 
 def _law_options() -> dict:
     """Each command-line option of the built-in laws' parameters (from the core's
-    definitions, `hauv.control.LAWS`): dest -> (the parameter, the laws that take it)."""
+    definitions, `hauv.model.control.LAWS`): dest -> (the parameter, the laws that take it)."""
     options: dict = {}
     for info in LAWS.values():
         for p in info["params"]:
@@ -54,7 +54,6 @@ def add_law_options(g) -> None:
                            help=f"{laws}: {p['doc']}, {p['unit']} (default {' / '.join(sorted(defaults))})")
         else:
             g.add_argument(f"--{p['option']}", dest=dest, action="store_true", help=f"{laws}: {p['doc']}")
-# hauv montecarlo keeps about this many states per run for the watch circle.
 
 
 def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: bool = False) -> None:
@@ -72,8 +71,8 @@ def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: b
                         "uncertainty; [vehicle] with hauv.VehicleParams fields or preset = 'bluerov2_heavy'; "
                         "[[thruster]] tables with hauv.Thruster fields (x, y, angle_deg, forward_max, reverse_max, "
                         "time_constant, rate_limit), or [thrusters] with theta_deg, d_f, d_s, limit or a preset; "
-                        "[[fault]] tables with hauv.ThrusterFault fields; [current] with hauv.Current fields "
-                        "(see hauv.config)")
+                        "[[fault]] tables with hauv.ThrusterFault fields; [current] with hauv.Current fields; "
+                        "[controller] with a law's kind and parameters (see hauv.io)")
     g.add_argument("--duration", type=float, metavar="S", help="length of the run, s")
     g.add_argument("--dt", type=float, metavar="S", help="integration and control step, s (paper: 0.01)")
     g.add_argument("--uncertainty", type=float, metavar="U",

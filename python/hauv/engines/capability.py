@@ -158,7 +158,7 @@ def _failures(failed, n: int) -> list:
         if failed != "all":
             raise ParameterError(f"failed = {failed!r} is invalid: must be 'all', None, a thruster index or a list of them")
         return list(range(n))
-    if isinstance(failed, (list, tuple, np.ndarray)):
+    if isinstance(failed, (list, tuple)) or (isinstance(failed, np.ndarray) and failed.ndim == 1):
         if len(failed) == 0:
             raise ParameterError("failed = [] is invalid: give None for the intact vehicle only")
         return list(dict.fromkeys(count(f"failed[{i}]", f, 0, n - 1) for i, f in enumerate(failed)))

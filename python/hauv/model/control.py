@@ -222,7 +222,7 @@ class SuperTwisting(_Law):
 
 _CLASSES = {cls._info["kind"]: cls for cls in (SlidingMode, PD, SuperTwisting)}
 if set(_CLASSES) != set(LAWS):  # a law registered in the core but given no class here
-    raise RuntimeError(f"hauv.control has no class for the core's laws {sorted(set(LAWS) - set(_CLASSES))}")
+    raise RuntimeError(f"hauv.model.control has no class for the core's laws {sorted(set(LAWS) - set(_CLASSES))}")
 
 #: The base class of the built-in laws (the own-law issue opens it to user laws).
 Controller = _Law

@@ -191,7 +191,7 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
     """Run the paper's four cases with one seed (the uncertainty draw and current), write
     the figures and metrics.json to out_dir, and return the nested metrics:
     {"simulation": {"smc": {...}}, "experiment": {"smc", "pd", "smc_clip"}, "seed",
-    "paper_comparison": rows of hauv.paper.compare}. NaN metrics become None."""
+    "paper_comparison": rows of hauv.paper.claims.compare}. NaN metrics become None."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()

@@ -70,6 +70,9 @@ pub trait Controller {
         *memory = self.advance(memory, step.state, step.target, step.dt, step.saturated());
     }
 
+    /// Whether the law keeps memory a caller's loop passes as three numbers (`integral`).
+    const MEMORY: bool = false;
+
     /// A caller's loop keeps a law's memory as three numbers (`integral` in Python): the
     /// memory they stand for. Memoryless laws ignore them.
     fn memory_from(&self, _integral: &Vector3<f64>) -> Self::State<f64> {
@@ -263,6 +266,9 @@ impl ControllerSpec {
         impl WithController for Advance<'_> {
             type Output = Vector3<f64>;
             fn call<C: Controller>(self, law: &C) -> Vector3<f64> {
+                if !C::MEMORY {
+                    return *self.0; // nothing to step: the caller's numbers stay as they are
+                }
                 law.memory_to(&law.advance(&law.memory_from(self.0), self.1, self.2, self.3, self.4))
             }
         }
@@ -329,9 +335,24 @@ mod tests {
             assert!(ControllerSpec::KINDS.contains(&format!("{:?}", info.kind)), "{} missing from KINDS", info.kind);
             assert!(ControllerSpec::KINDS.contains(&format!("{:?}", info.short)), "{} missing from KINDS", info.short);
         }
-        let names: Vec<&str> = ControllerSpec::LAWS.iter().flat_map(|i| [i.kind, i.short]).collect();
-        let unique: std::collections::BTreeSet<&str> = names.iter().copied().collect();
-        assert_eq!(unique.len(), names.len(), "two laws share a name: {names:?}");
+        // A law's kind and short name may coincide ("pd"); no name may belong to two laws.
+        let mut owner = std::collections::BTreeMap::new();
+        for info in ControllerSpec::LAWS {
+            for name in [info.kind, info.short] {
+                let first = *owner.entry(name).or_insert(info.kind);
+                assert_eq!(first, info.kind, "{name} names both {first} and {}", info.kind);
+            }
+        }
+    }
+
+    #[test]
+    fn a_memoryless_law_leaves_the_callers_integral_as_it_is() {
+        let z = Vector3::new(1.0, 2.0, 3.0);
+        let x = Vector6::new(0.1, -0.2, 0.3, 0.0, 0.0, 0.0);
+        let pd = ControllerSpec::build("pd", |_| None).unwrap();
+        assert_eq!(pd.advance(&z, &x, &Vector3::zeros(), 0.01, false), z);
+        let sta = ControllerSpec::build("sta", |_| None).unwrap();
+        assert_ne!(sta.advance(&z, &x, &Vector3::zeros(), 0.01, false), z);
     }
 
     #[test]

@@ -295,6 +295,8 @@ impl Controller for SlidingMode {
         self.integrate(z, state, target, dt, hold)
     }
 
+    const MEMORY: bool = true;
+
     fn memory_from(&self, integral: &Vector3<f64>) -> Vector3<f64> {
         *integral
     }

@@ -12,7 +12,8 @@
 //!
 //! Why it works: with the exact model, `sigma = R^T s` obeys `M sigma_dot = -(C + D) sigma -
 //! R^T v + rho`, rho the force the model misses (uncertainty, an unmeasured current). Per axis,
-//! with `m` that axis's entry of M, `s_dot = -(k1/m) |s|^(1/2) sign(s) - (w - rho)/m`: the
+//! with `m` that axis's entry of M and the coupling terms counted into rho (so its rate bound
+//! holds over an envelope of states), `s_dot = -(k1/m) |s|^(1/2) sign(s) - (w - rho)/m`: the
 //! super-twisting form, whose integral term w learns rho. Levant's sufficient condition for
 //! `s = s_dot = 0` in finite time, for `|rho_dot| <= L` (N/s; N m/s for yaw), reads in force
 //! units `k2 > L` and `k1^2 >= 4 m L (k2 + L) / (k2 - L)`. The control is continuous (only
@@ -20,8 +21,9 @@
 //! O(dt^2). Unlike the first-order law, a constant or slowly varying force the model misses
 //! leaves no steady offset: w converges to it.
 //!
-//! w is held on steps whose force the thrusters could not deliver (conditional
-//! integration, as the offset-free sliding mode does), so it cannot wind up at the limits.
+//! w is held on steps whose force the allocator could not deliver (conditional integration,
+//! as the offset-free sliding mode does), so it cannot wind up at the limits the allocator
+//! knows; `pinv`, which ignores them, never holds it.
 
 use super::law::{Bounds, BuiltinLaw, LawInfo, Param, Values};
 use super::smc::{model_force, SlidingMode, FEEDFORWARD, LAMBDA};
@@ -147,6 +149,8 @@ impl Controller for SuperTwisting {
         Vector3::from_fn(|i, _| w[i].select(hold, w[i] + k2[i] * sign(s[i]) * dt))
     }
 
+    const MEMORY: bool = true;
+
     fn memory_from(&self, integral: &Vector3<f64>) -> Vector3<f64> {
         *integral
     }
@@ -182,15 +186,15 @@ mod tests {
 
     #[test]
     fn the_switching_term_is_k1_sqrt_s_sign_s() {
-        // Off the surface, at rest in still water at heading 0: s = Lambda e, so the term
-        // beyond the model force is k1 |s|^(1/2) sign(s) per axis.
+        // Off the surface, at rest in still water at heading 0 (so R = I): s = Lambda e, and
+        // the term beyond the model force is k1 |s|^(1/2) sign(s) per axis.
         let sta = law();
         let e = Vector3::new(0.04, -0.09, 0.01);
-        let state = Vector6::new(-e.x, -e.y, -e.z, 0.0, 0.0, 0.0);
-        let zero = Vector3::zeros();
-        let tau = sta.force(Vehicle::paper().plant(), &zero, &state, &zero, &Vector2::zeros());
+        let state = Vector6::new(-e.x, -e.y, 0.0, 0.0, 0.0, 0.0);
+        let (zero, target) = (Vector3::zeros(), Vector3::new(0.0, 0.0, e.z));
+        let tau = sta.force(Vehicle::paper().plant(), &zero, &state, &target, &Vector2::zeros());
         let no_switching = SuperTwisting { k1: Vector3::zeros(), ..sta };
-        let model = no_switching.force(Vehicle::paper().plant(), &zero, &state, &zero, &Vector2::zeros());
+        let model = no_switching.force(Vehicle::paper().plant(), &zero, &state, &target, &Vector2::zeros());
         for i in 0..3 {
             let s = sta.lam[i] * e[i];
             approx::assert_relative_eq!(tau[i] - model[i], sta.k1[i] * s.abs().sqrt() * s.signum(), epsilon = 1e-9);
