@@ -130,7 +130,10 @@ impl Controller for SuperTwisting {
     ) -> Vector3<T> {
         let ss = self.surface().sliding_state(state, target, &Vector3::zeros());
         let k1: Vector3<T> = splat_matrix(&self.k1);
-        let v = Vector3::from_fn(|i, _| k1[i] * ss.s[i].simd_abs().simd_sqrt() * sign(ss.s[i]) + w[i]);
+        // Written out per axis, not with from_fn: its closure is compiled out of line, and
+        // every lane operation in it would run as a call (scripts/disasm_hot_loop.sh).
+        let term = |i: usize| k1[i] * ss.s[i].simd_abs().simd_sqrt() * sign(ss.s[i]) + w[i];
+        let v = Vector3::new(term(0), term(1), term(2));
         model_force(m, &ss, state, vc_ef, self.current_feedforward) + ss.heading.to_body(&v)
     }
 
@@ -146,7 +149,8 @@ impl Controller for SuperTwisting {
     ) -> Vector3<T> {
         let s = self.sliding_variable(state, target);
         let (k2, dt): (Vector3<T>, T) = (splat_matrix(&self.k2), T::splat(dt));
-        Vector3::from_fn(|i, _| w[i].select(hold, w[i] + k2[i] * sign(s[i]) * dt))
+        let step = |i: usize| w[i].select(hold, w[i] + k2[i] * sign(s[i]) * dt);
+        Vector3::new(step(0), step(1), step(2))
     }
 
     const MEMORY: bool = true;
