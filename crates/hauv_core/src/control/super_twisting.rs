@@ -130,10 +130,14 @@ impl Controller for SuperTwisting {
     ) -> Vector3<T> {
         let ss = self.surface().sliding_state(state, target, &Vector3::zeros());
         let k1: Vector3<T> = splat_matrix(&self.k1);
-        // Written out per axis, not with from_fn: its closure is compiled out of line, and
-        // every lane operation in it would run as a call (scripts/disasm_hot_loop.sh).
-        let term = |i: usize| k1[i] * ss.s[i].simd_abs().simd_sqrt() * sign(ss.s[i]) + w[i];
-        let v = Vector3::new(term(0), term(1), term(2));
+        // Written out per axis, with no closure: the kernel copies compiled a closure here
+        // out of line, and every lane operation in it ran as a call (disasm_hot_loop.sh).
+        let s = ss.s;
+        let v = Vector3::new(
+            k1[0] * s[0].simd_abs().simd_sqrt() * sign(s[0]) + w[0],
+            k1[1] * s[1].simd_abs().simd_sqrt() * sign(s[1]) + w[1],
+            k1[2] * s[2].simd_abs().simd_sqrt() * sign(s[2]) + w[2],
+        );
         model_force(m, &ss, state, vc_ef, self.current_feedforward) + ss.heading.to_body(&v)
     }
 
@@ -149,8 +153,12 @@ impl Controller for SuperTwisting {
     ) -> Vector3<T> {
         let s = self.sliding_variable(state, target);
         let (k2, dt): (Vector3<T>, T) = (splat_matrix(&self.k2), T::splat(dt));
-        let step = |i: usize| w[i].select(hold, w[i] + k2[i] * sign(s[i]) * dt);
-        Vector3::new(step(0), step(1), step(2))
+        // Per axis with no closure, as in `force`.
+        Vector3::new(
+            w[0].select(hold, w[0] + k2[0] * sign(s[0]) * dt),
+            w[1].select(hold, w[1] + k2[1] * sign(s[1]) * dt),
+            w[2].select(hold, w[2] + k2[2] * sign(s[2]) * dt),
+        )
     }
 
     const MEMORY: bool = true;
