@@ -164,3 +164,45 @@ def test_positional_arguments_are_checked_too():
         hauv.PD(1.0, 2.0, 3.0)
     with pytest.raises(hauv.HauvTypeError, match="twice"):
         hauv.PD(1.0, kp=2.0)
+
+
+FLAGS = [(kind, p) for kind in KINDS for p in LAWS[kind]["params"] if p["kind"] == "flag"]
+
+
+@pytest.mark.parametrize("kind, p", FLAGS, ids=[f"{k}-{p['name']}" for k, p in FLAGS])
+def test_a_flag_option_turns_back_what_the_file_set(tmp_path, kind, p):
+    """--x and --no-x both exist: a file's [controller] that turned a flag away from its
+    default can be turned back from the command line, and no option leaves the file's."""
+    from hauv.cli import controller_from_args
+
+    f = tmp_path / "law.toml"
+    f.write_text(f'[controller]\nkind = "{kind}"\n{p["name"]} = {_toml_value(not p["default"])}\n')
+    positive = p["option"].removeprefix("no-")
+    back = f"--{positive}" if p["default"] else f"--no-{positive}"
+    parse = lambda *extra: build_parser().parse_args(["simulate", "--config", str(f), *extra])  # noqa: E731
+    assert getattr(controller_from_args(parse()), p["name"]) is (not p["default"])
+    assert getattr(controller_from_args(parse(back)), p["name"]) is p["default"]
+
+
+def test_capability_simulate_runs_the_files_controller(tmp_path, monkeypatch):
+    """hauv capability --method simulate runs the law of the file's [controller] (it ran
+    the paper's SMC whatever the file said), and --controller still chooses another."""
+    import hauv.engines.capability as engine
+    from hauv.cli import main
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def capture(**kwargs):
+        seen.append(kwargs["controller"])
+        raise Stop  # before any run
+
+    monkeypatch.setattr(engine, "capability", capture)
+    f = tmp_path / "v.toml"
+    f.write_text('[controller]\nkind = "pd"\nkp = [10.0, 10.0, 5.0]\n')
+    for extra in ([], ["--controller", "sta"]):
+        with pytest.raises(Stop):
+            main(["capability", "--vehicle", str(f), "--method", "simulate", "--out", str(tmp_path / "o"), *extra])
+    assert seen == [hauv.PD(kp=(10.0, 10.0, 5.0)), hauv.SuperTwisting()]

@@ -325,3 +325,85 @@ def test_the_hull_drawn_is_the_vehicle_in_use():
     sides = sorted(np.hypot(*(v[(i + 1) % 4] - v[i])) for i in range(4))
     np.testing.assert_allclose(sides, sorted([want[0], want[0], want[1], want[1]]), rtol=1e-9)
     plt.close(fig)
+
+
+# --- figures in the caller's axes -----------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_results():
+    scenario = hauv.Scenario(duration=2.0)
+    run = hauv.simulate(scenario, seed=SEED)
+    sweep = hauv.monte_carlo(scenario, runs=3, keep_every=20, seed=SEED, progress=False)
+    faulty = hauv.monte_carlo(scenario, runs=4, seed=SEED, progress=False,
+                              random_fault=hauv.RandomFault(at=(0.5, 1.5)))
+    cap = hauv.capability(directions_deg=np.arange(0, 360, 45.0))
+    return run, sweep, faulty, cap
+
+
+def _drawers(run, sweep, faulty, cap):
+    """Each public multi-panel function (and result .plot) with its arguments."""
+    return {
+        "plot_run": lambda **kw: plotting.plot_run(run, **kw),
+        "Run.plot": lambda **kw: run.plot(**kw),
+        "plot_comparison": lambda **kw: plotting.plot_comparison({"a": run, "b": run}, **kw),
+        "plot_montecarlo": lambda **kw: plotting.plot_montecarlo(sweep, **kw),
+        "MonteCarloResult.plot": lambda **kw: sweep.plot(**kw),
+        "Comparison.plot": lambda **kw: hauv.compare(hauv.Scenario(duration=1.0), {"smc": hauv.SlidingMode(), "pd": hauv.PD()},
+                                                     runs=2, progress=False).plot(**kw),
+        "plot_watch_circle": lambda **kw: plotting.plot_watch_circle(sweep, **kw),
+        "plot_error_vs_factors": lambda **kw: plotting.plot_error_vs_factors(sweep, **kw),
+        "plot_error_vs_fault": lambda **kw: plotting.plot_error_vs_fault(faulty, **kw),
+        "plot_capability": lambda **kw: plotting.plot_capability({"exact": cap}, **kw),
+        "Capability.plot": lambda **kw: cap.plot(**kw),
+    }
+
+
+def test_every_figure_draws_into_the_callers_subfigure_and_makes_none(small_results):
+    """Given a subfigure, each function draws its panels there, returns it, and opens no
+    figure of its own; the other subfigure stays empty."""
+    for name, draw in _drawers(*small_results).items():
+        fig = plt.figure(figsize=(20, 12))
+        left, right = fig.subfigures(1, 2)
+        before = plt.get_fignums()
+        out = draw(fig=right)
+        assert out is right, name
+        assert plt.get_fignums() == before, f"{name} opened a figure of its own"
+        drawn = _all_axes(right)
+        assert drawn and not _all_axes(left), name
+        assert set(fig.axes) == set(drawn), name
+        plt.close(fig)
+
+
+def _all_axes(sf) -> list:
+    """The axes of a (sub)figure and of the subfigures inside it."""
+    return [*sf.axes, *(ax for child in sf.subfigs for ax in _all_axes(child))]
+
+
+def test_one_panel_figures_draw_into_the_callers_axes(small_results):
+    run, _, _, cap = small_results
+    fig = plt.figure()
+    ax_xy, ax_other = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2, projection="polar")
+    assert run.plot(ax=ax_xy) is fig
+    # The path itself, in marine axes: east on the horizontal axis, north on the vertical.
+    path = next(line for line in ax_xy.get_lines() if line.get_label() == "path")
+    np.testing.assert_array_equal(path.get_xdata(), run.state[:, 1])
+    np.testing.assert_array_equal(path.get_ydata(), run.state[:, 0])
+    assert cap.plot(ax=ax_other) is fig and len(fig.axes) == 2
+    intact = next(line for line in ax_other.get_lines() if line.get_label() == "intact")
+    np.testing.assert_array_equal(intact.get_ydata()[:-1], cap.speed)
+    assert ax_other.get_legend() is not None and not fig.legends  # on the caller's axes, not its figure
+
+
+def test_a_figure_that_is_no_canvas_or_already_drawn_on_is_refused(small_results):
+    run, _, _, cap = small_results
+    with pytest.raises(hauv.HauvTypeError, match="fig must be a matplotlib Figure"):
+        run.plot(fig="figure")
+    busy = plt.figure()
+    busy.add_subplot()
+    with pytest.raises(hauv.ParameterError, match="already holds 1 axes"):
+        run.plot(fig=busy)
+    with pytest.raises(hauv.ParameterError, match="polar"):
+        cap.plot(ax=busy.axes[0])
+    with pytest.raises(hauv.HauvTypeError, match="either ax= or fig="):
+        cap.plot(ax=busy.axes[0], fig=plt.figure())

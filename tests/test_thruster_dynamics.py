@@ -124,3 +124,20 @@ def test_random_failures_are_drawn_per_run_and_reproduced_by_single_runs():
             assert run.metrics[name] == res.metrics[name][i], name
     df = res.to_pandas()
     assert list(df["fault_thruster"]) == list(res.fault_thruster)
+
+
+def test_the_lag_tends_continuously_to_the_instantaneous_thruster():
+    """As T -> 0 a lagging thruster's run tends to the instantaneous thruster's, with no
+    jump where exp(-dt / T) underflows (T = dt / 745). It jumped there: for every T > 0 the
+    first RK4 stage saw last step's force, a sixth of the step's impulse from a force long
+    gone, and below that T the step was the instantaneous one."""
+    dt = 0.01
+    run = {tc: hauv.simulate(calm(duration=2.0, thrusters=paper_with(time_constant=tc)))
+           for tc in (0.0, 1e-12, dt / 750, dt / 740, 1e-4, 1e-3)}
+    gap = {tc: float(np.max(np.abs(r.state - run[0.0].state))) for tc, r in run.items()}
+    # Either side of the underflow: as close as their lags are.
+    across = float(np.max(np.abs(run[dt / 740].state - run[dt / 750].state)))
+    assert across < 0.05 * gap[dt / 740], (across, gap)
+    # Closer to the instantaneous run the shorter the lag, about in proportion to it.
+    assert gap[1e-12] < 1e-8 * gap[1e-3] and gap[dt / 740] < gap[1e-4] < gap[1e-3], gap
+    assert 0.05 < gap[1e-4] / gap[1e-3] < 0.2, gap

@@ -8,6 +8,7 @@ from typing_extensions import Self
 
 __all__ = [
     "Allocator",
+    "CURRENT",
     "ChoiceError",
     "ControlLaw",
     "FACTOR_NAMES",
@@ -17,6 +18,7 @@ __all__ = [
     "ModelError",
     "PARAM_NAMES",
     "SATURATED_RTOL",
+    "SYMMETRIC_LAYOUT",
     "ParameterError",
     "Plant",
     "ShapeError",
@@ -25,20 +27,29 @@ __all__ = [
     "check_fault",
     "check_random_fault",
     "check_scenario",
-    "check_symmetric_layout",
     "check_thruster",
     "monte_carlo",
     "run_seed",
     "simulate",
     "steps",
+    "symmetric_layout",
+    "THRUSTER",
     "thruster_matrix",
+    "VEHICLE",
 ]
 
+# A model's spec: its kind and (name, value) per parameter (hauv_core::describe).
+_ModelSpec = tuple[str, Sequence[tuple[str, Any]]]
+
+CURRENT: dict[str, Any]
 FACTOR_NAMES: list[str]
 LAWS: list[dict[str, Any]]
 METRIC_NAMES: list[str]
 PARAM_NAMES: list[str]
 SATURATED_RTOL: float
+SYMMETRIC_LAYOUT: dict[str, Any]
+THRUSTER: dict[str, Any]
+VEHICLE: dict[str, Any]
 
 from .errors import ChoiceError as ChoiceError
 from .errors import HauvError as HauvError
@@ -57,7 +68,7 @@ class Plant:
 @final
 class ControlLaw:
     def __new__(
-        cls, controller: tuple[str, Sequence[tuple[str, bool | Sequence[float]]]], params: Sequence[float]
+        cls, controller: _ModelSpec, params: Sequence[float]
     ) -> Self: ...
     def force(
         self,
@@ -86,20 +97,20 @@ class ControlLaw:
 
 @final
 class Allocator:
-    def __new__(cls, thrusters: Sequence[dict[str, Any]], method: str) -> Self: ...
+    def __new__(cls, thrusters: Sequence[_ModelSpec], method: str) -> Self: ...
     def allocate_fast(
         self, tau: object, lo: object = None, hi: object = None
     ) -> Optional[npt.NDArray[np.float64]]: ...
 
-def thruster_matrix(thrusters: Sequence[dict[str, Any]]) -> npt.NDArray[np.float64]: ...
-def check_symmetric_layout(theta_deg: float, d_f: float, d_s: float, limit: float) -> None: ...
-def check_thruster(spec: dict[str, Any]) -> None: ...
+def thruster_matrix(thrusters: Sequence[_ModelSpec]) -> npt.NDArray[np.float64]: ...
+def symmetric_layout(spec: _ModelSpec) -> list[tuple[float, float, float, float]]: ...
+def check_thruster(spec: _ModelSpec) -> None: ...
 def check_fault(spec: dict[str, Any]) -> None: ...
 def check_random_fault(spec: dict[str, Any]) -> None: ...
 def steps(duration: float, dt: float) -> int: ...
 def allocate(
     tau: Sequence[float],
-    thrusters: Sequence[dict[str, Any]],
+    thrusters: Sequence[_ModelSpec],
     method: str,
     weights: Optional[Sequence[float]] = None,
     priority: Optional[Sequence[float]] = None,
@@ -108,7 +119,7 @@ def allocate(
 ) -> npt.NDArray[np.float64]: ...
 def simulate(spec: dict[str, Any], seed: int) -> dict[str, Any]: ...
 def check_scenario(spec: dict[str, Any]) -> None: ...
-def check_current(spec: dict[str, Any]) -> None: ...
+def check_current(spec: _ModelSpec) -> tuple[tuple[float, float], tuple[float, float]]: ...
 def monte_carlo(
     spec: dict[str, Any],
     seed: int,

@@ -193,8 +193,9 @@ def keywords_checked(cls):
     `PD(kpp=1)`) raises a HauvTypeError that suggests the field meant (the dataclass's own
     TypeError suggests nothing). Apply it outside `@dataclass`."""
     init = cls.__init__
-    names = [n for n, p in inspect.signature(init).parameters.items()
-             if n != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    params = inspect.signature(init).parameters
+    names = [n for n, p in params.items() if n != "self" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    required = [n for n in names if params[n].default is inspect.Parameter.empty]
 
     @functools.wraps(init)
     def __init__(self, *args, **kwargs):
@@ -209,6 +210,9 @@ def keywords_checked(cls):
                 close = difflib.get_close_matches(key, names, n=1)
                 hint = f"; did you mean {close[0]!r}?" if close else ""
                 raise HauvTypeError(f"{cls.__name__} has no parameter {key!r}{hint} (parameters: {', '.join(names)})")
+        missing = [n for n in required[len(args):] if n not in kwargs]
+        if missing:
+            raise HauvTypeError(f"{cls.__name__} needs {', '.join(required)}; missing: {', '.join(missing)}")
         init(self, *args, **kwargs)
 
     cls.__init__ = __init__

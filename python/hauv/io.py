@@ -49,7 +49,7 @@ from .model.control import LAWS, law_class
 from .model.current import Current
 from .model.faults import ThrusterFault
 from .model.scenario import Scenario
-from .model.thrusters import Thruster, ThrusterLayout
+from .model.thrusters import SYMMETRIC, Thruster, ThrusterLayout
 from .model.vehicle import VehicleParams
 
 if sys.version_info >= (3, 11):
@@ -61,7 +61,7 @@ else:  # pragma: no cover - exercised on Python < 3.11 only
 TOP_KEYS = ("duration", "dt", "start", "target", "uncertainty")
 VEHICLE_PRESETS = {"paper": VehicleParams, "bluerov2_heavy": VehicleParams.bluerov2_heavy}
 LAYOUT_PRESETS = {"paper": ThrusterLayout.paper, "bluerov2_heavy": ThrusterLayout.bluerov2_heavy}
-_SYMMETRIC = ("theta_deg", "d_f", "d_s", "limit")
+_SYMMETRIC = tuple(p["name"] for p in SYMMETRIC["params"])
 # The current's bounds follow its mean unless given, so a new mean must not inherit old bounds.
 _DERIVED_CURRENT_FIELDS = ("speed_bounds", "direction_bounds_deg")
 

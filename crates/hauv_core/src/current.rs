@@ -1,7 +1,9 @@
 //! Bounded first-order Gauss-Markov ocean current (paper Eqs. 21-25; docs/model.md §4).
 
-use crate::error::{angle, check, finite, positive, HauvError, Result};
+use crate::describe::{Bounds, Described, ModelInfo, Param, Value, Values};
+use crate::error::{angle, check, finite, positive, show, HauvError, Result, MAX_ANGLE};
 use crate::lanes::Real;
+use std::f64::consts::PI;
 
 /// `x_dot = -mu (x - mean) + w`, w white noise of intensity sigma, clamped to [lo, hi].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -89,20 +91,101 @@ pub struct CurrentModel {
     pub direction: GaussMarkov,
 }
 
+/// The bound on angles in degrees, as a parameter's range: 5.7e7 deg, just inside
+/// `MAX_ANGLE` (1e6 rad = 5.73e7 deg), so that no angle within it leaves it in radians.
+pub(crate) const ANGLE_DEG: Bounds = Bounds::closed(-5.7e7, 5.7e7);
+const _: () = assert!(5.7e7 * PI / 180.0 < MAX_ANGLE);
+pub(crate) const ANGLE_DEG_ALLOWED: &str =
+    "angles must be finite with |angle| <= 5.7e7 deg (1e6 rad), where double-precision trigonometry still resolves 1e-10 rad";
+const NONNEGATIVE: Bounds = Bounds::closed(0.0, f64::MAX);
+const POSITIVE: Bounds = Bounds::open_closed(0.0, f64::MAX);
+
+impl Described for CurrentModel {
+    const INFO: &'static ModelInfo = &ModelInfo {
+        kind: "gauss_markov",
+        name: "Current",
+        short: "gauss_markov",
+        doc: "The ocean current (paper Eqs. 21-25): its speed V (m/s) and the direction psi_c it flows towards \
+              (deg from north, x) each follow x_dot = -mu (x - mean) + w, w white noise of intensity sigma, \
+              clamped to its bounds, and start at their means. Bounds left as None follow the mean: \
+              mean +-20 % (speed) and mean +-10 deg (direction), so `dataclasses.replace(current, speed=...)` \
+              moves them too. A sigma of 0 gives a constant current.",
+        params: &[
+            Param::real("speed", Some(0.5), NONNEGATIVE, "m/s", "the mean speed V", "current speed must be finite and >= 0"),
+            Param::real("direction_deg", Some(60.0), ANGLE_DEG, "deg", "the mean direction psi_c the current flows towards", ANGLE_DEG_ALLOWED),
+            Param::real("speed_mu", Some(0.05), POSITIVE, "1/s", "mu of the speed, its rate of return to the mean", "must be finite and > 0"),
+            Param::real("speed_sigma", Some(0.02), NONNEGATIVE, "m/s/sqrt(s)", "sigma of the speed, the intensity of its noise", "must be finite and >= 0"),
+            Param::optional_range("speed_bounds", NONNEGATIVE, "m/s", "the bounds the speed is clamped to (None: mean +-20 %)", "the speed bounds must be finite and >= 0"),
+            Param::real("direction_mu", Some(0.05), POSITIVE, "1/s", "mu of the direction", "must be finite and > 0"),
+            Param::real("direction_sigma_deg", Some(2.0), NONNEGATIVE, "deg/sqrt(s)", "sigma of the direction", "must be finite and >= 0"),
+            Param::optional_range("direction_bounds_deg", ANGLE_DEG, "deg", "the bounds the direction is clamped to (None: mean +-10 deg)", ANGLE_DEG_ALLOWED),
+        ],
+    };
+
+    /// Degrees to radians here, after the bounds that follow the mean are filled in (in
+    /// degrees, as the user reads them).
+    fn from_values(v: &Values) -> Result<Self> {
+        let (speed, direction) = (v.real("speed"), v.real("direction_deg"));
+        let ((s_lo, s_hi), (d_lo, d_hi)) = Self::ranges(v);
+        if !(d_lo <= direction && direction <= d_hi) {
+            return Err(HauvError::Parameter {
+                name: "direction_bounds_deg",
+                value: format!(
+                    "({}, {}) around the mean direction_deg = {}",
+                    show(d_lo),
+                    show(d_hi),
+                    show(direction)
+                ),
+                allowed: "must hold the mean (lo <= mean <= hi)",
+            });
+        }
+        let c = Self {
+            speed: GaussMarkov {
+                mean: speed,
+                mu: v.real("speed_mu"),
+                sigma: v.real("speed_sigma"),
+                lo: s_lo,
+                hi: s_hi,
+            },
+            direction: GaussMarkov {
+                mean: direction.to_radians(),
+                mu: v.real("direction_mu"),
+                sigma: v.real("direction_sigma_deg").to_radians(),
+                lo: d_lo.to_radians(),
+                hi: d_hi.to_radians(),
+            },
+        };
+        c.validate()?;
+        Ok(c)
+    }
+}
+
 impl CurrentModel {
-    /// docs/model.md defaults around a mean speed (m/s) and direction (rad): mu 0.05 1/s,
+    /// The bounds the speed (m/s) and the direction (deg) are clamped to: those given, or
+    /// mean +-20 % and mean +-10 deg.
+    pub fn ranges(v: &Values) -> ((f64, f64), (f64, f64)) {
+        let (speed, direction) = (v.real("speed"), v.real("direction_deg"));
+        (
+            v.range("speed_bounds").unwrap_or((0.8 * speed, 1.2 * speed)),
+            v.range("direction_bounds_deg").unwrap_or((direction - 10.0, direction + 10.0)),
+        )
+    }
+
+    /// The declared defaults around a mean speed (m/s) and direction (rad): mu 0.05 1/s,
     /// sigma 0.02 m/s/sqrt(s) and 2 deg/sqrt(s), bounds mean +-20 % and mean +-10 deg.
     pub fn gauss_markov(speed: f64, direction: f64) -> Self {
-        Self {
-            speed: GaussMarkov { mean: speed, mu: 0.05, sigma: 0.02, lo: 0.8 * speed, hi: 1.2 * speed },
-            direction: GaussMarkov {
-                mean: direction,
-                mu: 0.05,
-                sigma: 2f64.to_radians(),
-                lo: direction - 10f64.to_radians(),
-                hi: direction + 10f64.to_radians(),
-            },
-        }
+        let given = [("speed", Value::Real(speed)), ("direction_deg", Value::Real(direction.to_degrees()))];
+        let mut c = Self::from_pairs(&given).unwrap_or(Self::constant_unchecked(speed, direction));
+        // The mean in radians as given (degrees and back would round it).
+        c.direction.mean = direction;
+        c
+    }
+
+    /// A current the check refused, kept as given so that `validate` names what is wrong.
+    fn constant_unchecked(speed: f64, direction: f64) -> Self {
+        let mu = Self::INFO.default_real("speed_mu").unwrap_or(1.0);
+        let p = |mean: f64| GaussMarkov { mean, mu, sigma: 0.0, lo: mean, hi: mean };
+        Self { speed: p(speed), direction: p(direction) }
     }
 
     /// A constant current: the same processes with sigma 0, starting at their means.

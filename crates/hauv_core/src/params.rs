@@ -1,6 +1,7 @@
 //! Vehicle parameters (paper Tables 1 and 2, SNAME names; docs/model.md §2).
 
-use crate::error::{finite, positive, show, HauvError, Result};
+use crate::describe::{Bounds, Described, ModelInfo, Param, Value, Values};
+use crate::error::{show, HauvError, Result};
 
 /// Rigid-body and hydrodynamic parameters of the 3-DOF horizontal-plane model.
 ///
@@ -45,26 +46,50 @@ impl Default for VehicleParams {
     }
 }
 
+const ANY: Bounds = Bounds::FINITE;
+const POSITIVE: Bounds = Bounds::open_closed(0.0, f64::MAX);
+const FINITE: &str = "must be finite";
+
+impl Described for VehicleParams {
+    /// The paper's vehicle (Tables 1 and 2; docs/model.md §10 readings 1 and 2) as defaults.
+    const INFO: &'static ModelInfo = &ModelInfo {
+        kind: "vehicle",
+        name: "VehicleParams",
+        short: "vehicle",
+        doc: "Rigid-body and hydrodynamic parameters of the 3-DOF horizontal-plane model (SNAME names and \
+              signs: added-mass and damping derivatives are <= 0 for a normal hull, only the cross terms \
+              y_rdot and n_vdot may be positive); the defaults are the paper's vehicle (Tables 1 and 2). \
+              Construction validates: finite values, m and izz > 0, M positive definite, the SNAME signs.",
+        params: &[
+            Param::real("m", Some(80.0), POSITIVE, "kg", "the mass", "must be finite and > 0"),
+            Param::real("izz", Some(23.2), POSITIVE, "kg m^2", "the moment of inertia about z", "must be finite and > 0"),
+            Param::real("x_g", Some(0.0), ANY, "m", "the centre of gravity along body x", FINITE),
+            Param::real("y_g", Some(0.0), ANY, "m", "the centre of gravity along body y", FINITE),
+            Param::real("x_udot", Some(-29.0), ANY, "kg", "added mass in surge", FINITE),
+            Param::real("y_vdot", Some(-30.0), ANY, "kg", "added mass in sway", FINITE),
+            Param::real("y_rdot", Some(1.93), ANY, "kg m", "added mass, sway force from yaw acceleration", FINITE),
+            Param::real("n_vdot", Some(1.93), ANY, "kg m", "added mass, yaw moment from sway acceleration", FINITE),
+            Param::real("n_rdot", Some(-3.3), ANY, "kg m^2", "added inertia in yaw", FINITE),
+            Param::real("x_u", Some(-72.0), ANY, "kg/s", "linear damping in surge", FINITE),
+            Param::real("y_v", Some(-77.0), ANY, "kg/s", "linear damping in sway", FINITE),
+            Param::real("n_r", Some(-30.0), ANY, "kg m^2/s", "linear damping in yaw", FINITE),
+            Param::real("x_uu", Some(-227.18), ANY, "kg/m", "quadratic damping in surge", FINITE),
+            Param::real("y_vv", Some(-405.41), ANY, "kg/m", "quadratic damping in sway", FINITE),
+            Param::real("n_rr", Some(-12.937), ANY, "kg m^2", "quadratic damping in yaw", FINITE),
+        ],
+    };
+
+    fn from_values(v: &Values) -> Result<Self> {
+        let a: Vec<f64> = PARAM_NAMES.iter().map(|n| v.real(n)).collect();
+        Self::from_array(&a)
+    }
+}
+
 impl VehicleParams {
-    /// The paper's vehicle (Tables 1 and 2; docs/model.md §10 readings 1 and 2).
-    pub const fn paper() -> Self {
-        Self {
-            m: 80.0,
-            izz: 23.2,
-            x_g: 0.0,
-            y_g: 0.0,
-            x_udot: -29.0,
-            y_vdot: -30.0,
-            y_rdot: 1.93,
-            n_vdot: 1.93,
-            n_rdot: -3.3,
-            x_u: -72.0,
-            y_v: -77.0,
-            n_r: -30.0,
-            x_uu: -227.18,
-            y_vv: -405.41,
-            n_rr: -12.937,
-        }
+    /// The paper's vehicle: the defaults `INFO` declares.
+    pub fn paper() -> Self {
+        // Valid by construction; covered by a test.
+        Self::from_values(&Values::defaults(Self::INFO)).unwrap_or_else(|_| unreachable!())
     }
 
     pub fn to_array(&self) -> [f64; 15] {
@@ -118,12 +143,8 @@ impl VehicleParams {
     /// Finite values and positive mass and inertia. Positive definiteness of M is
     /// checked by `Vehicle::new`, which builds M.
     pub fn validate(&self) -> Result<()> {
-        positive("m", self.m)?;
-        positive("izz", self.izz)?;
-        for (name, v) in PARAM_NAMES.iter().zip(self.to_array()) {
-            finite(name, v)?;
-        }
-        Ok(())
+        let a = self.to_array();
+        Values::new(Self::INFO, |p| PARAM_NAMES.iter().position(|n| *n == p.name).map(|i| Value::Real(a[i]))).map(|_| ())
     }
 
     /// The SNAME sign convention of the diagonal added-mass and damping derivatives: each is
@@ -186,6 +207,8 @@ mod tests {
     #[test]
     fn array_round_trip_and_names_agree() {
         let p = VehicleParams::paper();
+        let declared: Vec<_> = VehicleParams::INFO.params.iter().map(|q| q.name).collect();
+        assert_eq!(declared, PARAM_NAMES);
         assert_eq!(VehicleParams::from_array(&p.to_array()), Ok(p));
         assert_eq!(PARAM_NAMES.len(), p.to_array().len());
         // Every factor name is a parameter name, and x_g, y_g are the only ones left out.

@@ -334,9 +334,9 @@ impl ClosedLoop {
             // The thrusters' forces at the step's start (what the run records) and the body
             // force over the step: held, or three RK4 samples of the lag.
             let (actual, mut next) = if bank.lags() {
-                let [start, mid, end] = bank.lag(&set);
+                let (at_start, [start, mid, end]) = bank.lag(&set);
                 let (a, b, c) = (mat_vec(&t_mat, &start), mat_vec(&t_mat, &mid), mat_vec(&t_mat, &end));
-                (start, rk4_step(&x, dt, &HeldInputs { plant: &plant, forces: [&a, &b, &c], vc: &vc }))
+                (at_start, rk4_step(&x, dt, &HeldInputs { plant: &plant, forces: [&a, &b, &c], vc: &vc }))
             } else {
                 let a = mat_vec(&t_mat, &set);
                 (set, rk4_step(&x, dt, &HeldInputs { plant: &plant, forces: [&a, &a, &a], vc: &vc }))

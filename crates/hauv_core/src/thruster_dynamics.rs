@@ -89,6 +89,8 @@ pub struct ThrusterBank<T, const N: usize> {
     /// `exp(-dt / 2 T_i)` and `exp(-dt / T_i)`; 0 for instantaneous thrusters.
     decay_half: SVector<f64, N>,
     decay_full: SVector<f64, N>,
+    /// The weight of last step's force in the force RK4's first stage sees (`lag`).
+    start_weight: SVector<f64, N>,
     /// `R_i dt`, infinite without a rate limit.
     rate_step: SVector<f64, N>,
     lag: bool,
@@ -129,6 +131,7 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
             known_is_physical: true,
             decay_half: decay(0.5 * dt),
             decay_full: decay(dt),
+            start_weight: col(&|i| start_weight(th[i].time_constant / dt)),
             rate_step: col(&|i| th[i].rate_limit.map_or(f64::INFINITY, |r| r * dt)),
             lag: layout.has_lag(),
             rate_limited: layout.has_rate_limit(),
@@ -218,23 +221,46 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
         clamp_each(u, &self.physical_lo, &self.physical_hi)
     }
 
-    /// A lagging thruster's force over the step towards its set point g,
-    /// `g + (f_k - g) exp(-(t - t_k) / T_i)`, at the step's start, middle and end.
+    /// A step in which a lagging thruster's force moves towards its set point g as
+    /// `g + (f_k - g) exp(-(t - t_k) / T_i)`: the forces at the step's start (f_k; g for an
+    /// instantaneous thruster), and the three RK4 stages see: that force at the step's
+    /// middle and end, and at its start the value `g + (f_k - g) w_i` with which RK4's
+    /// weights (1, 4, 1) / 6 integrate it exactly over the step (see `start_weight`).
     #[inline(always)]
-    pub fn lag(&mut self, g: &SVector<T, N>) -> [SVector<T, N>; 3] {
-        let (mut start, mut half, mut full) = ([T::zero(); N], [T::zero(); N], [T::zero(); N]);
+    pub fn lag(&mut self, g: &SVector<T, N>) -> (SVector<T, N>, [SVector<T, N>; 3]) {
+        let (mut at_start, mut start, mut half, mut full) =
+            ([T::zero(); N], [T::zero(); N], [T::zero(); N], [T::zero(); N]);
         for i in 0..N {
             let (g, f) = (g[i], self.force[i]);
-            // An instantaneous thruster among lagging ones jumps to its set point at the
-            // step's start (its force at t_k is g, not last step's).
-            start[i] = if self.decay_full[i] == 0.0 { g } else { f };
+            at_start[i] = if self.start_weight[i] == 0.0 { g } else { f };
+            start[i] = g + (f - g) * T::splat(self.start_weight[i]);
             half[i] = g + (f - g) * T::splat(self.decay_half[i]);
             full[i] = g + (f - g) * T::splat(self.decay_full[i]);
         }
         let out = [vector_of(start), vector_of(half), vector_of(full)];
         self.force = out[2];
-        out
+        (vector_of(at_start), out)
     }
+}
+
+/// The weight of last step's force `f_k` in the force RK4's first stage sees, for a lag
+/// of `T / dt = tau` steps: with `x = 1 / tau`, `w = 6 tau (1 - e^-x) - 4 e^-x/2 - e^-x`, so
+/// that `(start + 4 middle + end) / 6` is the force's exact mean over the step.
+///
+/// Why not the force at the step's start (`w = 1`): the limit T -> 0 must be the
+/// instantaneous thruster (`w = 0`, the set point from t_k on), and with `w = 1` every
+/// T > 0, however small, gave RK4's first stage last step's force, a sixth of the step's
+/// impulse from a force long gone, until `exp(-dt / T)` underflowed and the step jumped to
+/// the instantaneous case (at T = dt / 745). This `w` falls continuously from 1 (it differs
+/// from 1 by O((dt / T)^4): 2e-7 at T = 10 dt) to `6 T / dt` as T -> 0, and is 0 at T = 0.
+pub fn start_weight(tau: f64) -> f64 {
+    if tau <= 0.0 {
+        return 0.0;
+    }
+    let x = 1.0 / tau;
+    // exp_m1 keeps 1 - e^-x exact for long lags (x small), where w is a small difference
+    // of numbers near 6, 4 and 1.
+    6.0 * tau * -(-x).exp_m1() - 4.0 * (-0.5 * x).exp() - (-x).exp()
 }
 
 #[cfg(test)]
@@ -263,20 +289,43 @@ mod tests {
         let mut f = [0.0; 4];
         for k in 0..20 {
             bank.begin_step(k);
-            let [start, mid, end] = bank.lag(&bank.clone().deliver(&u, false));
+            let (at_start, [start, mid, end]) = bank.lag(&bank.clone().deliver(&u, false));
             for i in 0..4 {
                 let t = k as f64 * dt;
                 let exact = |s: f64| g[i] * (1.0 - (-(t + s) / 0.5f64).exp());
-                assert!((start[i] - exact(0.0)).abs() < 1e-12 * 100.0, "step {k}");
                 assert!((mid[i] - exact(dt / 2.0)).abs() < 1e-12 * 100.0);
                 assert!((end[i] - exact(dt)).abs() < 1e-12 * 100.0);
-                assert_eq!(start[i], f[i]);
+                // RK4's weights integrate the force exactly: its mean over the step is
+                // g + (f_k - g) (T / dt) (1 - e^-dt/T).
+                let mean = g[i] + (f[i] - g[i]) * (0.5 / dt) * (1.0 - (-dt / 0.5f64).exp());
+                assert!(((start[i] + 4.0 * mid[i] + end[i]) / 6.0 - mean).abs() < 1e-12 * 100.0, "step {k}");
+                assert_eq!(at_start[i], f[i]);
                 f[i] = end[i];
             }
         }
         let mut hold = ThrusterBank::<f64, 4>::new(&layout(0.0, None), dt, |_| &[]);
         assert_eq!(hold.deliver(&u, false), SVector::from(g));
         assert!(!hold.lags());
+    }
+
+    #[test]
+    fn the_start_weight_falls_continuously_from_one_to_the_instantaneous_zero() {
+        assert_eq!(start_weight(0.0), 0.0);
+        // Its series, 1 - x^4 / 480 + O(x^5) (x = dt / T), for long lags; 6 T / dt for
+        // short ones.
+        for tau in [5.0, 10.0, 30.0, 100.0] {
+            let x: f64 = 1.0 / tau;
+            assert!((start_weight(tau) - (1.0 - x.powi(4) / 480.0)).abs() < 2e-3 * x.powi(5) + 1e-15, "{tau}");
+        }
+        for tau in [1e-3, 1.0 / 745.0, 1.0 / 746.0, 1e-300] {
+            assert!((start_weight(tau) - 6.0 * tau).abs() <= 1e-12 * tau, "{tau}");
+        }
+        let mut last = 0.0;
+        for k in -300..40 {
+            let w = start_weight(1.2f64.powi(k));
+            assert!((last..=1.0).contains(&w), "not monotone in [0, 1] at 1.2^{k}: {w}");
+            last = w;
+        }
     }
 
     #[test]
@@ -287,8 +336,8 @@ mod tests {
         let mut bank = ThrusterBank::<f64, 4>::new(&ThrusterLayout::new(&ts).unwrap(), 0.1, |_| &[]);
         for k in 0..3 {
             let u = SVector::<f64, 4>::repeat(10.0 * (k + 1) as f64);
-            let [start, mid, end] = bank.lag(&bank.clone().deliver(&u, true));
-            assert_eq!((start[1], mid[1], end[1]), (u[1], u[1], u[1]), "step {k}");
+            let (at_start, [start, mid, end]) = bank.lag(&bank.clone().deliver(&u, true));
+            assert_eq!((at_start[1], start[1], mid[1], end[1]), (u[1], u[1], u[1], u[1]), "step {k}");
             assert!(start[0] < u[0] && end[0] < u[0]);
         }
     }

@@ -2,7 +2,9 @@
 //! asymmetric limits, first-order lag and rate limit (paper Eqs. 11-20 for the paper's four;
 //! docs/model.md §5 for the general form).
 
-use crate::error::{angle, check, HauvError, Result};
+use crate::current::{ANGLE_DEG, ANGLE_DEG_ALLOWED};
+use crate::describe::{Bounds, Described, ModelInfo, Param, Value, Values};
+use crate::error::{HauvError, Result};
 use nalgebra::{SMatrix, Vector3};
 
 /// The most thrusters a layout may have: the kernel keeps per-thruster state in fixed-size
@@ -41,17 +43,123 @@ impl Thruster {
         Vector3::new(c, s, self.x * s - self.y * c)
     }
 
+    /// Checks every field against its declaration in `INFO`.
     pub fn validate(&self) -> Result<()> {
-        check("thruster x", self.x, |_| true, "must be finite")?;
-        check("thruster y", self.y, |_| true, "must be finite")?;
-        angle("thruster angle_deg", self.angle)?;
-        check("forward_max", self.forward_max, |v| v > 0.0, "must be finite and > 0 (N)")?;
-        check("reverse_max", self.reverse_max, |v| v > 0.0, "must be finite and > 0 (N)")?;
-        check("time_constant", self.time_constant, |v| v >= 0.0, "must be finite and >= 0 (s)")?;
-        if let Some(r) = self.rate_limit {
-            check("rate_limit", r, |v| v > 0.0, "must be finite and > 0 (N/s), or None for no limit")?;
+        Self::from_values(&Values::new(Self::INFO, |p| Some(self.value(p.name)))?).map(|_| ())
+    }
+
+    /// A field as `INFO` declares it (the angle in degrees).
+    fn value(&self, name: &str) -> Value {
+        match name {
+            "x" => Value::Real(self.x),
+            "y" => Value::Real(self.y),
+            "angle_deg" => Value::Real(self.angle.to_degrees()),
+            "forward_max" => Value::Real(self.forward_max),
+            "reverse_max" => Value::Real(self.reverse_max),
+            "time_constant" => Value::Real(self.time_constant),
+            _ => self.rate_limit.map_or(Value::None, Value::Real),
         }
-        Ok(())
+    }
+}
+
+/// A thruster lies within this distance of the body origin along each axis, m: the bound
+/// keeps its yaw lever, and so every moment, finite.
+const POSITION: Bounds = Bounds::closed(-100.0, 100.0);
+/// Thrust limits up to 1e9 N keep every force and its square finite.
+const LIMIT: Bounds = Bounds::open_closed(0.0, 1e9);
+
+impl Described for Thruster {
+    const INFO: &'static ModelInfo = &ModelInfo {
+        kind: "thruster",
+        name: "Thruster",
+        short: "thruster",
+        doc: "One horizontal thruster: its position and direction in the body frame (x forward, y starboard), \
+              its force limits, the first-order lag of its force behind the command and the rate limit on \
+              the command (docs/model.md §5).",
+        params: &[
+            Param::real("x", None, POSITION, "m", "position along body x (forward)", "thruster x must be finite with |x| <= 100 m"),
+            Param::real("y", None, POSITION, "m", "position along body y (starboard)", "thruster y must be finite with |y| <= 100 m"),
+            Param::real("angle_deg", None, ANGLE_DEG, "deg", "direction of positive thrust, from body x toward body y", ANGLE_DEG_ALLOWED),
+            Param::real("forward_max", Some(100.0), LIMIT, "N", "the largest force along angle_deg", "must be finite and > 0 (N), at most 1e9"),
+            Param::real("reverse_max", Some(100.0), LIMIT, "N", "the largest force against angle_deg (the force lies in [-reverse_max, forward_max])", "must be finite and > 0 (N), at most 1e9"),
+            Param::real("time_constant", Some(0.0), Bounds::closed(0.0, f64::MAX), "s", "first-order lag of the force behind its command (0: instantaneous)", "must be finite and >= 0 (s)"),
+            Param::optional_real("rate_limit", Bounds::open_closed(0.0, f64::MAX), "N/s", "the largest change of the command per second (None: unlimited), enforced by the clip and exact allocators; pinv ignores every limit in what it commands", "must be finite and > 0 (N/s), or None for no limit"),
+        ],
+    };
+
+    fn from_values(v: &Values) -> Result<Self> {
+        Ok(Self {
+            x: v.real("x"),
+            y: v.real("y"),
+            angle: v.real("angle_deg").to_radians(),
+            forward_max: v.real("forward_max"),
+            reverse_max: v.real("reverse_max"),
+            time_constant: v.real("time_constant"),
+            rate_limit: v.optional_real("rate_limit"),
+        })
+    }
+}
+
+/// The paper's symmetric family of four thrusters (docs/model.md "Thrusters"), as a
+/// scenario file's `[thrusters]` table and `hauv.ThrusterLayout(...)` give it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SymmetricLayout(pub ThrusterLayout);
+
+impl Described for SymmetricLayout {
+    const INFO: &'static ModelInfo = &ModelInfo {
+        kind: "symmetric",
+        name: "ThrusterLayout",
+        short: "symmetric",
+        doc: "The paper's family of four thrusters: (d_f, -d_s, theta), (d_f, d_s, -theta), \
+              (-d_f, -d_s, 180 - theta), (-d_f, d_s, 180 + theta), each within +-limit.",
+        params: &[
+            Param::real(
+                "theta_deg",
+                Some(30.0),
+                Bounds::closed(-1e6, 1e6),
+                "deg",
+                "the inclination theta of the front thrusters",
+                "must be finite with |theta_deg| <= 1e6",
+            ),
+            Param::real(
+                "d_f",
+                Some(0.2),
+                Bounds::closed(0.0, 100.0),
+                "m",
+                "the thrusters' distance forward and aft of the origin",
+                "must be finite and in [0, 100] (m)",
+            ),
+            Param::real(
+                "d_s",
+                Some(0.3),
+                Bounds::closed(0.0, 100.0),
+                "m",
+                "their distance to either side",
+                "must be finite and in [0, 100] (m)",
+            ),
+            Param::real(
+                "limit",
+                Some(100.0),
+                LIMIT,
+                "N",
+                "each thruster's limit in either direction",
+                "must be finite and > 0 (N), at most 1e9",
+            ),
+        ],
+    };
+
+    /// The angles in degrees first, each then in radians: what `hauv.ThrusterLayout()` has
+    /// always given (180 - theta rounds differently in radians).
+    fn from_values(v: &Values) -> Result<Self> {
+        let (th, d_f, d_s, limit) = (v.real("theta_deg"), v.real("d_f"), v.real("d_s"), v.real("limit"));
+        let t = |x: f64, y: f64, deg: f64| Thruster::new(x, y, deg.to_radians(), limit);
+        ThrusterLayout::new(&[
+            t(d_f, -d_s, th),
+            t(d_f, d_s, -th),
+            t(-d_f, -d_s, 180.0 - th),
+            t(-d_f, d_s, 180.0 + th),
+        ])
+        .map(Self)
     }
 }
 
@@ -85,27 +193,23 @@ impl ThrusterLayout {
         Ok(lay)
     }
 
-    /// The paper's family: four thrusters at (+-d_f, +-d_s) inclined by theta (docs/model.md
-    /// "Thrusters"): (d_f, -d_s, theta), (d_f, d_s, -theta), (-d_f, -d_s, pi - theta),
-    /// (-d_f, d_s, pi + theta), each limited to +-limit.
+    /// The paper's family: four thrusters at (+-d_f, +-d_s) inclined by theta (radians;
+    /// see [`SymmetricLayout`]), each limited to +-limit.
     pub fn symmetric(theta: f64, d_f: f64, d_s: f64, limit: f64) -> Result<Self> {
-        angle("theta_deg", theta)?;
-        check("d_f", d_f, |v| v >= 0.0, "must be finite and >= 0")?;
-        check("d_s", d_s, |v| v >= 0.0, "must be finite and >= 0")?;
-        check("limit", limit, |v| v > 0.0, "must be finite and > 0")?;
-        let pi = std::f64::consts::PI;
-        Self::new(&[
-            Thruster::new(d_f, -d_s, theta, limit),
-            Thruster::new(d_f, d_s, -theta, limit),
-            Thruster::new(-d_f, -d_s, pi - theta, limit),
-            Thruster::new(-d_f, d_s, pi + theta, limit),
-        ])
+        let given = [
+            ("theta_deg", Value::Real(theta.to_degrees())),
+            ("d_f", Value::Real(d_f)),
+            ("d_s", Value::Real(d_s)),
+            ("limit", Value::Real(limit)),
+        ];
+        SymmetricLayout::from_pairs(&given).map(|s| s.0)
     }
 
     /// The paper's layout: 30 deg, d_f = 0.2 m, d_s = 0.3 m (docs/model.md §10 reading 4), +-100 N.
     pub fn paper() -> Self {
-        // Valid by construction; covered by a test.
-        Self::symmetric(30f64.to_radians(), 0.2, 0.3, 100.0).unwrap_or_else(|_| unreachable!())
+        // SymmetricLayout's defaults: valid by construction, covered by a test.
+        SymmetricLayout::from_values(&Values::defaults(SymmetricLayout::INFO))
+            .map_or_else(|_| unreachable!(), |s| s.0)
     }
 
     /// `n` thrusters evenly around a circle of `radius` m, the first on the bow axis, each
@@ -208,8 +312,9 @@ mod tests {
         assert!(bad(|b| b.reverse_max = -1.0).starts_with("reverse_max"));
         assert!(bad(|b| b.time_constant = -0.1).starts_with("time_constant"));
         assert!(bad(|b| b.rate_limit = Some(0.0)).starts_with("rate_limit"));
-        assert!(bad(|b| b.x = f64::NAN).starts_with("thruster x"));
-        assert!(bad(|b| b.angle = f64::INFINITY).starts_with("thruster angle"));
+        assert!(bad(|b| b.x = f64::NAN).contains("thruster x"));
+        assert!(bad(|b| b.y = 1e300).contains("thruster y"));
+        assert!(bad(|b| b.angle = f64::INFINITY).starts_with("angle_deg"));
         assert!(matches!(
             ThrusterLayout::symmetric(0.0, 0.2, 0.3, 100.0),
             Err(HauvError::Layout { rank: 2 })

@@ -8,9 +8,10 @@ mod spec;
 
 use convert::{finite_array, finite_array_or, finite_row, fixed, vector3};
 use errors::to_py;
+use hauv_core::describe::ModelInfo;
 use hauv_core::error::MAX_ANGLE;
 use hauv_core::nalgebra::{SVector, Vector3};
-use hauv_core::{AllocationSpec, ClosedLoop, ControllerSpec, Trajectory, Vehicle, METRIC_NAMES};
+use hauv_core::{AllocationSpec, ClosedLoop, ControllerSpec, Described, Trajectory, Vehicle, METRIC_NAMES};
 use numpy::ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -59,7 +60,7 @@ struct ControlLaw {
 #[pymethods]
 impl ControlLaw {
     #[new]
-    fn new(controller: spec::LawSpec, params: Vec<f64>) -> PyResult<Self> {
+    fn new(controller: spec::ModelSpec, params: Vec<f64>) -> PyResult<Self> {
         Ok(Self { law: spec::controller(&controller)?, model: convert::vehicle(&params)? })
     }
 
@@ -218,7 +219,7 @@ impl ControlLaw {
 #[pyfunction]
 fn thruster_matrix<'py>(
     py: Python<'py>,
-    thrusters: Vec<spec::ThrusterSpec>,
+    thrusters: Vec<spec::ModelSpec>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let lay = spec::layout(&thrusters)?;
     let cols: Vec<_> = lay.columns().collect();
@@ -227,8 +228,8 @@ fn thruster_matrix<'py>(
 
 /// Validates one thruster on its own (as a layout would).
 #[pyfunction]
-fn check_thruster(spec: spec::ThrusterSpec) -> PyResult<()> {
-    hauv_core::Thruster::from(&spec).validate().map_err(to_py)
+fn check_thruster(spec: spec::ModelSpec) -> PyResult<()> {
+    spec.build::<hauv_core::Thruster>().map(|_| ())
 }
 
 /// Validates a fault on its own (its index against the most thrusters any layout has; a
@@ -244,10 +245,20 @@ fn check_random_fault(spec: spec::RandomFaultSpec) -> PyResult<()> {
     spec.to_core().validate(hauv_core::MAX_THRUSTERS, f64::MAX).map_err(to_py)
 }
 
-/// Validates the paper's symmetric family of four (errors name theta_deg, d_f, d_s, limit).
+/// The paper's symmetric family of four as `(x, y, angle_deg, limit)` per thruster,
+/// validated (`hauv_core::SymmetricLayout`; errors name theta_deg, d_f, d_s, limit).
 #[pyfunction]
-fn check_symmetric_layout(theta_deg: f64, d_f: f64, d_s: f64, limit: f64) -> PyResult<()> {
-    hauv_core::ThrusterLayout::symmetric(theta_deg, d_f, d_s, limit).map(|_| ()).map_err(to_py)
+fn symmetric_layout(spec: spec::ModelSpec) -> PyResult<Vec<(f64, f64, f64, f64)>> {
+    let v = spec.values(<hauv_core::SymmetricLayout as Described>::INFO)?;
+    hauv_core::SymmetricLayout::from_values(&v).map_err(to_py)?;
+    let (th, d_f, d_s, limit) = (v.real("theta_deg"), v.real("d_f"), v.real("d_s"), v.real("limit"));
+    // The same angles in degrees that SymmetricLayout converts.
+    Ok(vec![
+        (d_f, -d_s, th, limit),
+        (d_f, d_s, -th, limit),
+        (-d_f, -d_s, 180.0 - th, limit),
+        (-d_f, d_s, 180.0 + th, limit),
+    ])
 }
 
 /// Thruster forces (N,) for `tau` within each thruster's limits, or within `[lo, hi]`
@@ -258,7 +269,7 @@ fn check_symmetric_layout(theta_deg: f64, d_f: f64, d_s: f64, limit: f64) -> PyR
 fn allocate<'py>(
     py: Python<'py>,
     tau: Vec<f64>,
-    thrusters: Vec<spec::ThrusterSpec>,
+    thrusters: Vec<spec::ModelSpec>,
     method: &str,
     weights: Option<Vec<f64>>,
     priority: Option<Vec<f64>>,
@@ -316,7 +327,7 @@ struct Allocator {
 #[pymethods]
 impl Allocator {
     #[new]
-    fn new(thrusters: Vec<spec::ThrusterSpec>, method: &str) -> PyResult<Self> {
+    fn new(thrusters: Vec<spec::ModelSpec>, method: &str) -> PyResult<Self> {
         let lay = spec::layout(&thrusters)?;
         let spec = AllocationSpec::new(&lay, spec::method(method)?, None, None).map_err(to_py)?;
         let th = lay.thrusters();
@@ -515,10 +526,14 @@ fn check_scenario(spec: spec::ScenarioSpec) -> PyResult<()> {
     spec::scenario(&spec).map(|_| ())
 }
 
-/// Validates a current spec `{"speed": (mean, mu, sigma, lo, hi), "direction": (...)}`.
+/// Validates a current; its speed bounds (m/s) and direction bounds (deg), given or
+/// following the mean.
 #[pyfunction]
-fn check_current(spec: spec::CurrentSpec) -> PyResult<()> {
-    spec::current(&spec).map(|_| ())
+#[allow(clippy::type_complexity)]
+fn check_current(spec: spec::ModelSpec) -> PyResult<((f64, f64), (f64, f64))> {
+    let v = spec.values(<hauv_core::CurrentModel as Described>::INFO)?;
+    hauv_core::CurrentModel::from_values(&v).map_err(to_py)?;
+    Ok(hauv_core::CurrentModel::ranges(&v))
 }
 
 /// The number of steps of a run of `duration` at `dt` (the core's one rule).
@@ -527,44 +542,71 @@ fn steps(duration: f64, dt: f64) -> usize {
     hauv_core::scenario::steps(duration, dt)
 }
 
-/// Every built-in law's description (`hauv_core::control::LawInfo`) as plain data: the
-/// one definition Python builds its law classes, scenario files and options from.
+/// A model's description (`hauv_core::describe::ModelInfo`) as plain data: the one
+/// definition Python builds its classes, scenario files' tables and options from.
+fn describe<'py>(py: Python<'py>, info: &ModelInfo) -> PyResult<Bound<'py, PyDict>> {
+    use hauv_core::describe::Kind;
+    let d = PyDict::new(py);
+    d.set_item("kind", info.kind)?;
+    d.set_item("name", info.name)?;
+    d.set_item("short", info.short)?;
+    d.set_item("doc", info.doc)?;
+    let params = info
+        .params
+        .iter()
+        .map(|p| {
+            let q = PyDict::new(py);
+            q.set_item("name", p.name)?;
+            q.set_item("unit", p.unit)?;
+            q.set_item("doc", p.doc)?;
+            q.set_item("option", p.option)?;
+            q.set_item("allowed", p.allowed)?;
+            let (kind, bounds) = match p.kind {
+                Kind::Axes { default, bounds } => {
+                    q.set_item("default", default.to_vec())?;
+                    ("axes", Some(bounds))
+                }
+                Kind::Flag { default } => {
+                    q.set_item("default", default)?;
+                    ("flag", None)
+                }
+                // A required number has no "default" key.
+                Kind::Real { default, bounds } => {
+                    if let Some(x) = default {
+                        q.set_item("default", x)?;
+                    }
+                    ("real", Some(bounds))
+                }
+                Kind::OptionalReal { bounds } => {
+                    q.set_item("default", py.None())?;
+                    ("optional_real", Some(bounds))
+                }
+                Kind::OptionalRange { bounds } => {
+                    q.set_item("default", py.None())?;
+                    ("optional_range", Some(bounds))
+                }
+            };
+            q.set_item("kind", kind)?;
+            if let Some(b) = bounds {
+                q.set_item("bounds", (b.lo, b.lo_open, b.hi))?;
+            }
+            Ok(q)
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    d.set_item("params", params)?;
+    Ok(d)
+}
+
+/// Every built-in law's description, and whether it has a Lyapunov function.
 fn laws(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
-    use hauv_core::control::law::Kind;
     ControllerSpec::LAWS
         .iter()
         .map(|info| {
-            let d = PyDict::new(py);
-            d.set_item("kind", info.kind)?;
-            d.set_item("name", info.name)?;
-            d.set_item("short", info.short)?;
-            d.set_item("doc", info.doc)?;
-            let params = info
-                .params
-                .iter()
-                .map(|p| {
-                    let q = PyDict::new(py);
-                    q.set_item("name", p.name)?;
-                    q.set_item("unit", p.unit)?;
-                    q.set_item("doc", p.doc)?;
-                    q.set_item("option", p.option)?;
-                    q.set_item("allowed", p.allowed)?;
-                    match p.kind {
-                        Kind::Axes { default, bounds } => {
-                            q.set_item("kind", "axes")?;
-                            q.set_item("default", default.to_vec())?;
-                            q.set_item("bounds", (bounds.lo, bounds.lo_open, bounds.hi))?;
-                        }
-                        Kind::Flag { default } => {
-                            q.set_item("kind", "flag")?;
-                            q.set_item("default", default)?;
-                        }
-                    }
-                    Ok(q)
-                })
-                .collect::<PyResult<Vec<_>>>()?;
-            d.set_item("params", params)?;
-            d.set_item("lyapunov", ControllerSpec::build(info.kind, |_| None).map_err(to_py)?.has_lyapunov())?;
+            let d = describe(py, info)?;
+            d.set_item(
+                "lyapunov",
+                ControllerSpec::build(info.kind, |_| None).map_err(to_py)?.has_lyapunov(),
+            )?;
             Ok(d)
         })
         .collect()
@@ -583,7 +625,7 @@ fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_seed, m)?)?;
     m.add_function(wrap_pyfunction!(check_current, m)?)?;
     m.add_function(wrap_pyfunction!(steps, m)?)?;
-    m.add_function(wrap_pyfunction!(check_symmetric_layout, m)?)?;
+    m.add_function(wrap_pyfunction!(symmetric_layout, m)?)?;
     m.add_function(wrap_pyfunction!(check_fault, m)?)?;
     m.add_function(wrap_pyfunction!(check_thruster, m)?)?;
     m.add_function(wrap_pyfunction!(check_random_fault, m)?)?;
@@ -592,6 +634,10 @@ fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PARAM_NAMES", hauv_core::params::PARAM_NAMES.to_vec())?;
     m.add("SATURATED_RTOL", hauv_core::control::SATURATED_RTOL)?;
     m.add("LAWS", laws(m.py())?)?;
+    m.add("CURRENT", describe(m.py(), <hauv_core::CurrentModel as Described>::INFO)?)?;
+    m.add("THRUSTER", describe(m.py(), <hauv_core::Thruster as Described>::INFO)?)?;
+    m.add("VEHICLE", describe(m.py(), <hauv_core::VehicleParams as Described>::INFO)?)?;
+    m.add("SYMMETRIC_LAYOUT", describe(m.py(), <hauv_core::SymmetricLayout as Described>::INFO)?)?;
     errors::register(m)?;
     Ok(())
 }

@@ -4,43 +4,73 @@
 
 use crate::convert::fixed;
 use crate::errors::to_py;
-use hauv_core::current::GaussMarkov;
-use hauv_core::control::Value;
+use hauv_core::describe::{Described, ModelInfo, Value, Values};
 use hauv_core::{
-    AllocationMethod, AllocationSpec, ClosedLoop, ControllerSpec, CurrentModel, Faults, RandomFault, Scenario,
-    Thruster, ThrusterFault, ThrusterLayout, VehicleParams,
+    AllocationMethod, AllocationSpec, ClosedLoop, ControllerSpec, CurrentModel, Faults, HauvError,
+    RandomFault, Scenario, Thruster, ThrusterFault, ThrusterLayout, VehicleParams,
 };
 use pyo3::prelude::*;
 
-/// One thruster (`hauv.Thruster._spec()`), angle in radians.
+/// A value as Python gives it for a parameter the core declares (`hauv_core::describe`):
+/// a flag, a number, three per-axis numbers or a pair. The flag comes first: Python's
+/// `True` would also read as the number 1.
 #[derive(FromPyObject)]
-#[pyo3(from_item_all)]
-pub struct ThrusterSpec {
-    x: f64,
-    y: f64,
-    angle: f64,
-    forward_max: f64,
-    reverse_max: f64,
-    time_constant: f64,
-    rate_limit: Option<f64>,
+pub enum ParamValue {
+    Flag(bool),
+    Real(f64),
+    Axes([f64; 3]),
+    Range((f64, f64)),
 }
 
-impl From<&ThrusterSpec> for Thruster {
-    fn from(t: &ThrusterSpec) -> Self {
-        Thruster {
-            x: t.x,
-            y: t.y,
-            angle: t.angle,
-            forward_max: t.forward_max,
-            reverse_max: t.reverse_max,
-            time_constant: t.time_constant,
-            rate_limit: t.rate_limit,
+/// `_spec()` of a model the core describes (a law, the current, a thruster, the paper's
+/// layout): its kind and `(name, value)` for each parameter, `None` for one left out.
+#[derive(FromPyObject)]
+pub struct ModelSpec(String, Vec<(String, Option<ParamValue>)>);
+
+impl ModelSpec {
+    fn value(&self, name: &str) -> Option<Value> {
+        self.1.iter().find(|(n, _)| n == name).map(|(_, v)| match v {
+            None => Value::None,
+            Some(ParamValue::Flag(b)) => Value::Flag(*b),
+            Some(ParamValue::Real(x)) => Value::Real(*x),
+            Some(ParamValue::Axes(a)) => Value::Axes(*a),
+            Some(ParamValue::Range((lo, hi))) => Value::Range(*lo, *hi),
+        })
+    }
+
+    /// The first name the model `info` does not declare, as an error naming `what`.
+    fn unknown(&self, what: &'static str, info: &ModelInfo) -> PyResult<()> {
+        match self.1.iter().find(|(name, _)| !info.params.iter().any(|p| p.name == name)) {
+            None => Ok(()),
+            Some((name, _)) => Err(to_py(HauvError::Parameter {
+                name: what,
+                value: format!("{} with {name:?}", self.0),
+                allowed: "only the model's own parameters",
+            })),
         }
+    }
+
+    /// The values of the model `info`, each checked against its declaration.
+    pub fn values(&self, info: &'static ModelInfo) -> PyResult<Values> {
+        if self.0 != info.kind {
+            return Err(to_py(HauvError::Choice {
+                name: info.name,
+                value: self.0.clone(),
+                allowed: info.kind,
+            }));
+        }
+        self.unknown(info.name, info)?;
+        Values::new(info, |p| self.value(p.name)).map_err(to_py)
+    }
+
+    /// The model this spec describes.
+    pub fn build<M: Described>(&self) -> PyResult<M> {
+        M::from_values(&self.values(M::INFO)?).map_err(to_py)
     }
 }
 
-pub fn layout(thrusters: &[ThrusterSpec]) -> PyResult<ThrusterLayout> {
-    let ts: Vec<Thruster> = thrusters.iter().map(Thruster::from).collect();
+pub fn layout(thrusters: &[ModelSpec]) -> PyResult<ThrusterLayout> {
+    let ts = thrusters.iter().map(ModelSpec::build::<Thruster>).collect::<PyResult<Vec<_>>>()?;
     ThrusterLayout::new(&ts).map_err(to_py)
 }
 
@@ -75,27 +105,6 @@ impl RandomFaultSpec {
     }
 }
 
-/// `(mean, mu, sigma, lo, hi)` of one Gauss-Markov process.
-type Process = (f64, f64, f64, f64, f64);
-
-/// `hauv.Current._spec()`.
-#[derive(FromPyObject)]
-#[pyo3(from_item_all)]
-pub struct CurrentSpec {
-    speed: Process,
-    direction: Process,
-}
-
-fn process(t: Process) -> GaussMarkov {
-    GaussMarkov { mean: t.0, mu: t.1, sigma: t.2, lo: t.3, hi: t.4 }
-}
-
-pub fn current(c: &CurrentSpec) -> PyResult<CurrentModel> {
-    let c = CurrentModel { speed: process(c.speed), direction: process(c.direction) };
-    c.validate().map_err(to_py)?;
-    Ok(c)
-}
-
 /// `hauv.Scenario._spec()`.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
@@ -104,10 +113,10 @@ pub struct ScenarioSpec {
     dt: f64,
     start: [f64; 3],
     target: [f64; 3],
-    current: CurrentSpec,
+    current: ModelSpec,
     uncertainty: f64,
     vehicle: Vec<f64>,
-    thrusters: Vec<ThrusterSpec>,
+    thrusters: Vec<ModelSpec>,
     faults: Vec<FaultSpec>,
 }
 
@@ -119,7 +128,7 @@ pub fn scenario(s: &ScenarioSpec) -> PyResult<Scenario> {
         dt: s.dt,
         start: fixed::<3>("start", &s.start)?.into(),
         target: fixed::<3>("target", &s.target)?.into(),
-        current: current(&s.current)?,
+        current: s.current.build::<CurrentModel>()?,
         uncertainty: s.uncertainty,
         vehicle: VehicleParams::from_array(&s.vehicle).map_err(to_py)?,
         thrusters: layout(&s.thrusters)?,
@@ -129,35 +138,10 @@ pub fn scenario(s: &ScenarioSpec) -> PyResult<Scenario> {
     Ok(scenario)
 }
 
-/// A parameter's value as Python gives it: a flag or three per-axis numbers.
-#[derive(FromPyObject)]
-pub enum ParamValue {
-    Flag(bool),
-    Axes([f64; 3]),
-}
-
-/// `law._spec()` of a built-in law: its kind and `(name, value)` for each parameter (the
-/// names and kinds Python read from `LAWS`, so every one is known here).
-#[derive(FromPyObject)]
-pub struct LawSpec(String, Vec<(String, ParamValue)>);
-
 /// The law a spec names, each value checked against the law's declared parameters.
-pub fn controller(c: &LawSpec) -> PyResult<ControllerSpec> {
-    let LawSpec(kind, values) = c;
-    let law = ControllerSpec::build(kind, |p| {
-        values.iter().find(|(name, _)| name == p.name).map(|(_, v)| match v {
-            ParamValue::Flag(b) => Value::Flag(*b),
-            ParamValue::Axes(a) => Value::Axes(*a),
-        })
-    })
-    .map_err(to_py)?;
-    if let Some((name, _)) = values.iter().find(|(name, _)| !law.info().params.iter().any(|p| p.name == name)) {
-        return Err(to_py(hauv_core::HauvError::Parameter {
-            name: "controller",
-            value: format!("{kind} with {name:?}"),
-            allowed: "only the law's own parameters (hauv.model.control.LAWS)",
-        }));
-    }
+pub fn controller(c: &ModelSpec) -> PyResult<ControllerSpec> {
+    let law = ControllerSpec::build(&c.0, |p| c.value(p.name)).map_err(to_py)?;
+    c.unknown("controller", law.info())?;
     Ok(law)
 }
 
@@ -166,7 +150,7 @@ pub fn controller(c: &LawSpec) -> PyResult<ControllerSpec> {
 #[pyo3(from_item_all)]
 pub struct RunSpec {
     scenario: ScenarioSpec,
-    controller: LawSpec,
+    controller: ModelSpec,
     allocation: String,
     weights: Option<Vec<f64>>,
     priority: Option<[f64; 3]>,

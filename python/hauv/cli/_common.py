@@ -53,7 +53,11 @@ def add_law_options(g) -> None:
             g.add_argument(f"--{p['option'].replace('_', '-')}", dest=dest, type=float, nargs=3, metavar=("X", "Y", "PSI"),
                            help=f"{laws}: {p['doc']}, {p['unit']} (default {' / '.join(sorted(defaults))})")
         else:
-            g.add_argument(f"--{p['option']}", dest=dest, action="store_true", help=f"{laws}: {p['doc']}")
+            # Both ways (--offset-free / --no-offset-free), so that an option can also turn
+            # back what a --config file's [controller] set; left out, the file or default holds.
+            positive = p["option"][3:] if p["option"].startswith("no-") else p["option"]
+            g.add_argument(f"--{positive}", dest=dest, action=argparse.BooleanOptionalAction, default=None,
+                           help=f"{laws}: {p['doc']} (default {'on' if p['default'] else 'off'})")
 
 
 def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: bool = False) -> None:
@@ -209,8 +213,8 @@ def controller_from_args(args: argparse.Namespace, kind: Optional[str] = None):
     changes = {}
     for dest, (p, infos) in LAW_OPTIONS.items():
         value = getattr(args, dest)
-        if any(i["name"] == cls.__name__ for i in infos) and value not in (None, False):
-            changes[p["name"]] = tuple(value) if p["kind"] == "axes" else not p["default"]
+        if any(i["name"] == cls.__name__ for i in infos) and value is not None:
+            changes[p["name"]] = tuple(value) if p["kind"] == "axes" else value
     law = base if isinstance(base, cls) else cls()
     return dataclasses.replace(law, **changes)
 
@@ -219,9 +223,11 @@ def check_controller_options(args: argparse.Namespace, kinds) -> None:
     """Refuse gains for controllers that are not run (--kp with only the SMC, say)."""
     run = {control_law_class(k).__name__ for k in kinds}
     for dest, (p, infos) in LAW_OPTIONS.items():
-        if getattr(args, dest) not in (None, False) and not any(i["name"] in run for i in infos):
+        value = getattr(args, dest)
+        if value is not None and not any(i["name"] in run for i in infos):
             owners = ", ".join(f"--controller {i['short']}" for i in infos)
-            raise UsageError(f"--{p['option'].replace('_', '-')} is an option of {owners}, "
+            typed = p["option"] if p["kind"] == "axes" else ("" if value else "no-") + p["option"].removeprefix("no-")
+            raise UsageError(f"--{typed.replace('_', '-')} is an option of {owners}, "
                              f"which is not run here (controllers: {', '.join(kinds)})")
 
 

@@ -52,7 +52,11 @@ def cmd_capability(args: argparse.Namespace) -> int:
         # Both allocations: the gap between them is what saturation-aware allocation buys.
         caps = {alloc: capability(allocation=alloc, **common) for alloc in ("exact", "clip")}
     else:
-        controller = control_law_class(args.controller or "smc")()
+        # The file's [controller] unless --controller names another law.
+        law = config.controller(given, str(args.vehicle), None) if args.vehicle else None
+        if args.controller is not None or law is None:
+            law = control_law_class(args.controller or "smc")()
+        controller = law
         runs = 100 if args.runs is None else args.runs
         allocation = args.allocation or "exact"
         caps = {allocation: capability(

@@ -11,15 +11,15 @@ caller's own loop via `force(...)`, which evaluates the law on the controller's 
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
-from typing import Optional
+from typing import TYPE_CHECKING, Optional, Tuple
 
 import numpy as np
 
 from .. import _hauv
-from .._validate import HauvTypeError, ParameterError, angle_rad, finite_result, flag, instance, keywords_checked, real, triple, vector
+from .._validate import HauvTypeError, ParameterError, angle_rad, finite_result, flag, instance, real, vector
+from ._described import Described, dataclass_transform, described
 from .vehicle import VehicleParams
 
 #: Every built-in law's description from the core, by kind ("sliding_mode", "pd", ...).
@@ -44,23 +44,9 @@ _ORIGIN = (0.0, 0.0, 0.0)
 _STILL_WATER = (0.0, 0.0)
 
 
-class _Law:
+class _Law(Described):
     """What every built-in law shares: its fields from the core's definition (see
     `_builtin`), validation on construction, and evaluation in a caller's loop."""
-
-    _info: dict = {}
-
-    def __post_init__(self) -> None:
-        for p in self._info["params"]:
-            check = triple if p["kind"] == "axes" else flag
-            object.__setattr__(self, p["name"], check(p["name"], getattr(self, p["name"])))
-        self._validate()
-
-    def _spec(self) -> tuple:
-        """(kind, [(name, value), ...]) as the core reads it."""
-        return (self._info["kind"],
-                [(p["name"], list(v) if isinstance(v, tuple) else v)
-                 for p in self._info["params"] for v in [getattr(self, p["name"])]])
 
     def _validate(self) -> None:
         # Kept: the law bound to the paper's vehicle, which force() uses every step of a
@@ -114,44 +100,11 @@ class _Law:
         return np.array(self._nominal.integrate(z, x, t, d, flag("saturated", saturated)))
 
 
-def _doc(info: dict, notes: str) -> str:
-    """A numpydoc docstring from the core's description of a law."""
-    lines = [info["doc"], "", "Parameters", "----------"]
-    for p in info["params"]:
-        if p["kind"] == "axes":
-            lo, lo_open, hi = p["bounds"]
-            rng = f"{'(' if lo_open else '['}{lo:g}, {'inf' if hi > 1e300 else f'{hi:g}'}]"
-            lines += [f"{p['name']} : float or tuple of 3 floats, default {tuple(p['default'])}",
-                      f"    {p['doc']}; {p['unit']}. Each component in {rng}; a scalar applies to every axis."]
-        else:
-            lines += [f"{p['name']} : bool, default {p['default']}", f"    {p['doc']}."]
-    lines += ["", "Raises", "------", "hauv.HauvTypeError",
-              "    A value of the wrong kind, or a keyword the law does not have.",
-              "hauv.ParameterError", "    A value outside its range."]
-    if notes:
-        lines += ["", "Notes", "-----", notes]
-    return "\n".join(lines)
-
-
+@dataclass_transform(frozen_default=True)
 def _builtin(kind: str):
     """Class decorator: the built-in law `kind` as a frozen dataclass whose fields,
-    defaults and docstring come from the core's definition. The class body adds only what
-    is particular to the law in Python (its own methods; its docstring becomes Notes)."""
-    info = LAWS[kind]
-
-    def make(cls):
-        if cls.__name__ != info["name"]:
-            raise RuntimeError(f"the core names {kind!r} {info['name']}, not {cls.__name__}")
-        cls.__annotations__ = {p["name"]: "tuple" if p["kind"] == "axes" else "bool" for p in info["params"]}
-        for p in info["params"]:
-            setattr(cls, p["name"], tuple(p["default"]) if p["kind"] == "axes" else p["default"])
-        cls._info = info
-        cls.__doc__ = _doc(info, cls.__doc__ or "")
-        cls = dataclasses.dataclass(frozen=True)(cls)
-        keywords_checked(cls)
-        return cls
-
-    return make
+    defaults and docstring come from the core's definition (`described`)."""
+    return described(LAWS[kind])
 
 
 def law_class(kind: str) -> type:
@@ -177,6 +130,13 @@ class SlidingMode(_Law):
     yourself: z = law.integrate(z, state, target, dt, saturated) after each step, z = zeros
     to reset, and pass it as force(..., integral=z).
     """
+    if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
+        lam: Tuple[float, float, float] = (7.0, 7.0, 10.0)
+        beta: Tuple[float, float, float] = (0.5, 0.5, 0.5)
+        phi: Tuple[float, float, float] = (0.1, 0.1, 0.1)
+        current_feedforward: bool = True
+        offset_free: bool = False
+    # (end of the core's fields)
 
     def lyapunov(self, state, target=(0.0, 0.0, 0.0), vehicle: Optional[VehicleParams] = None,
                  integral=None) -> float:
@@ -212,11 +172,23 @@ class SlidingMode(_Law):
 
 @_builtin("pd")
 class PD(_Law):
+    if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
+        kp: Tuple[float, float, float] = (100.0, 100.0, 50.0)
+        kd: Tuple[float, float, float] = (200.0, 200.0, 50.0)
+    # (end of the core's fields)
+
     pass
 
 
 @_builtin("super_twisting")
 class SuperTwisting(_Law):
+    if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
+        lam: Tuple[float, float, float] = (7.0, 7.0, 10.0)
+        k1: Tuple[float, float, float] = (30.0, 30.0, 8.0)
+        k2: Tuple[float, float, float] = (50.0, 50.0, 10.0)
+        current_feedforward: bool = True
+    # (end of the core's fields)
+
     pass
 
 

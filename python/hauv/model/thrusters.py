@@ -5,69 +5,51 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable, Optional
+from typing import TYPE_CHECKING, Iterable, Optional
 
 import numpy as np
 
 from .. import _hauv
-from .._validate import HauvTypeError, _real_array, angle_deg, choice, optional_real, real, vector, keywords_checked
+from .._validate import HauvTypeError, _real_array, choice, keywords_checked, real, vector
+from ._described import Described, described
 
 ALLOCATION_METHODS = ("pinv", "clip", "exact")
 
 
-@keywords_checked
-@dataclass(frozen=True)
-class Thruster:
-    """One horizontal thruster.
+@described(_hauv.THRUSTER)
+class Thruster(Described):
+    """Its column of the configuration matrix T is [cos a, sin a, x sin a - y cos a]
+    (a = angle_deg): the force and yaw moment of one newton of thrust."""
+    if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
+        x: float
+        y: float
+        angle_deg: float
+        forward_max: float = 100.0
+        reverse_max: float = 100.0
+        time_constant: float = 0.0
+        rate_limit: Optional[float] = None
+    # (end of the core's fields)
 
-    x, y: position in the body frame, m (x forward, y starboard). angle_deg: direction of
-    positive thrust, degrees from body x toward body y. The force lies in
-    [-reverse_max, forward_max] N (both > 0). time_constant: first-order lag of the force
-    behind its command, s (0: instantaneous). rate_limit: the largest change of the command
-    per second, N/s (None: unlimited), enforced by the clip and exact allocators (pinv
-    ignores every limit in what it commands).
-    """
-
-    x: float
-    y: float
-    angle_deg: float
-    forward_max: float = 100.0
-    reverse_max: float = 100.0
-    time_constant: float = 0.0
-    rate_limit: Optional[float] = None
-
-    def __post_init__(self) -> None:
-        for name in ("x", "y", "angle_deg", "forward_max", "reverse_max", "time_constant"):
-            object.__setattr__(self, name, real(name, getattr(self, name)))
-        object.__setattr__(self, "rate_limit", optional_real("rate_limit", self.rate_limit))
-        angle_deg("angle_deg", self.angle_deg)
+    def _validate(self) -> None:
         _hauv.check_thruster(self._spec())
 
     def column(self) -> np.ndarray:
-        """Its column of T: [cos a, sin a, x sin a - y cos a]."""
+        """Its column of T: [cos a, sin a, x sin a - y cos a].
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape (3,).
+        """
         a = math.radians(self.angle_deg)
         return np.array([math.cos(a), math.sin(a), self.x * math.sin(a) - self.y * math.cos(a)])
 
-    def _spec(self) -> dict:
-        return {
-            "x": self.x,
-            "y": self.y,
-            "angle": math.radians(self.angle_deg),
-            "forward_max": self.forward_max,
-            "reverse_max": self.reverse_max,
-            "time_constant": self.time_constant,
-            "rate_limit": self.rate_limit,
-        }
 
-
-def _symmetric(theta_deg: float, d_f: float, d_s: float, limit: float) -> tuple[Thruster, ...]:
-    """The paper's family: (d_f, -d_s, theta), (d_f, d_s, -theta), (-d_f, -d_s, 180 - theta),
-    (-d_f, d_s, 180 + theta), each within +-limit."""
-    th = float(theta_deg)
-    return tuple(
-        Thruster(x, y, a, forward_max=limit, reverse_max=limit)
-        for x, y, a in ((d_f, -d_s, th), (d_f, d_s, -th), (-d_f, -d_s, 180.0 - th), (-d_f, d_s, 180.0 + th))
-    )
+#: The paper's symmetric family as the core describes it (theta_deg, d_f, d_s, limit).
+SYMMETRIC = _hauv.SYMMETRIC_LAYOUT
+_SYMMETRIC_NAMES = tuple(p["name"] for p in SYMMETRIC["params"])
+if _SYMMETRIC_NAMES != ("theta_deg", "d_f", "d_s", "limit"):  # ThrusterLayout's signature names them
+    raise RuntimeError(f"the core's symmetric layout takes {_SYMMETRIC_NAMES}, ThrusterLayout does not")
 
 
 @keywords_checked
@@ -110,13 +92,11 @@ class ThrusterLayout:
                 if not isinstance(t, Thruster):
                     raise HauvTypeError(f"thrusters[{i}] must be a hauv.Thruster, got {type(t).__name__}")
         else:
-            defaults = (30.0, 0.2, 0.3, 100.0)  # docs/model.md: the paper's angle and limit, reading 4's offsets
-            theta_deg, d_f, d_s, limit = (d if v is None else real(n, v)
-                                          for v, d, n in zip(symmetric, defaults, ("theta_deg", "d_f", "d_s", "limit")))
-            # The rear thrusters point at 180 deg -+ theta: the bound on angles applies to those too.
-            angle_deg("theta_deg", abs(theta_deg) + 181.0)  # a degree spare for rounding
-            _hauv.check_symmetric_layout(theta_deg, d_f, d_s, limit)
-            ts = _symmetric(theta_deg, d_f, d_s, limit)
+            # The core's family: its defaults, checks and the thrusters' angles in degrees.
+            given = [(n, None if v is None else real(n, v)) for n, v in zip(_SYMMETRIC_NAMES, symmetric)]
+            spec = (SYMMETRIC["kind"], [(n, v) for n, v in given if v is not None])
+            ts = tuple(Thruster(x, y, a, forward_max=limit, reverse_max=limit)
+                       for x, y, a, limit in _hauv.symmetric_layout(spec))
         object.__setattr__(self, "thrusters", ts)
         object.__setattr__(self, "_matrix", _hauv.thruster_matrix(self._spec()))  # validates
         # allocate()'s fast path: one prebuilt allocator per method (unit weights), on demand.

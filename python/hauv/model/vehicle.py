@@ -3,46 +3,44 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import _hauv
-from .._validate import angle_rad, finite_result, instance, real, vector, keywords_checked
+from .._validate import angle_rad, finite_result, instance, vector
+from ._described import Described, described
 
 PARAM_NAMES: tuple[str, ...] = tuple(_hauv.PARAM_NAMES)
+if PARAM_NAMES != tuple(p["name"] for p in _hauv.VEHICLE["params"]):  # the core's own test guards this
+    raise RuntimeError("the core's VehicleParams fields and PARAM_NAMES differ")
 FACTOR_NAMES: tuple[str, ...] = tuple(_hauv.FACTOR_NAMES)
 
 
-@keywords_checked
-@dataclass(frozen=True)
-class VehicleParams:
-    """Rigid-body and hydrodynamic parameters; the defaults are the paper's vehicle.
+@described(_hauv.VEHICLE)
+class VehicleParams(Described):
+    """A positive diagonal derivative is a magnitude typed without its SNAME sign
+    (`x_u = 13.7` for a linear surge damping of 13.7 kg/s): it is refused with that fix."""
+    if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
+        m: float = 80.0
+        izz: float = 23.2
+        x_g: float = 0.0
+        y_g: float = 0.0
+        x_udot: float = -29.0
+        y_vdot: float = -30.0
+        y_rdot: float = 1.93
+        n_vdot: float = 1.93
+        n_rdot: float = -3.3
+        x_u: float = -72.0
+        y_v: float = -77.0
+        n_r: float = -30.0
+        x_uu: float = -227.18
+        y_vv: float = -405.41
+        n_rr: float = -12.937
+    # (end of the core's fields)
 
-    SNAME signs: added-mass and damping derivatives are negative for a normal hull.
-    Construction validates (finite values, m and izz > 0, M positive definite).
-    """
-
-    m: float = 80.0  # kg
-    izz: float = 23.2  # kg m^2
-    x_g: float = 0.0  # m
-    y_g: float = 0.0  # m
-    x_udot: float = -29.0  # kg
-    y_vdot: float = -30.0  # kg
-    y_rdot: float = 1.93  # kg m
-    n_vdot: float = 1.93  # kg m
-    n_rdot: float = -3.3  # kg m^2
-    x_u: float = -72.0  # kg/s
-    y_v: float = -77.0  # kg/s
-    n_r: float = -30.0  # kg m^2/s
-    x_uu: float = -227.18  # kg/m
-    y_vv: float = -405.41  # kg/m
-    n_rr: float = -12.937  # kg m^2
-
-    def __post_init__(self) -> None:
-        for name in PARAM_NAMES:
-            object.__setattr__(self, name, real(name, getattr(self, name)))
-        _hauv.Plant(self.to_list())  # raises with the parameter's name
+    def _validate(self) -> None:
+        _hauv.Plant(self.to_list())  # every check, M's and the signs too; raises naming the parameter
 
     @classmethod
     def paper(cls) -> "VehicleParams":

@@ -1,8 +1,10 @@
 """Figures of runs in the spirit of the paper's Figs. 5-8, 10 and 11, and of Monte Carlo
 sweeps (error distributions, watch circle, error against the uncertainty factors).
 
-Every function returns a matplotlib Figure and never shows it; `save` writes a PNG and
-closes it. Plots use marine convention: x north on the vertical axis, y east on the
+Every function draws into a new figure, or into the caller's: `fig=` (a Figure or
+SubFigure, empty) for the figures of several panels, `ax=` for the one-panel ones. It
+returns the figure (or subfigure) it drew into and never shows it; `save` writes a PNG
+and closes it. Plots use marine convention: x north on the vertical axis, y east on the
 horizontal one.
 """
 
@@ -21,6 +23,7 @@ import numpy as np  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
+from matplotlib.figure import FigureBase  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 from matplotlib.text import OffsetFrom  # noqa: E402
@@ -50,6 +53,53 @@ _LINESTYLES = ("-", "--", ":", "-.")
 
 
 # --- small drawing helpers, each used by several panels -------------------------------
+
+
+def _canvas(fig, figsize: tuple[float, float]):
+    """The figure to draw into: the caller's (a Figure or SubFigure without axes of its
+    own), or a new one of `figsize` inches."""
+    if fig is None:
+        return plt.figure(figsize=figsize, layout="constrained")
+    if not isinstance(fig, FigureBase):
+        raise HauvTypeError(f"fig must be a matplotlib Figure or SubFigure, got {type(fig).__name__}")
+    if fig.axes:
+        raise ParameterError(f"fig already holds {len(fig.axes)} axes: give an empty figure, or a subfigure "
+                             "of one (fig.subfigures(...)), so that the panels are not drawn over them")
+    return fig
+
+
+_FIGURE_DOC = """title : str, optional
+        The figure's title (default: what was drawn, and how).
+    fig : matplotlib Figure or SubFigure, optional
+        An empty figure to draw into (default: a new one).
+
+    Returns
+    -------
+    matplotlib.figure.Figure or SubFigure
+        The figure drawn into."""
+
+
+def _figure_doc(f):
+    """The parameters and return value every multi-panel figure shares, in f's docstring
+    where it says {figure} (as matplotlib's own docstrings share theirs)."""
+    if f.__doc__:  # None under python -OO
+        f.__doc__ = f.__doc__.replace("{figure}", _FIGURE_DOC)
+    return f
+
+
+def _one_axes(ax, fig, figsize: tuple[float, float], projection: Optional[str] = None):
+    """The axes to draw a one-panel figure into: the caller's `ax` (of `projection`), or
+    one added to `fig` (see `_canvas`)."""
+    if ax is None:
+        return _canvas(fig, figsize).add_subplot(projection=projection)
+    if fig is not None:
+        raise HauvTypeError("give either ax= or fig=, not both")
+    if not hasattr(ax, "figure") or not hasattr(ax, "plot"):
+        raise HauvTypeError(f"ax must be a matplotlib Axes, got {type(ax).__name__}")
+    if projection is not None and ax.name != projection:
+        raise ParameterError(f"ax must be a {projection} Axes (fig.add_subplot(projection={projection!r})), "
+                             f"got a {ax.name!r} one")
+    return ax
 
 
 def _series(ax, t, lines: Mapping[str, np.ndarray], ylabel: str, title: str, refs=(), distinct=False) -> None:
@@ -323,17 +373,43 @@ def _describe(run: Run) -> str:
 
 
 def plot_run(run: Run, hull: bool = True, title: Optional[str] = None,
-             panels: Sequence[str] = PANEL_GROUPS) -> plt.Figure:
+             panels: Sequence[str] = PANEL_GROUPS, *, fig=None, ax=None):
     """A figure of one run: any of the panel groups "current" (Fig. 5), "trajectory"
     (Fig. 6; with `hull`, the hull drawn at several times), "states" (Fig. 7) and
-    "forces" (Fig. 8), stacked in the order given."""
+    "forces" (Fig. 8), stacked in the order given.
+
+    Parameters
+    ----------
+    run : hauv.Run
+    hull : bool, default True
+        Draw the vehicle's hull at several times beside its path.
+    title : str, optional
+        The figure's title (default: the controller, allocation and seed).
+    panels : sequence of str, default PANEL_GROUPS
+        The panel groups, in order.
+    fig : matplotlib Figure or SubFigure, optional
+        An empty figure to draw into (default: a new one).
+    ax : matplotlib Axes, optional
+        Draw only the path in the horizontal plane, into this axes.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or SubFigure
+        The figure drawn into (with `ax`, the axes' figure).
+    """
+    if ax is not None:
+        if fig is not None:
+            raise HauvTypeError("give either ax= or fig=, not both")
+        ax = _one_axes(ax, None, (0, 0))
+        _trajectory(ax, {"path": run}, title or f"2-D trajectory: {_describe(run)}")
+        return ax.figure
     if isinstance(panels, (str, bytes)):
         raise HauvTypeError(f"panels must be a sequence of group names, e.g. ({panels!r},), got a string")
     unknown = [p for p in panels if p not in _GROUPS]
     if unknown or not panels:
         raise ParameterError(f"unknown panel group(s) {unknown}; allowed: {', '.join(PANEL_GROUPS)}")
     heights = [_GROUPS[p][1] for p in panels]
-    fig = plt.figure(figsize=(17, 3.9 * sum(heights) + 0.5), layout="constrained")
+    fig = _canvas(fig, (17, 3.9 * sum(heights) + 0.5))
     subfigs = np.atleast_1d(fig.subfigures(len(panels), 1, height_ratios=heights))
     lettered = []
     for sf, name in zip(subfigs, panels):
@@ -345,13 +421,21 @@ def plot_run(run: Run, hull: bool = True, title: Optional[str] = None,
     return fig
 
 
-def plot_comparison(runs: Mapping[str, Run], title: Optional[str] = None) -> plt.Figure:
+@_figure_doc
+def plot_comparison(runs: Mapping[str, Run], title: Optional[str] = None, *, fig=None):
     """Several runs overlaid (e.g. SMC vs PD, clip vs exact allocation): heading with its
-    target, 2-D trajectory, position error and the largest thruster force |U| with the limit."""
+    target, 2-D trajectory, position error and the largest thruster force |U| with the limit.
+
+    Parameters
+    ----------
+    runs : mapping of str to hauv.Run
+        Label -> run.
+    {figure}
+    """
     if not runs:
         raise ParameterError("plot_comparison needs at least one run")
-    fig, ax = plt.subplot_mosaic([["psi", "epsi"], ["xy", "err"], ["u", "u"]], figsize=(14, 13),
-                                 layout="constrained", height_ratios=[1, 1.2, 0.8])
+    fig = _canvas(fig, (14, 13))
+    ax = fig.subplot_mosaic([["psi", "epsi"], ["xy", "err"], ["u", "u"]], height_ratios=[1, 1.2, 0.8])
     times = {k: r.t for k, r in runs.items()}
     targets = sorted({_target_heading_deg(r) for r in runs.values()})
     _series(ax["psi"], times, {k: _heading_deg(r) for k, r in runs.items()}, "heading [deg]", "heading",
@@ -504,13 +588,21 @@ def _distribution_panels(ax_hist, ax_ecdf, results: Mapping[str, MonteCarloResul
     ax_ecdf.legend(fontsize="small", loc="best")
 
 
-def plot_montecarlo(results: Mapping[str, MonteCarloResult], title: Optional[str] = None) -> plt.Figure:
+@_figure_doc
+def plot_montecarlo(results: Mapping[str, MonteCarloResult], title: Optional[str] = None, *, fig=None):
     """Distributions over a sweep: histogram and empirical CDF of the max position error
     (a) and of the max heading error after the turn (b), overlaid per controller.
-    Diverged runs are left out and counted in the legend. `results` maps a label to a
-    MonteCarloResult (e.g. a hauv.Comparison); a single result is accepted too."""
+    Diverged runs are left out and counted in the legend.
+
+    Parameters
+    ----------
+    results : mapping of str to hauv.MonteCarloResult, or one MonteCarloResult
+        Label -> result (e.g. a hauv.Comparison).
+    {figure}
+    """
     results = _sweep_results(results, "plot_montecarlo")
-    fig, axes = plt.subplots(2, 2, figsize=(14, 10), layout="constrained")
+    fig = _canvas(fig, (14, 10))
+    axes = fig.subplots(2, 2)
     _distribution_panels(*axes[0], results, "max_position_error_m")
     _distribution_panels(*axes[1], results, "max_heading_error_deg")
     _letter_panels(axes.ravel())
@@ -562,17 +654,24 @@ def _watch_circle_panel(ax, legend_ax, name: str, result: MonteCarloResult, colo
     legend_ax.legend(handles=handles + markers, loc="upper center", fontsize="small", ncol=2)
 
 
-def plot_watch_circle(results: Mapping[str, MonteCarloResult], title: Optional[str] = None) -> plt.Figure:
+@_figure_doc
+def plot_watch_circle(results: Mapping[str, MonteCarloResult], title: Optional[str] = None, *, fig=None):
     """Every run's path in the horizontal plane (from the states kept with `keep_every`;
     without them a note says so), with the watch circle around the target whose radius is
     the 95th percentile of the max position error, and the worst run's. One panel per
-    controller, each at its own scale; diverged runs are left out."""
+    controller, each at its own scale; diverged runs are left out.
+
+    Parameters
+    ----------
+    results : mapping of str to hauv.MonteCarloResult, or one MonteCarloResult
+    {figure}
+    """
     results = _sweep_results(results, "plot_watch_circle")
     n = len(results)
     # Constrained layout keeps an equal-aspect panel's labels inside the figure only when the
     # panel's height limits its size: a panel as wide as its column pushed the y label out.
-    fig, axes = plt.subplots(2, n, figsize=(6.5 * n + 1.0, 8.0), layout="constrained", squeeze=False,
-                             height_ratios=[1.0, 0.12])
+    fig = _canvas(fig, (6.5 * n + 1.0, 8.0))
+    axes = fig.subplots(2, n, squeeze=False, height_ratios=[1.0, 0.12])
     for i, (name, res) in enumerate(results.items()):
         _watch_circle_panel(axes[0, i], axes[1, i], name, res, f"C{i % 10}")
     _suptitle(fig, title or f"Watch circle: {_describe_sweep(results)}", fontsize="x-large")
@@ -592,17 +691,27 @@ def _binned_median(x: np.ndarray, y: np.ndarray, bins: int = 10) -> tuple[np.nda
     return np.array(centres), np.array(medians)
 
 
+@_figure_doc
 def plot_error_vs_factors(result: MonteCarloResult, metric: str = "max_position_error_m",
-                          title: Optional[str] = None) -> plt.Figure:
+                          title: Optional[str] = None, *, fig=None):
     """The metric of every run against each of the plant's 13 uncertainty factors (the
     multiplier of that parameter, FACTOR_NAMES order), one small panel per factor, with
     the binned median and the correlation coefficient r. Diverged runs are left out of the
-    scatter and marked as red ticks at the factor values they had."""
+    scatter and marked as red ticks at the factor values they had.
+
+    Parameters
+    ----------
+    result : hauv.MonteCarloResult
+    metric : str, default "max_position_error_m"
+        One of hauv.METRIC_NAMES.
+    {figure}
+    """
     _check_metric(metric)
     ok, div = ~result.metrics["diverged"], result.metrics["diverged"]
     y = result.metrics[metric][ok]
     rows, cols = 3, 5
-    fig, axes = plt.subplots(rows, cols, figsize=(17, 10), sharey=True, layout="constrained")
+    fig = _canvas(fig, (17, 10))
+    axes = fig.subplots(rows, cols, sharey=True)
     flat = axes.ravel()
     alpha = float(np.clip(150.0 / max(y.size, 1), 0.25, 0.8))
     for j, (ax, name) in enumerate(zip(flat, FACTOR_NAMES)):
@@ -636,27 +745,37 @@ def plot_error_vs_factors(result: MonteCarloResult, metric: str = "max_position_
     return fig
 
 
+@_figure_doc
 def plot_error_vs_fault(result: MonteCarloResult, metric: str = "max_position_error_m",
-                        title: Optional[str] = None) -> plt.Figure:
+                        title: Optional[str] = None, *, fig=None):
     """For a sweep with a random failure per run: the metric against which thruster failed
     (every run as a dot, jittered sideways, with each thruster's median) and against when it
-    failed (coloured by the thruster). Diverged runs are marked as red ticks."""
+    failed (coloured by the thruster). Diverged runs are marked as red ticks.
+
+    Parameters
+    ----------
+    result : hauv.MonteCarloResult
+        A sweep run with `random_fault=hauv.RandomFault(...)`.
+    metric : str, default "max_position_error_m"
+    {figure}
+    """
     _check_metric(metric)
     if result.fault_thruster is None:
         raise ParameterError("plot_error_vs_fault needs a Monte Carlo run with random_fault=hauv.RandomFault(...)")
     ok, div = ~result.metrics["diverged"], result.metrics["diverged"]
     y, which, when = result.metrics[metric], result.fault_thruster, result.fault_at
     n = len(result.scenario.thrusters)
-    fig, (ax_i, ax_t) = plt.subplots(1, 2, figsize=(15, 5.5), layout="constrained", sharey=True,
-                                     width_ratios=[1, 1.6])
+    fig = _canvas(fig, (15, 5.5))
+    ax_i, ax_t = fig.subplots(1, 2, sharey=True, width_ratios=[1, 1.6])
     jitter = np.random.default_rng(0).uniform(-0.18, 0.18, size=y.size)  # display only
     for i in range(n):
         sel = ok & (which == i)
         ax_i.scatter(i + jitter[sel], y[sel], s=6, alpha=0.5, color=f"C{i}", linewidths=0)
         ax_t.scatter(when[sel], y[sel], s=6, alpha=0.6, color=f"C{i}", linewidths=0, label=f"thruster {i}")
         if sel.any():
+            # Labelled once, on the first thruster any run lost (thruster 0 may have none).
             ax_i.plot([i - 0.3, i + 0.3], [np.median(y[sel])] * 2, "k-", lw=2,
-                      label="median" if i == 0 else None)
+                      label=None if any(line.get_label() == "median" for line in ax_i.get_lines()) else "median")
     if div.any():
         for ax, x in ((ax_i, which[div]), (ax_t, when[div])):
             ax.plot(x, np.full(div.sum(), 0.97), "|", color="red", ms=8, transform=ax.get_xaxis_transform(),
@@ -690,13 +809,31 @@ def _closed(directions_deg: np.ndarray, values: np.ndarray) -> tuple[np.ndarray,
 
 
 def plot_capability(caps: Mapping[str, "Capability"], failures: bool = True, title: Optional[str] = None,
-                    marks: Sequence[tuple[float, float, str]] = ()) -> plt.Figure:
+                    marks: Sequence[tuple[float, float, str]] = (), *, ax=None, fig=None):
     """Capability envelopes on a polar plot with the bow up and starboard to the right
     (directions the current flows toward, relative to the bow; radius the current speed
-    held, m/s). Each envelope in `caps` (label -> hauv.Capability) draws its intact
-    envelope (solid) and worst single failure (dashed, shaded); with `failures` and one
-    envelope, each thruster's failure too (thin). `marks`: (direction_deg, speed, label)
-    points, e.g. a scenario's current."""
+    held, m/s). Each envelope draws its intact envelope (solid) and worst single failure
+    (dashed, shaded); with `failures` and one envelope, each thruster's failure too (thin).
+
+    Parameters
+    ----------
+    caps : mapping of str to hauv.Capability
+        Label -> envelope.
+    failures : bool, default True
+        With one envelope, draw each thruster's failure.
+    title : str, optional
+    marks : sequence of (direction_deg, speed, label)
+        Points to mark, e.g. a scenario's current.
+    ax : matplotlib polar Axes, optional
+        The axes to draw into (its title and legend then go on the axes).
+    fig : matplotlib Figure or SubFigure, optional
+        An empty figure to draw into (default: a new one).
+
+    Returns
+    -------
+    matplotlib.figure.Figure or SubFigure
+        The figure drawn into (with `ax`, the axes' figure).
+    """
     if not isinstance(caps, Mapping) or not all(_is_capability(c) for c in caps.values()):
         raise HauvTypeError(f"caps must map labels to hauv.Capability, got {type(caps).__name__}")
     if not caps:
@@ -705,8 +842,9 @@ def plot_capability(caps: Mapping[str, "Capability"], failures: bool = True, tit
     if isinstance(marks, (str, bytes)) or not all(isinstance(m, (tuple, list)) and len(m) == 3 for m in marks):
         raise HauvTypeError("marks must be a sequence of (direction_deg, speed, label) triples")
     marks = [(real("marks direction", d), real("marks speed", v), str(t)) for d, v, t in marks]
-    fig = plt.figure(figsize=(7.5, 7.0), layout="constrained")
-    ax = fig.add_subplot(projection="polar")
+    own = ax is not None
+    ax = _one_axes(ax, fig, (7.5, 7.0), "polar")
+    fig = ax.figure
     ax.set_theta_zero_location("N")  # the bow
     ax.set_theta_direction(-1)  # toward starboard, clockwise seen from above
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -743,6 +881,10 @@ def plot_capability(caps: Mapping[str, "Capability"], failures: bool = True, tit
                f"A, B, C, D = {n['A']:.2f}, {n['B']:.2f}, {n['C']:.2f}, {n['D']:.2f} m/s"
                + (f" ({next(iter(caps))})" if len(caps) > 1 else "")
                + (f", margin {first.margin:g}" if first.margin else ""))
+    if own:  # the caller's figure may hold other panels: title and legend stay on this one
+        ax.set_title(title or default, fontsize="medium", pad=18)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize="small")
+        return fig
     # The figure's title, not the panel's: one panel needs no letter.
     fig.suptitle(title or default, fontsize="medium")
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=3, fontsize="small")

@@ -87,8 +87,22 @@ class Capability:
             "worst_failure_mps": self.worst_failure.tolist(),
         }
 
-    def plot(self, **kwargs):
-        """Polar plot: intact, each failure and the worst-failure envelope (hauv.plotting)."""
+    def plot(self, *, ax=None, fig=None, **kwargs):
+        """Polar plot: intact, each failure and the worst-failure envelope.
+
+        Parameters
+        ----------
+        ax : matplotlib polar Axes, optional
+            The axes to draw into.
+        fig : matplotlib Figure or SubFigure, optional
+            An empty figure to draw into (default: a new one).
+        **kwargs
+            As hauv.plotting.plot_capability (failures, title, marks).
+
+        Returns
+        -------
+        matplotlib.figure.Figure or SubFigure
+        """
         from ..plotting import plot_capability
 
-        return plot_capability({self.allocation: self}, **kwargs)
+        return plot_capability({self.allocation: self}, ax=ax, fig=fig, **kwargs)

@@ -18,6 +18,26 @@ from ..model.vehicle import FACTOR_NAMES
 
 PERCENTILES = (5, 50, 95)
 
+# What both .plot methods take and give (in their docstrings where they say {parameters}).
+_PLOT_PARAMETERS = """
+
+        Parameters
+        ----------
+        fig : matplotlib Figure or SubFigure, optional
+            An empty figure to draw into (default: a new one).
+        **kwargs
+            As hauv.plotting.plot_montecarlo (title).
+
+        Returns
+        -------
+        matplotlib.figure.Figure or SubFigure"""
+
+
+def _plot_doc(f):
+    if f.__doc__:  # None under python -OO
+        f.__doc__ = f.__doc__.replace("\n        {parameters}", _PLOT_PARAMETERS)
+    return f
+
 
 @dataclass
 class MonteCarloResult:
@@ -95,12 +115,15 @@ class MonteCarloResult:
             cols["fault_at_s"] = self.fault_at
         return pd.DataFrame(cols, index=pd.RangeIndex(self.runs, name="run"))
 
-    def plot(self, **kwargs):
+    @_plot_doc
+    def plot(self, *, fig=None, **kwargs):
         """Histograms and ECDFs of position and heading error (see also
-        hauv.plotting.plot_watch_circle and plot_error_vs_factors)."""
+        hauv.plotting.plot_watch_circle and plot_error_vs_factors).
+        {parameters}
+        """
         from ..plotting import plot_montecarlo
 
-        return plot_montecarlo({type(self.controller).__name__: self}, **kwargs)
+        return plot_montecarlo({type(self.controller).__name__: self}, fig=fig, **kwargs)
 
 
 class Comparison(dict):
@@ -115,7 +138,11 @@ class Comparison(dict):
 
         return pd.concat({name: res.to_pandas() for name, res in self.items()}, names=["controller"])
 
-    def plot(self, **kwargs):
+    @_plot_doc
+    def plot(self, *, fig=None, **kwargs):
+        """Every controller's error distributions overlaid (hauv.plotting.plot_montecarlo).
+        {parameters}
+        """
         from ..plotting import plot_montecarlo
 
-        return plot_montecarlo(dict(self), **kwargs)
+        return plot_montecarlo(dict(self), fig=fig, **kwargs)

@@ -90,8 +90,22 @@ class Run:
                 cols[f"{prefix}_{name}"] = p[:, i]
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t_s"))
 
-    def plot(self, **kwargs):
-        """A figure of the run (trajectory, states, forces, thrusters); see hauv.plotting."""
+    def plot(self, *, fig=None, ax=None, **kwargs):
+        """A figure of the run (current, trajectory, states, forces).
+
+        Parameters
+        ----------
+        fig : matplotlib Figure or SubFigure, optional
+            An empty figure to draw into (default: a new one).
+        ax : matplotlib Axes, optional
+            Draw only the path in the horizontal plane, into this axes.
+        **kwargs
+            As hauv.plotting.plot_run (hull, title, panels).
+
+        Returns
+        -------
+        matplotlib.figure.Figure or SubFigure
+        """
         from ..plotting import plot_run
 
-        return plot_run(self, **kwargs)
+        return plot_run(self, fig=fig, ax=ax, **kwargs)

@@ -6,7 +6,7 @@ pub mod pd;
 pub mod smc;
 pub mod super_twisting;
 
-pub use law::{BuiltinLaw, LawInfo, Param, Value, Values};
+pub use law::{BuiltinLaw, Described, LawInfo, Param, Value, Values};
 pub use pd::Pd;
 pub use smc::SlidingMode;
 pub use super_twisting::SuperTwisting;
@@ -184,7 +184,7 @@ macro_rules! builtin_laws {
 
         impl ControllerSpec {
             /// Every built-in law's description, in registration order.
-            pub const LAWS: &'static [&'static LawInfo] = &[$(<$variant as BuiltinLaw>::INFO),*];
+            pub const LAWS: &'static [&'static LawInfo] = &[$(<$variant as Described>::INFO),*];
 
             /// Runs `f` on the law this spec holds.
             #[inline(always)]
@@ -198,9 +198,9 @@ macro_rules! builtin_laws {
             /// `given` names, each checked against the law's parameters.
             pub fn build(kind: &str, mut given: impl FnMut(&Param) -> Option<Value>) -> Result<Self> {
                 $(
-                    let info = <$variant as BuiltinLaw>::INFO;
+                    let info = <$variant as Described>::INFO;
                     if kind == info.kind || kind == info.short {
-                        return Ok(Self::$variant(<$variant as BuiltinLaw>::from_values(&Values::new(info, &mut given)?)?));
+                        return Ok(Self::$variant(<$variant as Described>::from_values(&Values::new(info, &mut given)?)?));
                     }
                 )*
                 Err(HauvError::Choice { name: "controller", value: kind.to_string(), allowed: Self::KINDS })
@@ -209,7 +209,7 @@ macro_rules! builtin_laws {
             /// The description of the law this spec holds.
             pub fn info(&self) -> &'static LawInfo {
                 match self {
-                    $(Self::$variant(_) => <$variant as BuiltinLaw>::INFO),*
+                    $(Self::$variant(_) => <$variant as Described>::INFO),*
                 }
             }
         }

@@ -1,6 +1,6 @@
 //! The PD baseline (paper Sec. IV-B; docs/model.md §7).
 
-use super::law::{Bounds, BuiltinLaw, LawInfo, Param, Value, Values};
+use super::law::{Bounds, Described, LawInfo, Param, Value, Values};
 use super::{tracking_error, Controller, MAX_GAIN};
 use crate::dynamics::Plant;
 use crate::error::Result;
@@ -14,7 +14,7 @@ pub struct Pd {
     pub kd: Vector3<f64>,
 }
 
-impl BuiltinLaw for Pd {
+impl Described for Pd {
     const INFO: &'static LawInfo = &LawInfo {
         kind: "pd",
         name: "PD",

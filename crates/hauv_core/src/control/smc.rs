@@ -1,7 +1,7 @@
 //! Sliding-mode station keeping with a boundary layer (paper Eqs. 37-47), in the body-frame
 //! form of docs/model.md §7.
 
-use super::law::{Bounds, BuiltinLaw, LawInfo, Param, Value, Values};
+use super::law::{Bounds, Described, LawInfo, Param, Value, Values};
 use super::{tracking_error, ControlStep, Controller, MAX_BANDWIDTH, MAX_GAIN, MIN_LAYER};
 use crate::dynamics::{Plant, Vehicle};
 use crate::error::Result;
@@ -57,7 +57,7 @@ pub struct SlidingState<T> {
     pub nu_ref_dot: Vector3<T>,
 }
 
-impl BuiltinLaw for SlidingMode {
+impl Described for SlidingMode {
     const INFO: &'static LawInfo = &LawInfo {
         kind: "sliding_mode",
         name: "SlidingMode",

@@ -25,7 +25,7 @@
 //! as the offset-free sliding mode does), so it cannot wind up at the limits the allocator
 //! knows; `pinv`, which ignores them, never holds it.
 
-use super::law::{Bounds, BuiltinLaw, LawInfo, Param, Values};
+use super::law::{Bounds, Described, LawInfo, Param, Values};
 use super::smc::{model_force, SlidingMode, FEEDFORWARD, LAMBDA};
 use super::{Controller, MAX_GAIN};
 use crate::dynamics::Plant;
@@ -45,7 +45,7 @@ pub struct SuperTwisting {
     pub current_feedforward: bool,
 }
 
-impl BuiltinLaw for SuperTwisting {
+impl Described for SuperTwisting {
     const INFO: &'static LawInfo = &LawInfo {
         kind: "super_twisting",
         name: "SuperTwisting",
@@ -175,6 +175,7 @@ impl Controller for SuperTwisting {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::BuiltinLaw;
     use crate::Vehicle;
 
     fn law() -> SuperTwisting {
