@@ -10,7 +10,7 @@ import pytest
 
 import hauv
 from hauv import _hauv
-from hauv.io import _fields
+from hauv.io.scenario_files import _fields
 
 MODELS = [(hauv.Current, _hauv.CURRENT), (hauv.Thruster, _hauv.THRUSTER)]
 REQUIRED = {"x": 0.1, "y": -0.2, "angle_deg": 30.0}  # a thruster's fields without a default

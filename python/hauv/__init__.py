@@ -16,7 +16,7 @@ from .model.metrics import METRIC_NAMES
 from .model.scenario import Scenario
 from .model.thrusters import ALLOCATION_METHODS, Thruster, ThrusterLayout, allocate
 from .model.vehicle import FACTOR_NAMES, PARAM_NAMES, Vehicle, VehicleParams
-from .results import Capability, Comparison, MonteCarloResult, Run
+from .results import Capability, Comparison, MonteCarloResult, Run, load
 from .engines.simulation import simulate
 from .engines.montecarlo import compare, monte_carlo, run_seed
 from .engines.capability import capability
@@ -55,6 +55,7 @@ __all__ = [
     "allocate",
     "capability",
     "compare",
+    "load",
     "monte_carlo",
     "read_controller",
     "read_scenario",

@@ -70,13 +70,14 @@ def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: b
                    help="base scenario: 'simulation' = paper Figs. 5-8 (60 s, heading 0 -> 90 deg, 0.5 m/s "
                         "current at 60 deg); 'experiment' = paper Fig. 10 (90 s, 0 -> 120 deg, 0.514 m/s at 90 deg). "
                         "Default: %(default)s")
-    g.add_argument("--config", metavar="FILE.toml", type=Path,
+    g.add_argument("--config", metavar="FILE", type=Path,
                    help="TOML file overriding the base scenario: top-level keys duration, dt, start, target, "
                         "uncertainty; [vehicle] with hauv.VehicleParams fields or preset = 'bluerov2_heavy'; "
                         "[[thruster]] tables with hauv.Thruster fields (x, y, angle_deg, forward_max, reverse_max, "
                         "time_constant, rate_limit), or [thrusters] with theta_deg, d_f, d_s, limit or a preset; "
                         "[[fault]] tables with hauv.ThrusterFault fields; [current] with hauv.Current fields; "
-                        "[controller] with a law's kind and parameters (see hauv.io)")
+                        "[controller] with a law's kind and parameters (see hauv.io). Or a result.parquet hauv "
+                        "wrote: its scenario and controller")
     g.add_argument("--duration", type=float, metavar="S", help="length of the run, s")
     g.add_argument("--dt", type=float, metavar="S", help="integration and control step, s (paper: 0.01)")
     g.add_argument("--uncertainty", type=float, metavar="U",

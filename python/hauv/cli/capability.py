@@ -71,6 +71,8 @@ def cmd_capability(args: argparse.Namespace) -> int:
 
     table = pd.concat({alloc: cap.to_pandas() for alloc, cap in caps.items()}, names=["allocation"])
     table.to_csv(out / "capability.csv")
+    for alloc, cap in caps.items():  # hauv.load reads each back
+        cap.save(out / f"result_{alloc}.parquet")
     write_json(out / "capability.json", json_safe({
         "envelopes": {alloc: cap.to_dict() for alloc, cap in caps.items()},
         "vehicle": dataclasses.asdict(sc.vehicle),
@@ -83,7 +85,7 @@ def cmd_capability(args: argparse.Namespace) -> int:
     for name, fig in figures.items():
         save(fig, out / name)
     print(f"wrote to {out.resolve()}/ in {elapsed:.1f} s (envelopes): capability.csv, capability.json, "
-          + ", ".join(figures))
+          + ", ".join([*(f"result_{a}.parquet" for a in caps), *figures]))
     return 0
 
 
@@ -116,6 +118,7 @@ def add(sub) -> None:
     g.add_argument("--threads", type=int)
     g = p.add_argument_group("output")
     g.add_argument("--out", required=True, metavar="DIR",
-                   help="directory for capability.png, capability.json and capability.csv")
+                   help="directory for capability.png, capability.json, capability.csv and result_<allocation>.parquet "
+                        "(each envelope with what made it: hauv.load reads it)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_capability)

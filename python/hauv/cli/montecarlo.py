@@ -105,6 +105,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     df = results.to_pandas().reset_index()  # columns controller and run, then run_seed, metrics, factors
     df.to_parquet(out / "runs.parquet", index=False)
     df.to_csv(out / "runs.csv", index=False)
+    results.save(out / "result.parquet")  # hauv.load reads it back; --config runs its scenario again
     options = {
         "runs": runs, "seed": args.seed, "allocation": args.allocation, "keep_every": keep_every,
         "threads": threads, "scheduler": args.scheduler, "base_scenario": args.scenario,
@@ -132,7 +133,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         save(make(), out / file)
     print(f"\nwrote to {out.resolve()}/ (sweeps {swept - start:.1f} s, then files and figures "
           f"{time.perf_counter() - swept:.1f} s):")
-    for file in ("runs.parquet", "runs.csv", "summary.json", *figures):
+    for file in ("runs.parquet", "runs.csv", "result.parquet", "summary.json", *figures):
         print(f"  {file}")
     return 0
 
@@ -170,6 +171,7 @@ def add(sub) -> None:
     g.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     g.add_argument("--out", required=True, metavar="DIR",
                    help="directory (created if missing) for runs.parquet and runs.csv (one row per controller "
-                        "and run: run seed, metrics, diverged, the 13 uncertainty factors), summary.json, "
+                        "and run: run seed, metrics, diverged, the 13 uncertainty factors), result.parquet (the "
+                        "sweeps with what made them: hauv.load reads it, --config takes it), summary.json, "
                         "ecdf.png, watch_circle.png and error_vs_factors_<controller>.png")
     p.set_defaults(func=cmd_montecarlo)

@@ -32,12 +32,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         df.to_csv(table)
     else:
         df.to_parquet(table)
+    # The result file: hauv.load reads it back, --config runs what made it again.
+    result = run.save(out / "result.parquet")
     write_json(out / "metrics.json", {
         "metrics": run.metrics, "diverged": run.diverged, "seed": run.seed, "allocation": run.allocation,
         "controller": controller_spec(controller), "scenario": dataclasses.asdict(scenario),
     })
     save(plot_run(run), out / "run.png")
-    print(f"wrote {table}, {out / 'metrics.json'}, {out / 'run.png'}")
+    print(f"wrote {table}, {result}, {out / 'metrics.json'}, {out / 'run.png'}")
     return 0
 
 
@@ -50,7 +52,8 @@ def add(sub) -> None:
     add_scenario_options(p)
     g = p.add_argument_group("run and output")
     add_seed_option(g)
-    g.add_argument("--out", metavar="DIR", help="directory for run.csv/run.parquet, metrics.json and run.png")
+    g.add_argument("--out", metavar="DIR", help="directory for run.csv/run.parquet, result.parquet (the run with what "
+                                                "made it: hauv.load reads it, --config takes it), metrics.json and run.png")
     g.add_argument("--format", choices=("csv", "parquet"),
                    help="format of the time series (one row per sample; default csv)")
     p.set_defaults(func=cmd_simulate)

@@ -250,13 +250,13 @@ def capability(
             raise ParameterError(f"{given[0]} = {simulate_only[given[0]]!r} is invalid with method='static': "
                                  f"{', '.join(given)} belong to method='simulate'")
         holds_at = _static_probe(vehicle, thrusters, allocation, margin, weights)
-        options = {}
+        options, law, template = {}, None, None
         scan = 64
     else:
         defaults = dict(runs=100, radius=1.0, duration=60.0, dt=0.01, uncertainty=0.35, seed=0)
         chosen = {k: (defaults[k] if simulate_only[k] is None else simulate_only[k]) for k in defaults}
-        holds_at, options = _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller,
-                                             current=current, threads=threads, **chosen)
+        holds_at, options, law, template = _simulated_probe(vehicle, thrusters, allocation, margin, weights,
+                                                            controller, current=current, threads=threads, **chosen)
         scan = 8
 
     configurations = [None, *failures]
@@ -282,7 +282,9 @@ def capability(
         failed_rows[i] = speeds[i]
     return Capability(directions_deg=directions, speed=speeds[None], speed_failed=failed_rows, method=method,
                       allocation=allocation, margin=margin, max_speed=max_speed, tolerance=tolerance,
-                      vehicle=vehicle, thrusters=thrusters, options=options)
+                      vehicle=vehicle, thrusters=thrusters, options=options,
+                      weights=None if weights is None else np.asarray(weights, dtype=float), controller=law,
+                      current=template)
 
 
 def _static_probe(vehicle, thrusters, allocation, margin, weights):
@@ -328,7 +330,7 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
 
     options = {"runs": runs, "radius_m": radius, "duration_s": base.duration, "dt_s": base.dt,
                "uncertainty": base.uncertainty, "seed": seed, "controller": type(controller).__name__}
-    return holds_at, options
+    return holds_at, options, controller, template
 
 
 __all__ = ["Capability", "capability", "holding_force", "can_deliver", "clip_thrusts", "METHODS"]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import warnings
 from typing import Optional
 
+import numpy as np
+
 from .. import _hauv
 from .._validate import choice, instance, vector
 from .._validate import seed as check_seed
@@ -68,6 +70,8 @@ def simulate(
         controller=controller,
         allocation=allocation,
         seed=s,
+        weights=None if weights is None else np.asarray(weights, dtype=float),
+        priority=None if priority is None else np.asarray(priority, dtype=float),
     )
     if run.diverged:
         warnings.warn(

@@ -4,12 +4,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
 from .._optional import require
+from .._validate import HauvError, choice, real
+from ..errors import ConfigError
+from ..io import Stored, controller_table, read_result, scenario_table, write_result
+from ..model.control import Controller
+from ..model.current import Current
+from ..model.scenario import Scenario
 from ..model.thrusters import ThrusterLayout
 from ..model.vehicle import VehicleParams
+from ._files import documented, read_settings, settings
+
+KIND = "hauv.Capability"
 
 # DNV-ST-0111's capability numbers: A and C look within this of the bow.
 BOW_SECTOR_DEG = 30.0
@@ -21,7 +32,8 @@ class Capability:
     (`directions_deg`, relative to the bow, toward starboard); `speed_failed` (N, K) the same
     with thruster i dead (a row of NaN where that failure was not computed); `worst_failure`
     (K,) the least over the computed failures. Speeds in m/s; a value equal to `max_speed`
-    means "at least this"."""
+    means "at least this". With method "simulate", `controller` and `current` are the law and
+    the current statistics it ran (and `options` its other settings)."""
 
     directions_deg: np.ndarray
     speed: np.ndarray
@@ -34,6 +46,9 @@ class Capability:
     vehicle: VehicleParams
     thrusters: ThrusterLayout
     options: dict = field(default_factory=dict)
+    weights: Optional[np.ndarray] = None
+    controller: Optional[Controller] = None
+    current: Optional[Current] = None
 
     @property
     def worst_failure(self) -> np.ndarray:
@@ -72,10 +87,7 @@ class Capability:
         """One row per direction: intact, each thruster failed, worst failure (m/s)."""
         pd = require("pandas", "to_pandas")
 
-        cols = {"speed_mps": self.speed}
-        cols.update({f"speed_failed_{i}_mps": row for i, row in enumerate(self.speed_failed)})
-        cols["worst_failure_mps"] = self.worst_failure
-        return pd.DataFrame(cols, index=pd.Index(self.directions_deg, name="direction_deg"))
+        return pd.DataFrame(self._columns(), index=pd.Index(self.directions_deg, name="direction_deg"))
 
     def to_dict(self) -> dict:
         """Plain numbers for JSON (NaN as None is the caller's business: see reproduce.json_safe)."""
@@ -86,6 +98,67 @@ class Capability:
             "speed_mps": self.speed.tolist(), "speed_failed_mps": self.speed_failed.tolist(),
             "worst_failure_mps": self.worst_failure.tolist(),
         }
+
+    @documented("Capability")
+    def save(self, path) -> Path:
+        """Write the envelope to a result file: one row per direction (`to_pandas`'s
+        columns) and what made it (vehicle, thrusters, method, allocation, margin, limits,
+        and for method "simulate" the law, the current and the run settings), in Parquet (the
+        `tables` extra). `hauv.load` reads it back to an equal envelope.
+
+        {save}
+        """
+        o = self.options
+        scenario = Scenario(vehicle=self.vehicle, thrusters=self.thrusters)
+        if self.method == "simulate":
+            scenario = scenario.replace(duration=o["duration_s"], dt=o["dt_s"], uncertainty=o["uncertainty"],
+                                        current=self.current)
+        made_by = {"config": scenario_table(scenario),
+                   "settings": settings(self.allocation, o.get("seed", 0), self.weights, None, method=self.method,
+                                        margin=self.margin, max_speed=self.max_speed, tolerance=self.tolerance,
+                                        options=o)}
+        if self.controller is not None:
+            made_by["controller"] = controller_table(self.controller)
+        cols = {"direction_deg": self.directions_deg, **self._columns()}
+        return write_result(path, KIND, cols, made_by)
+
+    def _columns(self) -> dict:
+        """The envelope's table as arrays: intact, each thruster failed (NaN where not
+        computed), worst failure, m/s, one entry per direction."""
+        cols = {"speed_mps": self.speed}
+        cols.update({f"speed_failed_{i}_mps": row for i, row in enumerate(self.speed_failed)})
+        cols["worst_failure_mps"] = self.worst_failure
+        return cols
+
+    @classmethod
+    @documented("Capability")
+    def load(cls, path) -> "Capability":
+        """An envelope from the file `Capability.save` wrote (see `hauv.load`).
+
+        {load}
+        """
+        return cls._from(read_result(path, (KIND,)))
+
+    @classmethod
+    def _from(cls, stored: Stored) -> "Capability":
+        scenario = stored.scenario()
+        given = read_settings(stored, len(scenario.thrusters))
+        s = stored.settings()
+        try:
+            method = choice("method", s.get("method"), ("static", "simulate"))
+            numbers = {k: real(k, s.get(k)) for k in ("margin", "max_speed", "tolerance")}
+        except HauvError as exc:
+            raise ConfigError(f"{stored.source}: its settings: {exc}") from exc
+        options = stored.value("options", dict, "a table", where=s)
+        n = stored.rows
+        simulated = method == "simulate"
+        return cls(directions_deg=stored.column("direction_deg", n), speed=stored.column("speed_mps", n),
+                   speed_failed=np.array([stored.column(f"speed_failed_{i}_mps", n)
+                                          for i in range(len(scenario.thrusters))]).reshape(-1, n),
+                   method=method, allocation=given["allocation"], vehicle=scenario.vehicle,
+                   thrusters=scenario.thrusters, options=options, weights=given["weights"],
+                   controller=stored.controller() if simulated else None,
+                   current=scenario.current if simulated else None, **numbers)
 
     def plot(self, *, ax=None, fig=None, **kwargs):
         """Polar plot: intact, each failure and the worst-failure envelope.

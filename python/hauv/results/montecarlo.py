@@ -5,18 +5,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
 from .._optional import require
+from .._validate import HauvError, ParameterError, count, instance
+from ..errors import ConfigError
+from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Controller
 from ..model.faults import RandomFault
 from ..model.metrics import METRIC_NAMES, headline, metric_label, summary_html
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
+from ._files import documented, read_settings, settings
 
 PERCENTILES = (5, 50, 95)
+KIND, COMPARISON = "hauv.MonteCarloResult", "hauv.Comparison"
 
 # What both .plot methods take and give (in their docstrings where they say {parameters}).
 _PLOT_PARAMETERS = """
@@ -59,6 +65,8 @@ class MonteCarloResult:
     fault_at: Optional[np.ndarray] = None
     random_fault: Optional[RandomFault] = None
     elapsed_s: float = math.nan
+    weights: Optional[np.ndarray] = None
+    priority: Optional[np.ndarray] = None
     extra: dict = field(default_factory=dict)
 
     @property
@@ -103,17 +111,99 @@ class MonteCarloResult:
             out[name] = row
         return out
 
-    def to_pandas(self):
-        """One row per run: its seed, metrics, divergence flag and uncertainty factors."""
-        pd = require("pandas", "to_pandas")
-
+    def _columns(self) -> dict:
+        """The sweep's table, one row per run: its seed, metrics, divergence flag,
+        uncertainty factors, failure (with a random_fault) and kept states (with keep_every,
+        a list of samples x 6 numbers per run)."""
         cols = {"run_seed": self.run_seeds}
         cols.update({name: self.metrics[name] for name in (*METRIC_NAMES, "diverged")})
         cols.update({f"factor_{n}": self.factors[:, i] for i, n in enumerate(FACTOR_NAMES)})
         if self.random_fault is not None:
             cols["fault_thruster"] = self.fault_thruster
             cols["fault_at_s"] = self.fault_at
-        return pd.DataFrame(cols, index=pd.RangeIndex(self.runs, name="run"))
+        return cols
+
+    def to_pandas(self):
+        """One row per run: its seed, metrics, divergence flag and uncertainty factors.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by run.
+        """
+        pd = require("pandas", "to_pandas")
+
+        return pd.DataFrame(self._columns(), index=pd.RangeIndex(self.runs, name="run"))
+
+    def _settings(self) -> dict:
+        rf = self.random_fault
+        return settings(self.allocation, self.seed, self.weights, self.priority, runs=self.runs,
+                        keep_every=self.keep_every,
+                        random_fault=None if rf is None else {"at": list(rf.at), "remaining": rf.remaining,
+                                                              "known_after": rf.known_after})
+
+    def _stored_columns(self) -> dict:
+        cols = self._columns()
+        if self.states is not None:
+            cols["states"] = self.states.reshape(self.runs, -1)
+        return cols
+
+    @documented("MonteCarloResult")
+    def save(self, path) -> Path:
+        """Write the sweep to a result file: its table (`to_pandas`'s columns, and the kept
+        states) and what made it (scenario, controller, allocation, seed, runs, keep_every,
+        random_fault, weights, priority, the hauv version and a hash of them), in Parquet
+        (the `tables` extra). `hauv.load` reads it back to an equal result; re-running what
+        it records gives the same numbers bit for bit.
+
+        {save}
+        """
+        made_by = {"config": scenario_table(self.scenario), "controller": controller_table(self.controller),
+                   "settings": self._settings()}
+        return write_result(path, KIND, self._stored_columns(), made_by, elapsed_s=self.elapsed_s)
+
+    @classmethod
+    @documented("MonteCarloResult")
+    def load(cls, path) -> "MonteCarloResult":
+        """A sweep from the file `MonteCarloResult.save` wrote (see `hauv.load`).
+
+        {load}
+        """
+        return cls._from(read_result(path, (KIND,)))
+
+    @classmethod
+    def _from(cls, stored: Stored, controller=None, rows=None) -> "MonteCarloResult":
+        """The sweep in `stored` (with `controller` and the row slice `rows` of a comparison)."""
+        scenario = stored.scenario()
+        controller = stored.controller() if controller is None else controller
+        given = read_settings(stored, len(scenario.thrusters))
+        s = stored.settings()
+        try:
+            runs = count("runs", s.get("runs"), 1, 2**63 - 1)
+            keep_every = None if s.get("keep_every") is None else count("keep_every", s.get("keep_every"), 1,
+                                                                        2**63 - 1)
+            rf = s.get("random_fault")
+            random_fault = None if rf is None else RandomFault(**instance("random_fault", rf, dict, "a table"))
+        except HauvError as exc:
+            raise ConfigError(f"{stored.source}: its settings: {exc}") from exc
+        rows = slice(0, stored.rows) if rows is None else rows
+        if rows.stop - rows.start != runs:
+            raise ConfigError(f"{stored.source}: it records {runs} runs and holds {rows.stop - rows.start}")
+        col = lambda name, dtype=np.float64: stored.column(name, dtype=dtype)[rows]  # noqa: E731
+        metrics = {name: col(name) for name in METRIC_NAMES}
+        metrics["diverged"] = col("diverged", np.bool_)
+        states = None
+        if keep_every is not None:
+            samples = scenario.steps // keep_every + 1
+            states = stored.column("states", width=samples * 6)[rows].reshape(runs, samples, 6)
+        return cls(metrics=metrics, run_seeds=col("run_seed", np.uint64),
+                   factors=np.column_stack([col(f"factor_{n}") for n in FACTOR_NAMES]), scenario=scenario,
+                   controller=controller, allocation=given["allocation"], seed=given["seed"], states=states,
+                   keep_every=keep_every,
+                   fault_thruster=None if random_fault is None else col("fault_thruster", np.int64),
+                   fault_at=None if random_fault is None else col("fault_at_s"), random_fault=random_fault,
+                   elapsed_s=float(stored.value("elapsed_s", (int, float), "a number")),
+                   weights=given["weights"], priority=given["priority"])
 
     @_plot_doc
     def plot(self, *, fig=None, **kwargs):
@@ -137,6 +227,56 @@ class Comparison(dict):
         pd = require("pandas", "to_pandas")
 
         return pd.concat({name: res.to_pandas() for name, res in self.items()}, names=["controller"])
+
+    @documented("Comparison")
+    def save(self, path) -> Path:
+        """Write the comparison to one result file: every controller's table, one after
+        the other with a `controller` column, and what made them (the scenario and settings
+        they share, each controller's law). See `MonteCarloResult.save`.
+
+        {save}
+        """
+        if not self:
+            raise ParameterError("an empty Comparison has nothing to save")
+        first = next(iter(self.values()))
+        for name, res in self.items():
+            if res.scenario != first.scenario or res._settings() != first._settings():
+                raise ParameterError(f"Comparison[{name!r}] was run on another scenario or with other settings "
+                                     "than the first: a saved comparison shares them (as hauv.compare runs them)")
+        parts = [res._stored_columns() for res in self.values()]
+        cols = {"controller": np.concatenate([np.full(r.runs, str(name), dtype=object) for name, r in self.items()])}
+        cols.update({k: np.concatenate([p[k] for p in parts]) for k in parts[0]})
+        made_by = {"config": scenario_table(first.scenario), "settings": first._settings(),
+                   "controllers": {str(name): controller_table(r.controller) for name, r in self.items()}}
+        return write_result(path, COMPARISON, cols, made_by,
+                            elapsed_s={str(name): r.elapsed_s for name, r in self.items()})
+
+    @classmethod
+    @documented("Comparison")
+    def load(cls, path) -> "Comparison":
+        """A comparison from the file `Comparison.save` wrote (see `hauv.load`).
+
+        {load}
+        """
+        return cls._from(read_result(path, (COMPARISON,)))
+
+    @classmethod
+    def _from(cls, stored: Stored) -> "Comparison":
+        laws = stored.value("controllers", dict, "a table of [controller] tables")
+        elapsed = stored.value("elapsed_s", dict, "a table of numbers")
+        labels = stored.column("controller", dtype=object)
+        out, start = cls(), 0
+        for name, table in laws.items():
+            runs = int(np.sum(labels == name))
+            if not np.all(labels[start:start + runs] == name):
+                raise ConfigError(f"{stored.source}: the rows of controller {name!r} must follow each other")
+            # Each part with its own elapsed time, read through the same checks.
+            part = Stored(stored.source, {**stored.doc, "elapsed_s": elapsed.get(name)}, stored._table)
+            out[name] = MonteCarloResult._from(part, part.controller(table), slice(start, start + runs))
+            start += runs
+        if start != stored.rows:
+            raise ConfigError(f"{stored.source}: {stored.rows - start} rows belong to no controller it names")
+        return out
 
     @_plot_doc
     def plot(self, *, fig=None, **kwargs):

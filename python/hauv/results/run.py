@@ -3,13 +3,22 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
 from .._optional import require
+from ..errors import ConfigError
+from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Controller
 from ..model.metrics import METRIC_NAMES, headline, metric_label, summary_html
 from ..model.scenario import Scenario
+from ..model.vehicle import FACTOR_NAMES
+from ._files import documented, metrics_of, read_settings, settings
+
+KIND = "hauv.Run"
+_STATE_COLUMNS = ("x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps")
 
 
 @dataclass
@@ -19,7 +28,7 @@ class Run:
     command to each of the N thrusters, thrust_actual (n, N) each thruster's force at the
     start of the step (after its lag and failures), current (n, 2) earth-frame (vx, vy).
     factors (13,) the plant's uncertainty multipliers (FACTOR_NAMES order). A diverged run
-    stops where it left its bounds."""
+    stops where it left its bounds. weights and priority: the allocation's, if given."""
 
     t: np.ndarray
     state: np.ndarray
@@ -34,6 +43,8 @@ class Run:
     controller: Controller
     allocation: str
     seed: int
+    weights: Optional[np.ndarray] = None
+    priority: Optional[np.ndarray] = None
     extra: dict = field(default_factory=dict)
 
     def _title(self) -> str:
@@ -63,32 +74,86 @@ class Run:
         e = np.radians(self.scenario.target[2]) - self.state[:, 2]
         return np.degrees((e + np.pi) % (2 * np.pi) - np.pi)
 
-    def to_pandas(self):
-        """One row per sample time; per-step columns (forces, current) are NaN at the last sample."""
-        pd = require("pandas", "to_pandas")
-
+    def _columns(self) -> dict:
+        """The run's table, one row per sample time: the state, then the per-step columns
+        (forces, current), NaN at the last sample."""
         n = len(self.t)
-        cols = {}
-        for i, name in enumerate(("x_m", "y_m", "psi_rad", "u_mps", "v_mps", "r_radps")):
-            cols[name] = self.state[:, i]
+        cols = {"t_s": self.t}
+        cols.update(zip(_STATE_COLUMNS, self.state.T))
 
         def padded(a: np.ndarray) -> np.ndarray:
             out = np.full((n, a.shape[1]), np.nan)
             out[: len(a)] = a
             return out
 
+        for prefix, arr, names in self._step_columns():
+            cols.update((f"{prefix}_{name}", col) for name, col in zip(names, padded(arr).T))
+        return cols
+
+    def _step_columns(self):
         # Thruster columns by index from 0, as ThrusterFault and the layout number them.
-        thrusters = tuple(f"{i}_n" for i in range(self.thrust.shape[1]))
-        for prefix, arr, names in (
-            ("tau", self.tau, ("x_n", "y_n", "n_nm")),
-            ("thrust", self.thrust, thrusters),
-            ("thrust_actual", self.thrust_actual, thrusters),
-            ("current", self.current, ("x_mps", "y_mps")),
-        ):
-            p = padded(arr)
-            for i, name in enumerate(names):
-                cols[f"{prefix}_{name}"] = p[:, i]
-        return pd.DataFrame(cols, index=pd.Index(self.t, name="t_s"))
+        thrusters = tuple(f"{i}_n" for i in range(len(self.scenario.thrusters)))
+        return (("tau", self.tau, ("x_n", "y_n", "n_nm")), ("thrust", self.thrust, thrusters),
+                ("thrust_actual", self.thrust_actual, thrusters), ("current", self.current, ("x_mps", "y_mps")))
+
+    def to_pandas(self):
+        """One row per sample time; per-step columns (forces, current) are NaN at the last sample.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by t_s.
+        """
+        pd = require("pandas", "to_pandas")
+
+        cols = self._columns()
+        t = cols.pop("t_s")
+        return pd.DataFrame(cols, index=pd.Index(t, name="t_s"))
+
+    @documented("Run")
+    def save(self, path) -> Path:
+        """Write the run to a result file: its table (`to_pandas`'s columns, plus t_s) and
+        what made it (scenario, controller, allocation, seed, weights, priority, the hauv
+        version and a hash of them), in Parquet (the `tables` extra). `hauv.load` reads it
+        back to an equal Run; re-running what it records gives the same run bit for bit.
+
+        {save}
+        """
+        made_by = {"config": scenario_table(self.scenario), "controller": controller_table(self.controller),
+                   "settings": settings(self.allocation, self.seed, self.weights, self.priority)}
+        return write_result(path, KIND, self._columns(), made_by, metrics=self.metrics, diverged=self.diverged,
+                            factors=self.factors)
+
+    @classmethod
+    @documented("Run")
+    def load(cls, path) -> "Run":
+        """A run from the file `Run.save` wrote (see `hauv.load`).
+
+        {load}
+        """
+        return cls._from(read_result(path, (KIND,)))
+
+    @classmethod
+    def _from(cls, stored: Stored) -> "Run":
+        scenario, controller = stored.scenario(), stored.controller()
+        given = read_settings(stored, len(scenario.thrusters))
+        rows = stored.rows
+        if rows < 1:
+            raise ConfigError(f"{stored.source}: a run has at least one sample, the file none")
+        t = stored.column("t_s", rows)
+        state = np.column_stack([stored.column(c, rows) for c in _STATE_COLUMNS])
+        factors = np.asarray(stored.value("factors", list, "a list of 13 numbers"), dtype=float)
+        if factors.shape != (len(FACTOR_NAMES),):
+            raise ConfigError(f"{stored.source}: 'factors' must hold {len(FACTOR_NAMES)} numbers")
+        run = cls(t=t, state=state, tau=np.empty((0, 3)), thrust=np.empty((0, 0)), thrust_actual=np.empty((0, 0)),
+                  current=np.empty((0, 2)), factors=factors, metrics=metrics_of(stored, METRIC_NAMES),
+                  diverged=stored.value("diverged", bool, "true or false"), scenario=scenario,
+                  controller=controller, allocation=given["allocation"], seed=given["seed"],
+                  weights=given["weights"], priority=given["priority"])
+        for prefix, _, names in run._step_columns():
+            # Per step: every row but the last sample's.
+            setattr(run, prefix, np.column_stack([stored.column(f"{prefix}_{n}", rows)[:-1] for n in names]))
+        return run
 
     def plot(self, *, fig=None, ax=None, **kwargs):
         """A figure of the run (current, trajectory, states, forces).

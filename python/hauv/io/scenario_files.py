@@ -43,14 +43,14 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping
 
-from ._validate import HauvError, HauvTypeError, instance
-from .errors import ConfigError
-from .model.control import LAWS, law_class
-from .model.current import Current
-from .model.faults import ThrusterFault
-from .model.scenario import Scenario
-from .model.thrusters import SYMMETRIC, Thruster, ThrusterLayout
-from .model.vehicle import VehicleParams
+from .._validate import HauvError, HauvTypeError, instance
+from ..errors import ConfigError
+from ..model.control import LAWS, law_class
+from ..model.current import Current
+from ..model.faults import ThrusterFault
+from ..model.scenario import Scenario
+from ..model.thrusters import SYMMETRIC, Thruster, ThrusterLayout
+from ..model.vehicle import VehicleParams
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -99,7 +99,7 @@ def _build(kind, kwargs: dict, where: str):
         raise ConfigError(f"invalid value in {where}: {exc}") from exc
 
 
-def load(path) -> dict:
+def load_toml(path) -> dict:
     """A scenario file as a dict whose keys are all known and whose values are numbers
     where numbers belong (ConfigError naming the file and key otherwise)."""
     if isinstance(path, (bool, int, float)) or not isinstance(path, (str, bytes, os.PathLike)):
@@ -114,6 +114,16 @@ def load(path) -> dict:
         raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{source}: not a UTF-8 text file: {exc}") from exc
+    return check(data, source)
+
+
+def check(data: Any, source: str) -> dict:
+    """`data` (a scenario file's tables, from TOML or from a result file) if its keys are
+    all known and its values are numbers where numbers belong; a ConfigError naming
+    `source` and the key otherwise."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: a scenario must be a table of keys and tables, got {type(data).__name__}")
+    data = dict(data)
     tables = {"current": _fields(Current), "vehicle": ("preset",) + _fields(VehicleParams),
               "thrusters": ("preset",) + _SYMMETRIC, "controller": _CONTROLLER_KEYS}
     arrays = {"thruster": _fields(Thruster), "fault": _fields(ThrusterFault)}
@@ -172,16 +182,30 @@ def controller(config: Mapping, source: str, default=None):
     return _build(cls, table, f"[controller] of {source}")
 
 
-def read_scenario(path, base: "Scenario | None" = None) -> Scenario:
-    """A scenario file: `base` (default the paper simulation) with the file's keys, tables
-    [current], [vehicle], [thrusters] and arrays [[thruster]], [[fault]]."""
-    base = Scenario() if base is None else instance("base", base, Scenario, "a hauv.Scenario or None")
-    return apply(base, load(path), str(path))
+def scenario_table(scenario: Scenario) -> dict:
+    """The scenario as a scenario file's tables (what `apply` reads back to an equal
+    Scenario): the top-level keys, [vehicle], [[thruster]], [[fault]] and [current], every
+    field written out (none left to a default a later hauv might change)."""
+    instance("scenario", scenario, Scenario, "a hauv.Scenario")
+    table: dict = {k: list(v) if isinstance(v, tuple) else v for k in TOP_KEYS for v in [getattr(scenario, k)]}
+    table["vehicle"] = dataclasses.asdict(scenario.vehicle)
+    # TOML has no null: a field left at None (no rate limit, bounds that follow the mean) is
+    # left out, which reads back as None.
+    drop_none = lambda d: {k: list(v) if isinstance(v, tuple) else v for k, v in d.items() if v is not None}  # noqa: E731
+    table["thruster"] = [drop_none(dataclasses.asdict(t)) for t in scenario.thrusters.thrusters]
+    if scenario.faults:
+        table["fault"] = [{**drop_none(dataclasses.asdict(f)), **({"known_after": "never"} if f.known_after is None else {})}
+                          for f in scenario.faults]
+    table["current"] = drop_none(dataclasses.asdict(scenario.current))
+    return table
 
 
-def read_controller(path, default=None):
-    """The built-in law of a scenario file's [controller] table, or `default` without one."""
-    return controller(load(path), str(path), default)
+def controller_table(law) -> dict:
+    """A built-in law as a scenario file's [controller] table: its kind and every parameter."""
+    if not isinstance(getattr(law, "_info", None), dict) or law._info.get("kind") not in LAWS:
+        raise HauvTypeError(f"law must be a built-in law (hauv.SlidingMode, hauv.PD, ...), got {type(law).__name__}")
+    return {"kind": law._info["kind"],
+            **{k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(law).items()}}
 
 
 def json_safe(obj: Any) -> Any:
@@ -266,4 +290,5 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
     return _build(base.replace, changes, f"the scenario ({source})")
 
 
-__all__ = ["ConfigError", "load", "apply", "controller", "read_scenario", "read_controller", "TOP_KEYS"]
+__all__ = ["ConfigError", "load", "check", "apply", "controller", "scenario_table", "controller_table", "json_safe",
+           "write_json", "TOP_KEYS"]
