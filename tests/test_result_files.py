@@ -150,14 +150,15 @@ def test_the_command_line_writes_result_files_its_config_takes(tmp_path, capsys)
     capsys.readouterr()
 
 
-def _rewrite(src, dst, doc=None, table=None):
-    """The file src with its document and/or table replaced (a hand edit)."""
+def _rewrite(src, dst, doc=None, table=None, raw=None):
+    """The file src with its document and/or table replaced (a hand edit); `raw`: the
+    document's text itself."""
     t = pq.read_table(src)
     meta = json.loads(t.schema.metadata[b"hauv"])
     if doc is not None:
         meta = doc(meta)
     t = table(t) if table is not None else t
-    pq.write_table(t.replace_schema_metadata({b"hauv": json.dumps(meta)}), dst)
+    pq.write_table(t.replace_schema_metadata({b"hauv": raw if raw is not None else json.dumps(meta)}), dst)
     return dst
 
 
@@ -194,7 +195,13 @@ def _edits():
         "a metric a string": (dict(doc=lambda m: {**m, "metrics": {**m["metrics"], "rms_position_error_m": "x"}}),
                               "'rms_position_error_m' must be a number"),
         "diverged a number": (dict(doc=doc(diverged=0)), "'diverged' must be true or false"),
-        "factors short": (dict(doc=doc(factors=[1.0, 1.0])), "13 numbers"),
+        "factors short": (dict(doc=doc(factors=[1.0, 1.0])), "factors must have shape"),
+        "factors strings": (dict(doc=doc(factors=["a"] * 13)), "factors"),
+        "factors None": (dict(doc=doc(factors=[None] * 13)), "factors"),
+        "factors ragged": (dict(doc=doc(factors=[[1.0], [1.0, 2.0]] + [1.0] * 11)), "factors"),
+        "samples dropped": (dict(table=lambda t: t.slice(0, t.num_rows - 1)), "samples"),
+        "samples doubled": (dict(table=lambda t: pa.concat_tables([t, t])), "samples"),
+        "deep JSON": (dict(doc=lambda m: {**m, "extra": "x"}, raw="[" * 100000 + "]" * 100000), "not valid JSON"),
     }
 
 
@@ -224,7 +231,35 @@ def test_a_configuration_whose_hash_is_redone_is_checked_as_a_scenario_file(save
             hauv.load(_rewrite(saved, tmp_path / "e.parquet", doc=rehashed(part, key, value)))
 
 
+def test_a_sweeps_states_with_empty_entries_are_refused(tmp_path):
+    sweep = hauv.monte_carlo(SHORT, runs=3, keep_every=50, progress=False)
+    path = sweep.save(tmp_path / "s.parquet")
+
+    def null_row(t):
+        i = t.column_names.index("states")
+        col = t.column("states").combine_chunks()
+        mask = pa.array([True, False, False])
+        return t.set_column(i, "states", pa.FixedSizeListArray.from_arrays(col.flatten(), col.type.list_size,
+                                                                           mask=mask))
+
+    with pytest.raises(hauv.ConfigError, match="'states' has empty entries"):
+        hauv.load(_rewrite(path, tmp_path / "n.parquet", table=null_row))
+
+
+def test_a_comparison_as_config_gives_its_one_law_and_refuses_several(tmp_path):
+    one = hauv.compare(SHORT, {"pd": hauv.PD(kp=50.0)}, runs=2, progress=False).save(tmp_path / "one.parquet")
+    assert hauv.read_controller(one) == hauv.PD(kp=50.0) and hauv.read_scenario(one) == SHORT
+    two = hauv.compare(SHORT, {"smc": hauv.SlidingMode(), "pd": hauv.PD()}, runs=2,
+                       progress=False).save(tmp_path / "two.parquet")
+    with pytest.raises(hauv.ConfigError, match="comparison of 2 controllers"):
+        hauv.read_scenario(two)
+
+
 def test_what_is_no_result_file_is_refused(tmp_path, saved):
+    (tmp_path / "dir").mkdir()
+    (tmp_path / "dir" / "a.parquet").write_bytes(saved.read_bytes())
+    with pytest.raises(hauv.ConfigError, match="no file"):
+        hauv.load(tmp_path / "dir")
     with pytest.raises(hauv.ConfigError, match="cannot be read"):
         hauv.load(tmp_path / "missing.parquet")
     text = tmp_path / "x.parquet"

@@ -139,6 +139,8 @@ class Stored:
             if getattr(col.type, "list_size", None) != width:
                 raise ConfigError(f"{self.source}: column {name!r} must hold {width} numbers per row, "
                                   f"got {col.type}")
+            if col.null_count or col.flatten().null_count:
+                raise ConfigError(f"{self.source}: column {name!r} has empty entries")
             arr = col.flatten().to_numpy(zero_copy_only=False).reshape(len(col), width)
         else:
             if hasattr(col.type, "list_size") or hasattr(col.type, "value_type"):
@@ -180,6 +182,9 @@ def read_result(path, kinds=RESULT_KINDS) -> Stored:
     import pyarrow.parquet as pq
 
     source = str(_path(path))
+    # One file: pyarrow would read a directory as a dataset, joining its files' rows.
+    if not Path(path).is_file():
+        raise ConfigError(f"{source} cannot be read as a hauv result file: it is no file (missing, or a directory)")
     try:
         table = pq.read_table(path)
     except Exception as exc:  # noqa: BLE001 - pyarrow reports a missing or damaged file in many classes
@@ -189,7 +194,7 @@ def read_result(path, kinds=RESULT_KINDS) -> Stored:
         raise ConfigError(f"{source} is a Parquet file but no hauv result (it has no {KEY.decode()!r} metadata)")
     try:
         doc = _numbers(json.loads(meta[KEY]))
-    except (ValueError, UnicodeDecodeError) as exc:
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:  # RecursionError: absurdly deep nesting
         raise ConfigError(f"{source}: its hauv document is not valid JSON: {exc}") from exc
     if not isinstance(doc, dict):
         raise ConfigError(f"{source}: its hauv document must be a JSON object, got {type(doc).__name__}")
@@ -228,6 +233,12 @@ def load(path) -> dict:
     tables = dict(stored._tables("config"))
     if "controller" in stored.doc:
         tables["controller"] = stored.doc["controller"]
+    elif "controllers" in stored.doc:  # a comparison's: one law is a scenario file's [controller]
+        laws = stored.value("controllers", dict, "a table of [controller] tables")
+        if len(laws) != 1:
+            raise ConfigError(f"{stored.source} holds a comparison of {len(laws)} controllers ({', '.join(laws)}); "
+                              "a scenario has one [controller]: load it with hauv.load and choose one")
+        tables["controller"] = next(iter(laws.values()))
     return check(tables, stored.source)
 
 

@@ -9,6 +9,7 @@ from typing import Optional
 import numpy as np
 
 from .._optional import require
+from .._validate import HauvError, vector
 from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Controller
@@ -138,16 +139,20 @@ class Run:
         scenario, controller = stored.scenario(), stored.controller()
         given = read_settings(stored, len(scenario.thrusters))
         rows = stored.rows
-        if rows < 1:
-            raise ConfigError(f"{stored.source}: a run has at least one sample, the file none")
+        diverged = stored.value("diverged", bool, "true or false")
+        # A run has steps + 1 samples; one that diverged stops early.
+        if not (1 <= rows <= scenario.steps + 1) or (rows != scenario.steps + 1 and not diverged):
+            raise ConfigError(f"{stored.source}: it holds {rows} samples; a run of its scenario has "
+                              f"{scenario.steps + 1}" + ("" if diverged else " (it did not diverge)"))
         t = stored.column("t_s", rows)
         state = np.column_stack([stored.column(c, rows) for c in _STATE_COLUMNS])
-        factors = np.asarray(stored.value("factors", list, "a list of 13 numbers"), dtype=float)
-        if factors.shape != (len(FACTOR_NAMES),):
-            raise ConfigError(f"{stored.source}: 'factors' must hold {len(FACTOR_NAMES)} numbers")
+        try:
+            factors = vector("factors", stored.value("factors", list, "a list of 13 numbers"), len(FACTOR_NAMES))
+        except HauvError as exc:
+            raise ConfigError(f"{stored.source}: {exc}") from exc
         run = cls(t=t, state=state, tau=np.empty((0, 3)), thrust=np.empty((0, 0)), thrust_actual=np.empty((0, 0)),
                   current=np.empty((0, 2)), factors=factors, metrics=metrics_of(stored, METRIC_NAMES),
-                  diverged=stored.value("diverged", bool, "true or false"), scenario=scenario,
+                  diverged=diverged, scenario=scenario,
                   controller=controller, allocation=given["allocation"], seed=given["seed"],
                   weights=given["weights"], priority=given["priority"])
         for prefix, _, names in run._step_columns():
