@@ -1,0 +1,35 @@
+"""Sphinx configuration of hauv's documentation (the `docs` extra):
+`sphinx-build -W --keep-going -n docs OUT`."""
+
+import hauv
+
+project = "hauv"
+author = "the hauv developers"
+release = version = hauv.__version__
+
+extensions = ["sphinx.ext.autodoc", "sphinx.ext.autosummary", "numpydoc", "myst_parser"]
+source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
+exclude_patterns = ["_build", "conftest.py", "figures/*.md"]
+myst_enable_extensions = ["dollarmath"]
+myst_heading_anchors = 3
+
+# No intersphinx: CI reaches PyPI only. Signatures carry no type hints, so nitpicky mode
+# (-n) checks hauv's own references and not numpy's or matplotlib's.
+autodoc_typehints = "none"
+autosummary_generate = True
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+
+html_theme = "pydata_sphinx_theme"
+html_title = f"hauv {release}"
+templates_path = ["_templates"]
+
+
+def _literal_bars(app, what, name, obj, options, lines):
+    """The core's law docs write |s| and |rho_dot| as in the paper; in reST a bar starts a
+    substitution, so they are escaped here (the docstrings themselves stay plain text)."""
+    lines[:] = [line.replace("|", r"\|") for line in lines]
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", _literal_bars)
