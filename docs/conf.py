@@ -1,6 +1,8 @@
 """Sphinx configuration of hauv's documentation (the `docs` extra):
 `sphinx-build -W --keep-going -n docs OUT`."""
 
+from pathlib import Path
+
 import hauv
 
 project = "hauv"
@@ -9,7 +11,7 @@ release = version = hauv.__version__
 
 extensions = ["sphinx.ext.autodoc", "sphinx.ext.autosummary", "numpydoc", "myst_parser"]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
-exclude_patterns = ["_build", "conftest.py", "figures/*.md"]
+exclude_patterns = ["_build", "_generated", "conftest.py", "figures/*.md"]
 myst_enable_extensions = ["dollarmath"]
 myst_heading_anchors = 3
 
@@ -31,5 +33,22 @@ def _literal_bars(app, what, name, obj, options, lines):
     lines[:] = [line.replace("|", r"\|") for line in lines]
 
 
+GENERATED = Path(__file__).parent / "_generated"
+
+
+def _reproduce(app):
+    """The paper page's table and figures, made by `hauv reproduce` (seed 0) at each build
+    unless present: nothing on that page is copied by hand. Delete docs/_generated to redo."""
+    out = GENERATED / "paper"
+    if not (out / "comparison.md").exists():
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from hauv.paper.reproduce import reproduce
+
+        reproduce(out, seed=0, progress=False)
+
+
 def setup(app):
     app.connect("autodoc-process-docstring", _literal_bars)
+    app.connect("builder-inited", _reproduce)

@@ -40,8 +40,19 @@ def _strict_json(path):
 
 
 def test_reproduce_writes_every_file(reproduced):
-    for name in FIGURES + ("metrics.json",):
+    for name in FIGURES + ("metrics.json", "comparison.md"):
         assert (reproduced / name).is_file(), name
+
+
+def test_the_comparison_page_is_metrics_jsons_comparison(reproduced):
+    """comparison.md (the documentation's paper page) has one row per claim, each with the
+    value and verdict metrics.json records."""
+    rows = _strict_json(reproduced / "metrics.json")["paper_comparison"]
+    table = [line for line in (reproduced / "comparison.md").read_text().splitlines() if line.startswith("| ")][1:]
+    assert len(table) == len(rows)
+    for line, row in zip(table, rows):
+        cells = [c.strip() for c in line.strip("|").split(" | ")]
+        assert cells[4] == row["hauv"] and cells[6] == ("yes" if row["agrees"] else "**no**"), line
 
 
 @pytest.mark.parametrize("name", FIGURES)

@@ -199,4 +199,17 @@ def format_table(rows: list[dict], width: int = 100) -> str:
     return "\n".join(out)
 
 
-__all__ = ["Claim", "CLAIMS", "RULES", "compare", "format_table"]
+def format_markdown(rows: list[dict]) -> str:
+    """The `compare` rows as a Markdown table (what `hauv reproduce` writes to
+    comparison.md and the documentation's paper page shows), notes below it."""
+    esc = lambda t: str(t).replace("|", "\\|")  # noqa: E731
+    out = ["| # | source | quantity | paper reports | hauv | accepted | agrees |", "|---|---|---|---|---|---|---|"]
+    out += [f"| {i + 1} | {esc(r['source'])} | {esc(r['quantity'])} | {esc(r['paper'])} | {esc(r['hauv'])} | "
+            f"{esc(r['accepts'])} | {'yes' if r['agrees'] else '**no**'} |" for i, r in enumerate(rows)]
+    notes = [f"{i + 1}. {esc(r['note'])}" for i, r in enumerate(rows) if r["note"]]
+    differ = sum(not r["agrees"] for r in rows)
+    return "\n".join([*out, "", f"hauv differs from the paper on {differ} of {len(rows)} claims.", "",
+                      "Notes, by row:", "", *notes, ""])
+
+
+__all__ = ["Claim", "CLAIMS", "RULES", "compare", "format_table", "format_markdown"]

@@ -227,6 +227,7 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
     metrics = json_safe(metrics)
     metrics["paper_comparison"] = json_safe(paper.compare(metrics))
     write_json(out / "metrics.json", metrics)
+    (out / "comparison.md").write_text(paper.format_markdown(metrics["paper_comparison"]))
     if progress:
         done = time.perf_counter()
         print(f"{len(PAPER_RUNS)} runs and the failure study in {simulated - start:.2f} s, "
