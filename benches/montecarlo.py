@@ -1072,6 +1072,9 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="small sizes for a smoke test")
     ap.add_argument("--skip-memory", action="store_true")
     ap.add_argument("--json", metavar="OUT", help="also write every figure to OUT as JSON")
+    ap.add_argument("--markdown", metavar="OUT",
+                    help="also write the tables to OUT as Markdown (the documentation's performance page "
+                         "includes docs/performance/montecarlo.md, written so)")
     a = ap.parse_args()
     mem_runs, mem_steps = 10_000, 6_000
     if a.quick:
@@ -1111,7 +1114,45 @@ def main() -> int:
     if a.json:
         with open(a.json, "w") as f:
             json.dump(report, f, indent=2)
+    if a.markdown:
+        with open(a.markdown, "w") as f:
+            f.write(markdown(report, _machine()))
     return 0
+
+
+def _machine() -> str:
+    """The CPU this ran on and the widest lane type it has (the figures depend on both)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            info = f.read()
+        model = next((line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith("model name")),
+                     "unknown CPU")
+        flags = next((line for line in info.splitlines() if line.startswith("flags")), "")
+        width = "AVX-512" if " avx512f" in flags else "AVX2" if " avx2" in flags else "SSE2"
+    except OSError:
+        model, width = "unknown CPU", "unknown lane width"
+    forced = os.environ.get("HAUV_SIMD")
+    return f"{model}, {os.cpu_count()} CPUs, {width}" + (f" (HAUV_SIMD={forced} forced)" if forced else "")
+
+
+def markdown(report: dict, machine: str) -> str:
+    """The report's tables as Markdown: vehicle-steps per second per contender and the
+    ratios, one column per allocation."""
+    tables = report["tables"]
+    allocations = [t["allocation"] for t in tables]
+    out = [f"Written by `{report['command']}` on {machine}, {time.strftime('%Y-%m-%d')}.", "",
+           f"{report['header']}", "", "| contender, M vehicle-steps/s | " + " | ".join(allocations) + " |",
+           "|---|" + "---:|" * len(tables)]
+    names = list(dict.fromkeys(r["contender"] for t in tables for r in t["rows"]))
+    for name in names:
+        cells = [next((f"{r['vehicle_steps_per_s'] / 1e6:.2f}" for r in t["rows"] if r["contender"] == name), "")
+                 for t in tables]
+        out.append(f"| {name} | " + " | ".join(cells) + " |")
+    out += ["", "| ratio (> 1: hauv is faster) | " + " | ".join(allocations) + " |", "|---|" + "---:|" * len(tables)]
+    for label in dict.fromkeys(k for t in tables for k in t["ratios"]):
+        out.append(f"| {label} | " + " | ".join(f"{t['ratios'][label]:.2f}x" if label in t["ratios"] else ""
+                                               for t in tables) + " |")
+    return "\n".join(out) + "\n"
 
 
 if __name__ == "__main__":
