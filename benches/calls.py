@@ -39,7 +39,7 @@ def contenders() -> list[tuple[str, callable]]:
         ("SlidingMode().force", lambda: smc.force(state, target, current)),
         ("PD().force", lambda: pd.force(state, target, current)),
     ]
-    for m in hauv.thrusters.ALLOCATION_METHODS:
+    for m in hauv.ALLOCATION_METHODS:
         out.append((f"allocate {m}", lambda m=m: hauv.allocate(inside, method=m)))
     out += [
         ("allocate exact, saturated", lambda: hauv.allocate(beyond, method="exact")),
@@ -54,6 +54,8 @@ def main() -> int:
     ap.add_argument("--number", type=int, default=20000, help="calls per block")
     ap.add_argument("--quick", action="store_true", help="a few small blocks, for a smoke test")
     ap.add_argument("--json", metavar="OUT", help="also write the figures to OUT as JSON")
+    ap.add_argument("--markdown", metavar="OUT", help="also write the table to OUT as Markdown (the performance "
+                                                      "page includes docs/performance/calls.md, written so)")
     args = ap.parse_args()
     if args.quick:
         args.repeat, args.number = 2, 200
@@ -79,6 +81,13 @@ def main() -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"repeat": args.repeat, "number": args.number, "rows": rows}, f, indent=2)
+    if args.markdown:
+        lines = [f"Written by `python benches/calls.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')}: best "
+                 f"of {args.repeat} interleaved blocks of {args.number} calls, against a 3x3 numpy mat-vec in the "
+                 "same process.", "", "| call | ns per call | x mat-vec |", "|---|---:|---:|"]
+        lines += [f"| `{r['call']}` | {r['ns_per_call']:.0f} | {r['ratio_to_matvec']:.2f} |" for r in rows]
+        with open(args.markdown, "w") as f:
+            f.write("\n".join(lines) + "\n")
     return 0
 
 
