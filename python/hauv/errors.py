@@ -5,7 +5,17 @@ raises these same classes (its bindings look them up here)."""
 
 
 class HauvError(Exception):
-    """Invalid input to hauv: the message names the parameter and what is allowed."""
+    """Invalid input to hauv: the message names the parameter and what is allowed.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> try:
+    ...     hauv.Scenario(dt=-1.0)
+    ... except hauv.HauvError as exc:
+    ...     print(type(exc).__name__, isinstance(exc, ValueError))
+    ParameterError True
+    """
 
 
 class ParameterError(HauvError, ValueError):

@@ -210,6 +210,13 @@ def capability(
     The time-domain options default to runs 100, radius 1 m, duration 60 s, dt 0.01 s,
     uncertainty 0.35, the paper's current statistics and seed 0; given with
     method="static", which does not use them, they are refused.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> cap = hauv.capability(directions_deg=[0.0, 90.0, 180.0, 270.0])
+    >>> cap.speed.shape, cap.speed_failed.shape
+    ((4,), (4, 4))
     """
     vehicle = VehicleParams() if vehicle is None else instance("vehicle", vehicle, VehicleParams,
                                                                "a hauv.VehicleParams")

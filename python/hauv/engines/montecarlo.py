@@ -61,6 +61,13 @@ def monte_carlo(
     thruster and time drawn from the run's seed (recorded in `fault_thruster`, `fault_at`).
     A run that diverges is marked `diverged` with NaN metrics; the sweep goes on. Ctrl-C
     stops it within a second.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> res = hauv.monte_carlo(hauv.Scenario(duration=1.0), runs=8, seed=2, progress=False)
+    >>> res.runs, bool(res.metrics["diverged"].any())
+    (8, False)
     """
     scenario = Scenario() if scenario is None else scenario
     controller = SlidingMode() if controller is None else controller
@@ -161,7 +168,16 @@ def compare(
     **kwargs,
 ) -> Comparison:
     """Monte Carlo of several controllers on the same plants and currents: run i of every
-    controller has the same run seed, hence the same uncertainty factors and current."""
+    controller has the same run seed, hence the same uncertainty factors and current.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> c = hauv.compare(hauv.Scenario(duration=1.0), {"smc": hauv.SlidingMode(), "pd": hauv.PD()}, runs=4,
+    ...                  progress=False)
+    >>> list(c), bool((c["smc"].run_seeds == c["pd"].run_seeds).all())
+    (['smc', 'pd'], True)
+    """
     instance("controllers", controllers, Mapping, "a mapping of names to controllers, e.g. {'smc': hauv.SlidingMode()}")
     if not controllers:
         raise ParameterError("controllers must name at least one controller")
@@ -173,5 +189,13 @@ def compare(
 
 
 def run_seed(seed: int, index: int) -> int:
-    """The run seed of run `index` of a sweep seeded with `seed`."""
+    """The run seed of run `index` of a sweep seeded with `seed`.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> res = hauv.monte_carlo(hauv.Scenario(duration=1.0), runs=3, seed=7, progress=False)
+    >>> int(res.run_seeds[2]) == hauv.run_seed(7, 2)
+    True
+    """
     return _hauv.run_seed(check_seed(seed), count("index", index, 0, 2**64 - 1))

@@ -51,6 +51,15 @@ def simulate(
     RK4 step; the thrusters follow their commands within their limits, rate limits, lag and
     the scenario's failures. weights (N,) and priority (3,) are hauv.allocate's. The same
     seed gives bit-identical results.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> run = hauv.simulate(hauv.Scenario(duration=2.0), hauv.SlidingMode(), seed=1)
+    >>> run.state.shape
+    (201, 6)
+    >>> run.diverged
+    False
     """
     scenario = Scenario() if scenario is None else scenario
     controller = SlidingMode() if controller is None else controller

@@ -257,6 +257,16 @@ def read_scenario(path, base: Optional[Scenario] = None) -> Scenario:
     Returns
     -------
     hauv.Scenario
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import hauv
+    >>> f = pathlib.Path(tempfile.mkdtemp()) / "s.toml"
+    >>> _ = f.write_text("duration = 5.0\\n[current]\\nspeed = 0.3\\n")
+    >>> sc = hauv.read_scenario(f)
+    >>> sc.duration, sc.current.speed
+    (5.0, 0.3)
     """
     base = Scenario() if base is None else instance("base", base, Scenario, "a hauv.Scenario or None")
     return apply(base, load(path), str(path))
@@ -275,5 +285,14 @@ def read_controller(path, default=None):
     Returns
     -------
     hauv.SlidingMode, hauv.PD, hauv.SuperTwisting or `default`
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import hauv
+    >>> f = pathlib.Path(tempfile.mkdtemp()) / "s.toml"
+    >>> _ = f.write_text('[controller]\\nkind = "pd"\\nkp = [50.0, 50.0, 20.0]\\n')
+    >>> hauv.read_controller(f) == hauv.PD(kp=(50.0, 50.0, 20.0))
+    True
     """
     return controller(load(path), str(path), default)

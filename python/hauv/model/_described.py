@@ -10,6 +10,7 @@ range is checked by the core against the same table, with the same message every
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import sys
 from typing import Any
 
@@ -94,8 +95,12 @@ def docstring(info: dict, notes: str) -> str:
     lines += ["", "Raises", "------", "hauv.HauvTypeError",
               "    A value of the wrong kind, or a keyword the class does not have.",
               "hauv.ParameterError", "    A value outside its range."]
+    # The class's own docstring: its Notes, and an Examples section if it has one.
+    notes, _, examples = inspect.cleandoc(notes).partition("Examples\n--------\n")
     if notes.strip():
         lines += ["", "Notes", "-----", notes.strip("\n")]
+    if examples.strip():
+        lines += ["", "Examples", "--------", examples.strip("\n")]
     return "\n".join(lines)
 
 

@@ -129,6 +129,13 @@ class SlidingMode(_Law):
     In a run z lives per run in the kernel and starts at zero; in your own loop keep it
     yourself: z = law.integrate(z, state, target, dt, saturated) after each step, z = zeros
     to reset, and pass it as force(..., integral=z).
+
+    Examples
+    --------
+    >>> import hauv
+    >>> law = hauv.SlidingMode(lam=(5.0, 5.0, 8.0))
+    >>> law.force([0.1, 0.0, 0.0, 0.0, 0.0, 0.0]).shape
+    (3,)
     """
     if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
         lam: Tuple[float, float, float] = (7.0, 7.0, 10.0)
@@ -172,24 +179,33 @@ class SlidingMode(_Law):
 
 @_builtin("pd")
 class PD(_Law):
+    """Examples
+    --------
+    >>> import hauv
+    >>> hauv.PD(kp=50.0).kp
+    (50.0, 50.0, 50.0)
+    """
     if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
         kp: Tuple[float, float, float] = (100.0, 100.0, 50.0)
         kd: Tuple[float, float, float] = (200.0, 200.0, 50.0)
     # (end of the core's fields)
 
-    pass
-
 
 @_builtin("super_twisting")
 class SuperTwisting(_Law):
+    """Examples
+    --------
+    >>> import hauv
+    >>> run = hauv.simulate(hauv.Scenario(duration=2.0), hauv.SuperTwisting(), seed=0)
+    >>> run.diverged
+    False
+    """
     if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
         lam: Tuple[float, float, float] = (7.0, 7.0, 10.0)
         k1: Tuple[float, float, float] = (30.0, 30.0, 8.0)
         k2: Tuple[float, float, float] = (50.0, 50.0, 10.0)
         current_feedforward: bool = True
     # (end of the core's fields)
-
-    pass
 
 
 _CLASSES = {cls._info["kind"]: cls for cls in (SlidingMode, PD, SuperTwisting)}

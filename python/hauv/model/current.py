@@ -17,7 +17,17 @@ from ._described import Described, described
 class Current(Described):
     """Both processes start at their means; the speed bounds follow the mean speed and the
     direction bounds the mean direction unless given. `Current.constant(...)` holds the
-    current at its mean."""
+    current at its mean.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> c = hauv.Current(speed=0.4, direction_deg=90.0)
+    >>> c.speed_range, c.direction_range_deg
+    ((0.32000000000000006, 0.48), (80.0, 100.0))
+    >>> hauv.Current.constant(0.3).is_constant
+    True
+    """
     if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
         speed: float = 0.5
         direction_deg: float = 60.0

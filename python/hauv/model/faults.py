@@ -19,7 +19,16 @@ class ThrusterFault:
     (0: dead) from the first step k with k dt >= `at` (s). From the first step with
     k dt >= at + `known_after` the allocator knows and allocates within the reduced limits;
     `known_after=None`: it never learns (exact allocation then keeps asking for thrust the
-    thruster cannot give)."""
+    thruster cannot give).
+
+    Examples
+    --------
+    >>> import hauv
+    >>> sc = hauv.Scenario(duration=2.0, faults=(hauv.ThrusterFault(2, at=1.0, known_after=0.2),))
+    >>> run = hauv.simulate(sc, seed=0)
+    >>> float(abs(run.thrust_actual[150, 2]))
+    0.0
+    """
 
     thruster: int
     at: float
@@ -42,7 +51,16 @@ class ThrusterFault:
 class RandomFault:
     """One failure per Monte Carlo run: the thruster uniform over the layout and the time
     uniform over `at` = (lo, hi) s, both drawn from the run's seed (an independent stream, so
-    the run's plant and current are those it has without a failure)."""
+    the run's plant and current are those it has without a failure).
+
+    Examples
+    --------
+    >>> import hauv
+    >>> res = hauv.monte_carlo(hauv.Scenario(duration=2.0), runs=4, progress=False,
+    ...                        random_fault=hauv.RandomFault(at=(0.5, 1.5)))
+    >>> bool(((res.fault_at >= 0.5) & (res.fault_at <= 1.5)).all())
+    True
+    """
 
     at: Tuple[float, float]
     remaining: float = 0.0

@@ -19,7 +19,17 @@ class Scenario:
     """What a run is: duration and step (s), start and target as (x m, y m, heading deg),
     the current, the model uncertainty u (plant parameters scaled by factors uniform on
     [1 - u, 1 + u]), the nominal vehicle, the thrusters and their failures (a tuple of
-    hauv.ThrusterFault). The vehicle starts at rest."""
+    hauv.ThrusterFault). The vehicle starts at rest.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> sc = hauv.Scenario(duration=10.0, target=(1.0, 0.0, 45.0))
+    >>> sc.steps
+    1000
+    >>> sc.replace(dt=0.02).steps
+    500
+    """
 
     duration: float = 60.0
     dt: float = 0.01

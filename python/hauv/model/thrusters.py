@@ -19,7 +19,15 @@ ALLOCATION_METHODS = ("pinv", "clip", "exact")
 @described(_hauv.THRUSTER)
 class Thruster(Described):
     """Its column of the configuration matrix T is [cos a, sin a, x sin a - y cos a]
-    (a = angle_deg): the force and yaw moment of one newton of thrust."""
+    (a = angle_deg): the force and yaw moment of one newton of thrust.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> t = hauv.Thruster(x=0.3, y=0.0, angle_deg=90.0, forward_max=60.0, reverse_max=45.0)
+    >>> [round(float(v), 3) for v in t.column()]
+    [0.0, 1.0, 0.3]
+    """
     if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
         x: float
         y: float
@@ -61,6 +69,14 @@ class ThrusterLayout:
     the paper's symmetric family of four; `ThrusterLayout.from_thrusters([...])` any layout.
     Construction validates (every thruster, and rank 3: the layout must be able to give
     every combination of surge, sway and yaw).
+
+    Examples
+    --------
+    >>> import hauv
+    >>> len(hauv.ThrusterLayout()), hauv.ThrusterLayout().matrix().shape
+    (4, (3, 4))
+    >>> hauv.ThrusterLayout(theta_deg=45.0).thrusters[0].angle_deg
+    45.0
     """
 
     thrusters: tuple
@@ -199,6 +215,13 @@ def allocate(tau, layout: ThrusterLayout | None = None, method: str = "exact", w
     Fastest with float64 numpy arrays (tau, and a tuple of two for bounds) and default
     weights and priority: those are read in place and checked in Rust; anything else goes
     through the checks below.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> u = hauv.allocate([50.0, 0.0, 0.0], method="exact")
+    >>> bool(abs(hauv.ThrusterLayout().matrix() @ u - [50.0, 0.0, 0.0]).max() < 1e-9)
+    True
     """
     if weights is None and priority is None and (bounds is None or (type(bounds) is tuple and len(bounds) == 2)):
         prebuilt = _prebuilt(layout, method)

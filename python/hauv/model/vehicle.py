@@ -20,7 +20,14 @@ FACTOR_NAMES: tuple[str, ...] = tuple(_hauv.FACTOR_NAMES)
 @described(_hauv.VEHICLE)
 class VehicleParams(Described):
     """A positive diagonal derivative is a magnitude typed without its SNAME sign
-    (`x_u = 13.7` for a linear surge damping of 13.7 kg/s): it is refused with that fix."""
+    (`x_u = 13.7` for a linear surge damping of 13.7 kg/s): it is refused with that fix.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> hauv.VehicleParams().m, hauv.VehicleParams.bluerov2_heavy().m
+    (80.0, 13.5)
+    """
     if TYPE_CHECKING:  # the core's fields, for type checkers: written by scripts/gen_fields.py
         m: float = 80.0
         izz: float = 23.2
@@ -75,7 +82,15 @@ class VehicleParams(Described):
 
 
 class Vehicle:
-    """The 3-DOF plant: `M nu_dot = tau - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r`."""
+    """The 3-DOF plant: `M nu_dot = tau - C_RB(nu) nu - C_A(nu_r) nu_r - D(nu_r) nu_r`.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> xdot = hauv.Vehicle().derivative([0, 0, 0, 0.1, 0, 0], tau=[10.0, 0, 0], current=(0.2, 0.0))
+    >>> xdot.shape
+    (6,)
+    """
 
     def __init__(self, params: VehicleParams | None = None) -> None:
         self.params = VehicleParams() if params is None else params

@@ -36,6 +36,15 @@ def load(path):
         so that its configuration no longer matches its hash.
     ImportError
         pyarrow is not installed (``pip install 'hauv[tables]'``).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import hauv
+    >>> run = hauv.simulate(hauv.Scenario(duration=1.0), seed=4)
+    >>> back = hauv.load(run.save(pathlib.Path(tempfile.mkdtemp()) / "run.parquet"))
+    >>> bool((back.state == run.state).all()), back.seed
+    (True, 4)
     """
     stored = read_result(path)
     return _BY_KIND[stored.kind]._from(stored)

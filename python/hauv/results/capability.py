@@ -33,7 +33,15 @@ class Capability:
     with thruster i dead (a row of NaN where that failure was not computed); `worst_failure`
     (K,) the least over the computed failures. Speeds in m/s; a value equal to `max_speed`
     means "at least this". With method "simulate", `controller` and `current` are the law and
-    the current statistics it ran (and `options` its other settings)."""
+    the current statistics it ran (and `options` its other settings).
+
+    Examples
+    --------
+    >>> import hauv
+    >>> cap = hauv.capability(directions_deg=range(0, 360, 30))
+    >>> sorted(cap.numbers)
+    ['A', 'B', 'C', 'D']
+    """
 
     directions_deg: np.ndarray
     speed: np.ndarray

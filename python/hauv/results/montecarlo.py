@@ -50,7 +50,16 @@ class MonteCarloResult:
     """Per-run metrics (dict of (runs,) arrays, plus "diverged"), the run seeds (uint64), the
     plant's uncertainty factors (runs, 13) in FACTOR_NAMES order, kept states
     (runs, samples, 6) when `keep_every` was given, and with a `random_fault` each run's
-    failed thruster (`fault_thruster`, -1 without) and failure time (`fault_at`, NaN without)."""
+    failed thruster (`fault_thruster`, -1 without) and failure time (`fault_at`, NaN without).
+
+    Examples
+    --------
+    >>> import hauv
+    >>> res = hauv.monte_carlo(hauv.Scenario(duration=1.0), runs=5, progress=False)
+    >>> s = res.summary()
+    >>> s["runs"], sorted(s["max_position_error_m"])
+    (5, ['max', 'p5', 'p50', 'p95'])
+    """
 
     metrics: dict
     run_seeds: np.ndarray

@@ -29,7 +29,17 @@ class Run:
     command to each of the N thrusters, thrust_actual (n, N) each thruster's force at the
     start of the step (after its lag and failures), current (n, 2) earth-frame (vx, vy).
     factors (13,) the plant's uncertainty multipliers (FACTOR_NAMES order). A diverged run
-    stops where it left its bounds. weights and priority: the allocation's, if given."""
+    stops where it left its bounds. weights and priority: the allocation's, if given.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> run = hauv.simulate(hauv.Scenario(duration=1.0), seed=0)
+    >>> sorted(run.metrics) == sorted(hauv.METRIC_NAMES)
+    True
+    >>> run.to_pandas().index.name
+    't_s'
+    """
 
     t: np.ndarray
     state: np.ndarray
