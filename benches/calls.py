@@ -39,7 +39,7 @@ def contenders() -> list[tuple[str, callable]]:
         ("SlidingMode().force", lambda: smc.force(state, target, current)),
         ("PD().force", lambda: pd.force(state, target, current)),
     ]
-    for m in hauv.thrusters.ALLOCATION_METHODS:
+    for m in hauv.ALLOCATION_METHODS:
         out.append((f"allocate {m}", lambda m=m: hauv.allocate(inside, method=m)))
     out += [
         ("allocate exact, saturated", lambda: hauv.allocate(beyond, method="exact")),

@@ -136,11 +136,15 @@ class Problem:
                       + tuple((1.0 / null).tolist()) + (limit,) + sat)
         self.patterns = saturation_patterns(t, limit)
 
-        # Current, start and target as the Rust core receives them (radians, bounds filled in):
-        # Scenario._spec() is private, but it is the one definition of those numbers.
+        # Current, start and target as the core uses them: radians, and the bounds the core
+        # fills in (Current.speed_range and direction_range_deg are the core's), converted as
+        # the core converts them (x * pi / 180, as math.radians).
         spec = scenario._spec()
         dt = spec["dt"]
-        self.current = gauss_markov(*spec["current"]["speed"], dt) + gauss_markov(*spec["current"]["direction"], dt)
+        c, rad = scenario.current, math.radians
+        self.current = (gauss_markov(c.speed, c.speed_mu, c.speed_sigma, *c.speed_range, dt)
+                        + gauss_markov(rad(c.direction_deg), c.direction_mu, rad(c.direction_sigma_deg),
+                                       *map(rad, c.direction_range_deg), dt))
         self.sim = tuple(spec["start"]) + tuple(spec["target"]) + (dt, 0.5 * self.steps * dt)  # heading from T / 2
 
     def args(self):

@@ -1,0 +1,40 @@
+"""The benchmarks still run against today's API (they are no test, so nothing else would
+notice them breaking): the per-call script end to end in its quick mode, and the Monte Carlo
+script's problem set-up, whose current must be the core's to the bit (its correctness check
+against hauv.simulate needs numba and runs with the benchmark itself)."""
+
+import importlib.util
+import math
+import pathlib
+import subprocess
+import sys
+
+import hauv
+
+BENCHES = pathlib.Path(__file__).resolve().parents[1] / "benches"
+
+
+def test_the_per_call_benchmark_runs():
+    out = subprocess.run([sys.executable, str(BENCHES / "calls.py"), "--quick"], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "allocate exact" in out.stdout
+
+
+def test_the_monte_carlo_benchmark_sets_up_the_cores_current():
+    spec = importlib.util.spec_from_file_location("bench_montecarlo", BENCHES / "montecarlo.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    scenario = hauv.Scenario.paper_simulation()
+    problem = bench.Problem(scenario, hauv.SlidingMode(), "clip")
+    c, dt = scenario.current, scenario.dt
+    # Speed then direction: (mean, exp(-mu dt), sigma sqrt((1 - decay^2) / 2 mu), lo, hi), in
+    # radians, bounds mean +-20 % and mean +-10 deg (docs/model.md §4).
+    want = []
+    for mean, mu, sigma, lo, hi in ((0.5, 0.05, 0.02, 0.4, 0.6),
+                                    (math.radians(60.0), 0.05, math.radians(2.0), math.radians(50.0),
+                                     math.radians(70.0))):
+        decay = math.exp(-mu * dt)
+        want += [mean, decay, sigma * math.sqrt((1 - decay * decay) / (2 * mu)), lo, hi]
+    assert c.speed == 0.5 and c.direction_deg == 60.0
+    assert problem.current == tuple(want)
