@@ -27,13 +27,16 @@ def _matrix(layout):
 @pytest.mark.parametrize("law", LAWS, ids=repr)
 @given(state=arrays(6), target=arrays(3, -400.0, 400.0), current=arrays(2, -1.0, 1.0),
        integral=st.none() | arrays(3, -0.5, 0.5))
-def test_force_on_arrays_is_the_checked_paths_force(law, state, target, current, integral):
-    # A tuple integral is a kind the fast path does not take: the whole call is then checked.
-    want = law.force(state, tuple(target), current, integral=None if integral is None else tuple(integral))
-    got = law.force(np.array(state), np.array(target), np.array(current),
-                    integral=None if integral is None else np.array(integral))
-    assert type(got) is np.ndarray and got.dtype == np.float64 and got.shape == (3,)
-    assert got.tolist() == want.tolist()  # the same core evaluation, to the bit
+def test_force_on_arrays_tuples_and_lists_is_the_checked_paths_force(law, state, target, current, integral):
+    # A vehicle given (the same nominal one) takes the checked path for the whole call.
+    want = law.force(state, target, current, vehicle=hauv.VehicleParams(), integral=integral)
+    for kind in (np.array, tuple, list):
+        got = law.force(kind(state), kind(target), kind(current), integral=None if integral is None else kind(integral))
+        assert type(got) is np.ndarray and got.dtype == np.float64 and got.shape == (3,)
+        assert got.tolist() == want.tolist(), kind  # the same core evaluation, to the bit
+    # Ints are numbers too (not bools: see the refusals below).
+    assert law.force([int(v) for v in state]).tolist() == law.force(
+        [float(int(v)) for v in state], vehicle=hauv.VehicleParams()).tolist()
     # The defaults: still water and the origin, heading 0.
     assert law.force(np.array(state)).tolist() == law.force(state, [0.0, 0.0, 0.0], [0.0, 0.0]).tolist()
 
@@ -79,6 +82,16 @@ ODD = {
     "big-endian": lambda v: np.array(v, dtype=">f8"),
     "strided": lambda v: np.repeat(np.array(v), 2)[::2],
     "object": lambda v: np.array(v, dtype=object),
+    # Tuples and lists the fast path does not take (it takes floats and int64 ints only).
+    "tuple with a bool": lambda v: (True, *v[1:]),
+    "list with a complex": lambda v: [complex(v[0]), *v[1:]],
+    "tuple with a string": lambda v: ("0.3", *v[1:]),
+    "list with a NaN": lambda v: [math.nan, *v[1:]],
+    "tuple with a huge int": lambda v: (2**70, *v[1:]),
+    "short list": lambda v: list(v[:-1]),
+    "nested list": lambda v: [list(v)],
+    "tuple with a float32": lambda v: (np.float32(v[0]), *v[1:]),
+    "list with None": lambda v: [None, *v[1:]],
 }
 
 

@@ -8,8 +8,10 @@ core. The model is written out in the repository's docs/model.md.
 
 # The layers, bottom up (pyproject.toml's import-linter contract keeps them so): errors,
 # model types, plotting, results, engines, io (scenario files), paper, cli.
-from .errors import ChoiceError, ConfigError, HauvError, HauvTypeError, ModelError, ParameterError, ShapeError
+from .errors import (ChoiceError, ConfigError, ControllerError, HauvError, HauvTypeError, ModelError, ParameterError,
+                     ShapeError)
 from .model.control import PD, SlidingMode, SuperTwisting
+from .model.own_law import NATIVE_CONTROLLER_SIGNATURE, Controller, NativeController
 from .model.current import Current
 from .model.faults import RandomFault, ThrusterFault
 from .model.metrics import METRIC_NAMES
@@ -31,12 +33,16 @@ __all__ = [
     "ChoiceError",
     "Comparison",
     "ConfigError",
+    "Controller",
+    "ControllerError",
     "Current",
     "FACTOR_NAMES",
     "HauvError",
     "HauvTypeError",
     "METRIC_NAMES",
     "ModelError",
+    "NATIVE_CONTROLLER_SIGNATURE",
+    "NativeController",
     "MonteCarloResult",
     "PARAM_NAMES",
     "PD",

@@ -8,9 +8,11 @@ from typing_extensions import Self
 
 __all__ = [
     "Allocator",
+    "BatchedLaw",
     "CURRENT",
     "ChoiceError",
     "ControlLaw",
+    "ControllerError",
     "FACTOR_NAMES",
     "HauvError",
     "LAWS",
@@ -52,6 +54,7 @@ THRUSTER: dict[str, Any]
 VEHICLE: dict[str, Any]
 
 from .errors import ChoiceError as ChoiceError
+from .errors import ControllerError as ControllerError
 from .errors import HauvError as HauvError
 from .errors import ModelError as ModelError
 from .errors import ParameterError as ParameterError
@@ -101,6 +104,22 @@ class Allocator:
     def allocate_fast(
         self, tau: object, lo: object = None, hi: object = None
     ) -> Optional[npt.NDArray[np.float64]]: ...
+
+@final
+class BatchedLaw:
+    @staticmethod
+    def python(make: Callable[[int, float], Callable[..., Any]]) -> BatchedLaw: ...
+    @staticmethod
+    def native(address: int, memory: int, user: int) -> BatchedLaw: ...
+    def evaluate(
+        self,
+        t: float,
+        state: npt.NDArray[np.float64],
+        target: npt.NDArray[np.float64],
+        current: npt.NDArray[np.float64],
+        dt: float,
+    ) -> npt.NDArray[np.float64]: ...
+    def __reduce__(self) -> tuple[Any, ...]: ...
 
 def thruster_matrix(thrusters: Sequence[_ModelSpec]) -> npt.NDArray[np.float64]: ...
 def symmetric_layout(spec: _ModelSpec) -> list[tuple[float, float, float, float]]: ...

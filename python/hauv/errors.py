@@ -42,3 +42,9 @@ class HauvTypeError(HauvError, TypeError):
 class ConfigError(HauvError, ValueError):
     """A scenario file that cannot be read as a Scenario (unknown key, wrong type, a path
     that is not a readable file)."""
+
+
+class ControllerError(HauvError, ValueError):
+    """A user's own control law (`hauv.Controller`, `hauv.NativeController`) failed: it
+    raised, answered the wrong shape or a non-finite force, or returned a nonzero code. The
+    message names the run and the control step."""

@@ -39,5 +39,5 @@ pub use metrics::{Metrics, METRIC_NAMES};
 pub use nalgebra;
 pub use params::{VehicleParams, FACTOR_NAMES, N_FACTORS};
 pub use scenario::Scenario;
-pub use simulation::{ClosedLoop, Observer, RunSummary, Trajectory};
+pub use simulation::{BatchLaw, BatchLawFactory, ClosedLoop, Law, LawFailure, Observer, RunSummary, Trajectory};
 pub use thrusters::{SymmetricLayout, Thruster, ThrusterLayout, MAX_THRUSTERS};

@@ -15,7 +15,8 @@ pub fn run_seeds(seed: u64, start: u64, count: usize) -> Vec<u64> {
 }
 
 /// Runs every seed in the current rayon pool, one pack of runs side by side per task at
-/// the width [`Simd::current`] picks, keeping only the per-run summary.
+/// the width [`Simd::current`] picks (a batched law: one batch of packs per thread),
+/// keeping only the per-run summary.
 pub fn sweep(cl: &ClosedLoop, seeds: &[u64]) -> Vec<RunSummary> {
     sweep_on(Simd::current(), cl, seeds)
 }
@@ -24,7 +25,7 @@ pub fn sweep(cl: &ClosedLoop, seeds: &[u64]) -> Vec<RunSummary> {
 pub fn sweep_on(simd: Simd, cl: &ClosedLoop, seeds: &[u64]) -> Vec<RunSummary> {
     let simd = simd.resolved();
     seeds
-        .par_chunks(simd.lanes())
+        .par_chunks(cl.task_size(simd, seeds.len(), rayon::current_num_threads()))
         .flat_map_iter(|group| cl.run_lanes_on(simd, group, &mut vec![(); group.len()]))
         .collect()
 }
@@ -37,7 +38,7 @@ pub fn sweep_decimated(cl: &ClosedLoop, seeds: &[u64], every: usize) -> Vec<(Run
     let samples = cl.scenario.steps() / every + 1;
     let simd = Simd::current();
     seeds
-        .par_chunks(simd.lanes())
+        .par_chunks(cl.task_size(simd, seeds.len(), rayon::current_num_threads()))
         .flat_map_iter(|group| {
             let mut obs: Vec<Decimated> = group.iter().map(|_| Decimated::new(every, samples)).collect();
             let summaries = cl.run_lanes_on(simd, group, &mut obs);

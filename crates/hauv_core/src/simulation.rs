@@ -4,6 +4,7 @@
 
 use crate::allocation::{AllocationMethod, AllocationSpec, Allocator};
 use crate::control::{ControlStep, Controller, ControllerSpec, WithController};
+use crate::current::CurrentState;
 use crate::dynamics::{Plant, Vehicle};
 use crate::error::Result;
 use crate::faults::{RandomFault, ThrusterFault, MAX_FAULTS};
@@ -65,7 +66,7 @@ pub struct ClosedLoop {
     pub scenario: Scenario,
     /// The nominal vehicle (the controller's model).
     pub nominal: Vehicle,
-    pub controller: ControllerSpec,
+    pub controller: Law,
     pub allocation: AllocationSpec,
     /// A failure drawn per run from its seed (Monte Carlo over failures), besides the
     /// scenario's own.
@@ -113,7 +114,8 @@ impl Observer for () {
 /// `simulate`, a sweep's kept paths); a sweep that keeps nothing asks `records` once.
 pub trait Observers {
     fn records(&self) -> bool;
-    fn start(&mut self, state: &Vector6<f64>);
+    /// The start of lane `lane`'s run.
+    fn start(&mut self, lane: usize, state: &Vector6<f64>);
     /// Step `rec` of lane `lane`.
     fn step(&mut self, lane: usize, rec: &StepRecord<'_>);
     fn keep_going(&mut self) -> bool;
@@ -126,8 +128,8 @@ impl<O: Observer> Observers for Pack<'_, O> {
     fn records(&self) -> bool {
         O::RECORDS
     }
-    fn start(&mut self, state: &Vector6<f64>) {
-        for o in self.0.iter_mut() {
+    fn start(&mut self, lane: usize, state: &Vector6<f64>) {
+        if let Some(o) = self.0.get_mut(lane) {
             o.start(state);
         }
     }
@@ -142,7 +144,7 @@ impl<O: Observer> Observers for Pack<'_, O> {
 }
 
 /// The outcome of one run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RunSummary {
     pub metrics: Metrics,
     pub factors: [f64; N_FACTORS],
@@ -154,6 +156,9 @@ pub struct RunSummary {
     pub random_fault: Option<ThrusterFault>,
     /// An observer stopped the run early (`Observer::keep_going`); the metrics are NaN.
     pub interrupted: bool,
+    /// The law failed this run (a [`BatchLaw`] raised or answered a non-finite force); the
+    /// metrics are NaN.
+    pub law_failure: Option<LawFailure>,
 }
 
 /// Draws the 13 uncertainty factors, uniform on [1 - u, 1 + u] (paper Sec. IV-A).
@@ -175,7 +180,7 @@ struct LaneFaults {
 }
 
 impl ClosedLoop {
-    pub fn new(scenario: Scenario, controller: ControllerSpec, allocation: AllocationSpec) -> Result<Self> {
+    pub fn new(scenario: Scenario, controller: impl Into<Law>, allocation: AllocationSpec) -> Result<Self> {
         scenario.validate()?;
         if !allocation.is_for(&scenario.thrusters) {
             return Err(crate::HauvError::Parameter {
@@ -187,7 +192,7 @@ impl ClosedLoop {
         Ok(Self {
             nominal: Vehicle::new(scenario.vehicle)?,
             scenario,
-            controller,
+            controller: controller.into(),
             allocation,
             random_fault: None,
         })
@@ -217,7 +222,7 @@ impl ClosedLoop {
 
     /// Runs the closed loop for the run seed `seed`, feeding every step to `obs`.
     pub fn run<O: Observer>(&self, seed: u64, obs: &mut O) -> RunSummary {
-        self.run_lanes(&[seed], std::slice::from_mut(obs))[0]
+        self.run_lanes(&[seed], std::slice::from_mut(obs)).swap_remove(0)
     }
 
     /// Runs `seeds` side by side in SIMD lanes, at the width [`Simd::current`] picks,
@@ -228,19 +233,33 @@ impl ClosedLoop {
     }
 
     /// [`Self::run_lanes`] on the kernel compiled for `simd` (or the widest this CPU has, if
-    /// it lacks `simd`), `simd.lanes()` runs per pack.
+    /// it lacks `simd`), `simd.lanes()` runs per pack; a batched law gets all of `seeds` in
+    /// one batch.
     pub fn run_lanes_on<O: Observer>(&self, simd: Simd, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
         assert_eq!(obs.len(), seeds.len());
         let simd = simd.resolved();
-        let lanes = simd.lanes();
+        let size = match self.controller {
+            Law::Builtin(_) => simd.lanes(),
+            Law::Batched(_) => seeds.len().max(1),
+        };
         seeds
-            .chunks(lanes)
-            .zip(obs.chunks_mut(lanes))
+            .chunks(size)
+            .zip(obs.chunks_mut(size))
             .flat_map(|(s, o)| self.run_pack(simd, s, &mut Pack(o)))
             .collect()
     }
 
-    /// One pack of lanes. Not generic, so its kernels are compiled once, in this crate:
+    /// How many of `runs` runs a sweep on `threads` threads hands one task: a pack for a
+    /// built-in law, a batch (many packs, one law call per step) for a batched law.
+    pub fn task_size(&self, simd: Simd, runs: usize, threads: usize) -> usize {
+        let lanes = simd.resolved().lanes();
+        match &self.controller {
+            Law::Builtin(_) => lanes,
+            Law::Batched(f) => f.batch_size(runs, threads, lanes),
+        }
+    }
+
+    /// One pack of lanes (or one batch of packs). Not generic, so its kernels are compiled once, in this crate:
     /// a generic caller (each observer type, each crate that runs a loop) would otherwise
     /// instantiate every kernel again.
     #[inline(never)]
@@ -263,7 +282,8 @@ impl ClosedLoop {
         (out, drawn)
     }
 
-    /// Up to L runs, one per lane (spare lanes repeat the first seed).
+    /// Up to L runs, one per lane (spare lanes repeat the first seed), under a built-in law
+    /// whose force is computed in the lanes themselves.
     #[inline(always)]
     fn run_with<C: Controller, const N: usize, const L: usize, T: Wide<L>>(
         &self,
@@ -271,38 +291,247 @@ impl ClosedLoop {
         seeds: &[u64],
         obs: &mut dyn Observers,
     ) -> Vec<RunSummary> {
+        let mut pack = PackRun::<N, L, T>::new(self, seeds, obs, 0);
+        let mut memory = law.init::<T>();
+        for k in 0..pack.steps_total {
+            if k % POLL_STEPS == POLL_STEPS - 1 && !obs.keep_going() {
+                pack.interrupt();
+                break;
+            }
+            let vc = pack.begin();
+            let tau = law.force(&pack.nominal, &memory, &pack.x, &pack.target, &vc);
+            pack.step(&tau, obs, |step| law.update(&mut memory, step));
+            if pack.done() {
+                break;
+            }
+        }
+        pack.finish()
+    }
+
+    /// All of `seeds` side by side, packs of L lanes stepped in lockstep, under a law evaluated
+    /// once per control step for every run of the batch (`BatchLaw`).
+    #[inline(always)]
+    fn run_batch<const N: usize, const L: usize, T: Wide<L>>(
+        &self,
+        law: &mut dyn BatchLaw,
+        seeds: &[u64],
+        obs: &mut dyn Observers,
+    ) -> Vec<RunSummary> {
+        let mut packs: Vec<PackRun<'_, N, L, T>> =
+            seeds.chunks(L).enumerate().map(|(p, s)| PackRun::new(self, s, obs, p * L)).collect();
+        let mut io = BatchBuffers::new(seeds.len(), &self.scenario.target);
+        for k in 0..self.scenario.steps() {
+            if k % POLL_STEPS == POLL_STEPS - 1 && !obs.keep_going() {
+                packs.iter_mut().for_each(PackRun::interrupt);
+                break;
+            }
+            for (p, pack) in packs.iter_mut().enumerate() {
+                let vc = pack.begin();
+                io.gather(p * L, pack.runs, &pack.x, &vc);
+            }
+            let answer = law.force(k as f64 * self.scenario.dt, &io.state, &io.target, &io.current, &mut io.tau);
+            for (p, pack) in packs.iter_mut().enumerate() {
+                match &answer {
+                    Err(message) => {
+                        let failure = LawFailure { step: k, message: message.as_str().into() };
+                        (0..pack.runs).for_each(|i| pack.fail(i, &failure));
+                    }
+                    Ok(()) => {
+                        for i in (0..pack.runs).filter(|&i| !io.row_is_finite(p * L + i)) {
+                            let row = &io.tau[3 * (p * L + i)..3 * (p * L + i) + 3];
+                            let message = format!("the law's force for this run is not finite: {row:?}");
+                            pack.fail(i, &LawFailure { step: k, message: message.into() });
+                        }
+                    }
+                }
+                // Runs that are over (and spare lanes) get no force: only live rows are read.
+                let tau = io.scatter::<L, T>(p * L, pack.runs, &pack.alive);
+                pack.step(&tau, obs, |_| {});
+            }
+            if packs.iter().all(PackRun::done) {
+                break;
+            }
+        }
+        packs.into_iter().flat_map(PackRun::finish).collect()
+    }
+}
+
+/// Why a run's law failed, and at which control step (a `BatchLaw` raised or answered a
+/// non-finite force).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LawFailure {
+    pub step: usize,
+    pub message: std::sync::Arc<str>,
+}
+
+/// A control law evaluated for a whole batch of vehicles at once, once per control step:
+/// a law written outside this crate (in Python, or compiled elsewhere) whose call costs too
+/// much to be made per vehicle. Arrays are row-major, one row per vehicle: `state` (n x 6,
+/// `[x, y, psi, u, v, r]`), `target` (n x 3), `current` (n x 2, earth frame); the law writes
+/// `tau` (n x 3, body frame). Rows are independent runs: a law must not mix them, so that a
+/// run's numbers do not depend on its batch.
+pub trait BatchLaw {
+    /// The forces at time `t`; an `Err` fails every run of the batch still going.
+    fn force(
+        &mut self,
+        t: f64,
+        state: &[f64],
+        target: &[f64],
+        current: &[f64],
+        tau: &mut [f64],
+    ) -> std::result::Result<(), String>;
+}
+
+/// Makes a fresh [`BatchLaw`] for each batch: each batch evaluated concurrently has its own
+/// copy of the law and its memory, so results do not depend on threads or chunking.
+pub trait BatchLawFactory: Send + Sync {
+    /// A law for `n` runs stepped every `dt` seconds, its memory at its start.
+    fn make(&self, n: usize, dt: f64) -> std::result::Result<Box<dyn BatchLaw + '_>, String>;
+
+    /// Runs per batch a sweep hands one law call: as many as fit `runs` over `threads`,
+    /// whole packs of `lanes` (large batches amortise the call).
+    fn batch_size(&self, runs: usize, threads: usize, lanes: usize) -> usize {
+        runs.div_ceil(threads.max(1)).div_ceil(lanes).max(1) * lanes
+    }
+}
+
+/// The law a loop runs.
+#[derive(Clone)]
+pub enum Law {
+    /// A law of this crate, dispatched once per run so the step loop is monomorphised.
+    Builtin(ControllerSpec),
+    /// A law evaluated once per control step for a whole batch of runs.
+    Batched(std::sync::Arc<dyn BatchLawFactory>),
+}
+
+impl std::fmt::Debug for Law {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Builtin(spec) => f.debug_tuple("Builtin").field(spec).finish(),
+            Self::Batched(_) => f.write_str("Batched(..)"),
+        }
+    }
+}
+
+impl From<ControllerSpec> for Law {
+    fn from(spec: ControllerSpec) -> Self {
+        Self::Builtin(spec)
+    }
+}
+
+/// The flat row-major arrays a [`BatchLaw`] reads and writes, and their lanes.
+struct BatchBuffers {
+    state: Vec<f64>,
+    target: Vec<f64>,
+    current: Vec<f64>,
+    tau: Vec<f64>,
+}
+
+impl BatchBuffers {
+    fn new(n: usize, target: &Vector3<f64>) -> Self {
+        Self {
+            state: vec![0.0; 6 * n],
+            target: target.as_slice().repeat(n),
+            current: vec![0.0; 2 * n],
+            tau: vec![0.0; 3 * n],
+        }
+    }
+
+    /// Rows `first .. first + runs` from a pack's lanes.
+    #[inline(always)]
+    fn gather<T: Real>(&mut self, first: usize, runs: usize, x: &Vector6<T>, vc: &Vector2<T>) {
+        for i in 0..runs {
+            let r = first + i;
+            for j in 0..6 {
+                self.state[6 * r + j] = x[j].extract(i);
+            }
+            self.current[2 * r] = vc[0].extract(i);
+            self.current[2 * r + 1] = vc[1].extract(i);
+        }
+    }
+
+    fn row_is_finite(&self, r: usize) -> bool {
+        self.tau[3 * r..3 * r + 3].iter().all(|v| v.is_finite())
+    }
+
+    /// A pack's force from rows `first .. first + runs`, zero in lanes not `alive`.
+    #[inline(always)]
+    fn scatter<const L: usize, T: Wide<L>>(&self, first: usize, runs: usize, alive: &[bool; L]) -> Vector3<T> {
+        Vector3::from_fn(|a, _| {
+            T::from_array(std::array::from_fn(|i| if i < runs && alive[i] { self.tau[3 * (first + i) + a] } else { 0.0 }))
+        })
+    }
+}
+
+/// One pack of up to L runs in flight: everything a run keeps from one control step to the
+/// next, so that the step loop can be driven by a built-in law computed in the lanes
+/// (`run_with`) or by one law call for a whole batch of packs (`run_batch`) through the same
+/// code. Spare lanes repeat the first seed.
+struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
+    cl: &'a ClosedLoop,
+    /// Real runs in this pack (the lanes after them are spare).
+    runs: usize,
+    /// Index of lane 0 among the observers.
+    offset: usize,
+    records: bool,
+    factors: [[f64; N_FACTORS]; L],
+    noise: LaneNormals<L>,
+    drawn_fault: [Option<ThrusterFault>; L],
+    plant_ok: [bool; L],
+    plant: Plant<T>,
+    /// The controller's model, gathered once.
+    nominal: Plant<T>,
+    alloc: Allocator<'a, N>,
+    t_mat: SMatrix<T, 3, N>,
+    bank: ThrusterBank<T, N>,
+    acc: MetricsAccumulator<T>,
+    current: CurrentState<T>,
+    draws: bool,
+    rest: Vector6<f64>,
+    x: Vector6<T>,
+    target: Vector3<T>,
+    /// This step's current (set by `begin`).
+    vc: Vector2<T>,
+    k: usize,
+    steps_total: usize,
+    steps: [usize; L],
+    alive: [bool; L],
+    /// Which lanes left their bounds (at any step, the last one included).
+    blew_up: [bool; L],
+    failed: [Option<LawFailure>; L],
+    interrupted: bool,
+}
+
+impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
+    #[inline(always)]
+    fn new(cl: &'a ClosedLoop, seeds: &[u64], obs: &mut dyn Observers, offset: usize) -> Self {
         assert!(!seeds.is_empty() && seeds.len() <= L);
-        let records = obs.records();
-        let sc = &self.scenario;
+        let sc = &cl.scenario;
         let runs = seeds.len();
         // Spare lanes repeat the first seed: they cost nothing extra and never saturate
         // more than a real lane does.
         let lane_seed = |i: usize| seeds[if i < runs { i } else { 0 }];
         let factors: [[f64; N_FACTORS]; L] =
             std::array::from_fn(|i| draw_factors(sc.uncertainty, &mut factor_generator(lane_seed(i))));
-        let mut noise = LaneNormals::<L>::new(std::array::from_fn(|i| current_key(lane_seed(i))));
-        let faults: [(LaneFaults, Option<ThrusterFault>); L] =
-            std::array::from_fn(|i| self.lane_faults(lane_seed(i)));
-        let plants: [Result<Vehicle>; L] = std::array::from_fn(|i| self.plant(&factors[i]));
+        let noise = LaneNormals::<L>::new(std::array::from_fn(|i| current_key(lane_seed(i))));
+        let faults: [(LaneFaults, Option<ThrusterFault>); L] = std::array::from_fn(|i| cl.lane_faults(lane_seed(i)));
+        let plants: [Result<Vehicle>; L] = std::array::from_fn(|i| cl.plant(&factors[i]));
         let n = sc.steps();
         let dt = sc.dt;
         let mut steps = [n; L];
         // A draw whose mass matrix is not positive definite cannot be simulated: it counts
         // as diverged at step 0 and its lane holds the nominal plant, frozen at the target.
-        let mut alive: [bool; L] = std::array::from_fn(|i| plants[i].is_ok());
-        let refs: [&Vehicle; L] = std::array::from_fn(|i| plants[i].as_ref().unwrap_or(&self.nominal));
+        let alive: [bool; L] = std::array::from_fn(|i| plants[i].is_ok());
+        let refs: [&Vehicle; L] = std::array::from_fn(|i| plants[i].as_ref().unwrap_or(&cl.nominal));
         let plant = Plant::<T>::gather(&refs);
-        let nominal = Plant::<T>::gather(&[&self.nominal]);
-        let alloc: Allocator<'_, N> = self.allocation.for_n::<N>();
+        let alloc: Allocator<'_, N> = cl.allocation.for_n::<N>();
         let t_mat: SMatrix<T, 3, N> = splat_matrix(alloc.matrix());
-        let mut bank = ThrusterBank::<T, N>::new(&sc.thrusters, dt, |i| {
+        let bank = ThrusterBank::<T, N>::new(&sc.thrusters, dt, |i| {
             let f = &faults[i].0;
             &f.faults[..f.len]
         });
-        let mut memory = law.init::<T>();
-        let target: Vector3<T> = splat_matrix(&sc.target);
         let mut acc = MetricsAccumulator::<T>::new(sc.target, 0.5 * n as f64 * dt, dt);
-        let mut current = sc.current.start::<T>(dt);
+        let current = sc.current.start::<T>(dt);
         let draws = current.draws();
         let x0 = Vector6::new(sc.start.x, sc.start.y, sc.start.z, 0.0, 0.0, 0.0);
         let rest = Vector6::new(sc.target.x, sc.target.y, sc.target.z, 0.0, 0.0, 0.0);
@@ -312,87 +541,150 @@ impl ClosedLoop {
             set_lane(&mut x, i, &rest);
         }
         acc.sample(0.0, &x);
-        obs.start(&x0);
-        let mut interrupted = false;
-        // Which lanes left their bounds (at any step, the last one included).
-        let mut blew_up = [false; L];
-        for k in 0..n {
-            if k % POLL_STEPS == POLL_STEPS - 1 && !obs.keep_going() {
-                interrupted = true;
-                for i in (0..L).filter(|&i| alive[i]) {
-                    steps[i] = k;
-                }
-                break;
-            }
-            bank.begin_step(k);
-            let (s, c) = sin_cos(current.direction);
-            let vc = Vector2::new(current.speed * c, current.speed * s);
-            let tau = law.force(&nominal, &memory, &x, &target, &vc);
-            let (lo, hi) = bank.command_box();
-            let thrust = alloc.allocate(&tau, lo, hi, self.allocation.method);
-            let set = bank.deliver(&thrust, self.allocation.method != AllocationMethod::Pinv);
-            // The thrusters' forces at the step's start (what the run records) and the body
-            // force over the step: held, or three RK4 samples of the lag.
-            let (actual, mut next) = if bank.lags() {
-                let (at_start, [start, mid, end]) = bank.lag(&set);
-                let (a, b, c) = (mat_vec(&t_mat, &start), mat_vec(&t_mat, &mid), mat_vec(&t_mat, &end));
-                (at_start, rk4_step(&x, dt, &HeldInputs { plant: &plant, forces: [&a, &b, &c], vc: &vc }))
-            } else {
-                let a = mat_vec(&t_mat, &set);
-                (set, rk4_step(&x, dt, &HeldInputs { plant: &plant, forces: [&a, &a, &a], vc: &vc }))
-            };
-            law.update(
-                &mut memory,
-                &ControlStep { state: &x, target: &target, commanded: &tau, thrust: &thrust, t: &t_mat, dt },
-            );
-            let t = (k + 1) as f64 * dt;
-            // Lanes that diverge leave NaN or huge values in the accumulator; their metrics
-            // are reported as NaN below, whatever the accumulator holds.
-            acc.step(&tau, &thrust, &actual, &bank.saturated_at_lo, &bank.saturated_at_hi);
-            if records {
-                for i in (0..runs).filter(|&i| alive[i]) {
-                    let (u, f) = (lane(&thrust, i), lane(&actual, i));
-                    obs.step(i, &StepRecord {
-                        t,
-                        tau: &lane(&tau, i),
-                        thrust: u.as_slice(),
-                        thrust_actual: f.as_slice(),
-                        current: &lane(&vc, i),
-                        next: &lane(&next, i),
-                    });
-                }
-            }
-            let bounded = bounded(&next).bitmask();
-            for i in 0..L {
-                if alive[i] && bounded & (1 << i) == 0 {
-                    alive[i] = false;
-                    blew_up[i] = true;
-                    steps[i] = k + 1;
-                    set_lane(&mut next, i, &rest);
-                }
-            }
-            acc.sample(t, &next);
-            // Every lane's current moves on, a dead lane's too (its numbers are not reported):
-            // a lane's noise is a function of its seed and the step alone.
-            if draws {
-                let (a, b) = noise.next_pair();
-                current.advance((T::from_array(a), T::from_array(b)));
-            }
-            x = next;
-            if !alive.iter().any(|&a| a) {
-                break;
+        for i in 0..runs {
+            obs.start(offset + i, &x0);
+        }
+        Self {
+            cl,
+            runs,
+            offset,
+            records: obs.records(),
+            factors,
+            noise,
+            drawn_fault: std::array::from_fn(|i| faults[i].1),
+            plant_ok: alive,
+            plant,
+            nominal: Plant::<T>::gather(&[&cl.nominal]),
+            alloc,
+            t_mat,
+            bank,
+            acc,
+            current,
+            draws,
+            rest,
+            x,
+            target: splat_matrix(&sc.target),
+            vc: Vector2::zeros(),
+            k: 0,
+            steps_total: n,
+            steps,
+            alive,
+            blew_up: [false; L],
+            failed: std::array::from_fn(|_| None),
+            interrupted: false,
+        }
+    }
+
+    /// Starts the next control step: the failures due now, and the current the law is given.
+    #[inline(always)]
+    fn begin(&mut self) -> Vector2<T> {
+        self.bank.begin_step(self.k);
+        let (s, c) = sin_cos(self.current.direction);
+        self.vc = Vector2::new(self.current.speed * c, self.current.speed * s);
+        self.vc
+    }
+
+    /// Ends the step `begin` started under the law's force `tau`: allocation, the thrusters,
+    /// one RK4 step, the metrics and the current's next value. `after` sees what the step
+    /// commanded and allocated before the state moves on (a law's memory is stepped there).
+    #[inline(always)]
+    fn step(
+        &mut self,
+        tau: &Vector3<T>,
+        obs: &mut dyn Observers,
+        after: impl FnOnce(&ControlStep<'_, T, N>),
+    ) {
+        let (dt, k, method, offset) = (self.cl.scenario.dt, self.k, self.cl.allocation.method, self.offset);
+        let vc = self.vc;
+        let (lo, hi) = self.bank.command_box();
+        let thrust = self.alloc.allocate(tau, lo, hi, method);
+        let set = self.bank.deliver(&thrust, method != AllocationMethod::Pinv);
+        // The thrusters' forces at the step's start (what the run records) and the body
+        // force over the step: held, or three RK4 samples of the lag.
+        let (plant, t_mat, x) = (&self.plant, &self.t_mat, &self.x);
+        let (actual, mut next) = if self.bank.lags() {
+            let (at_start, [start, mid, end]) = self.bank.lag(&set);
+            let (a, b, c) = (mat_vec(t_mat, &start), mat_vec(t_mat, &mid), mat_vec(t_mat, &end));
+            (at_start, rk4_step(x, dt, &HeldInputs { plant, forces: [&a, &b, &c], vc: &vc }))
+        } else {
+            let a = mat_vec(t_mat, &set);
+            (set, rk4_step(x, dt, &HeldInputs { plant, forces: [&a, &a, &a], vc: &vc }))
+        };
+        after(&ControlStep { state: x, target: &self.target, commanded: tau, thrust: &thrust, t: t_mat, dt });
+        let t = (k + 1) as f64 * dt;
+        // Lanes that diverge leave NaN or huge values in the accumulator; their metrics
+        // are reported as NaN below, whatever the accumulator holds.
+        self.acc.step(tau, &thrust, &actual, &self.bank.saturated_at_lo, &self.bank.saturated_at_hi);
+        if self.records {
+            for i in (0..self.runs).filter(|&i| self.alive[i]) {
+                let (u, f) = (lane(&thrust, i), lane(&actual, i));
+                obs.step(offset + i, &StepRecord {
+                    t,
+                    tau: &lane(tau, i),
+                    thrust: u.as_slice(),
+                    thrust_actual: f.as_slice(),
+                    current: &lane(&vc, i),
+                    next: &lane(&next, i),
+                });
             }
         }
-        (0..runs)
+        let bounded = bounded(&next).bitmask();
+        for i in 0..L {
+            if self.alive[i] && bounded & (1 << i) == 0 {
+                self.alive[i] = false;
+                self.blew_up[i] = true;
+                self.steps[i] = k + 1;
+                set_lane(&mut next, i, &self.rest);
+            }
+        }
+        self.acc.sample(t, &next);
+        // Every lane's current moves on, a dead lane's too (its numbers are not reported):
+        // a lane's noise is a function of its seed and the step alone.
+        if self.draws {
+            let (a, b) = self.noise.next_pair();
+            self.current.advance((T::from_array(a), T::from_array(b)));
+        }
+        self.x = next;
+        self.k += 1;
+    }
+
+    /// Whether every real run is over (spare lanes repeat the first, so they are too).
+    #[inline(always)]
+    fn done(&self) -> bool {
+        !self.alive[..self.runs].iter().any(|&a| a)
+    }
+
+    /// An observer stopped the runs before step `k`.
+    fn interrupt(&mut self) {
+        self.interrupted = true;
+        for i in (0..L).filter(|&i| self.alive[i]) {
+            self.steps[i] = self.k;
+        }
+    }
+
+    /// Lane `i`'s law failed at this step: the run ends here, held at rest.
+    fn fail(&mut self, i: usize, failure: &LawFailure) {
+        if self.alive[i] {
+            self.alive[i] = false;
+            self.steps[i] = self.k;
+            self.failed[i] = Some(failure.clone());
+            set_lane(&mut self.x, i, &self.rest);
+        }
+    }
+
+    fn finish(self) -> Vec<RunSummary> {
+        (0..self.runs)
             .map(|i| {
-                let diverged = blew_up[i] || plants[i].is_err();
+                let diverged = self.blew_up[i] || !self.plant_ok[i];
+                let over = diverged || self.interrupted || self.failed[i].is_some();
                 RunSummary {
-                    metrics: if diverged || interrupted { Metrics::nan() } else { acc.finish(i) },
-                    factors: factors[i],
+                    metrics: if over { Metrics::nan() } else { self.acc.finish(i) },
+                    factors: self.factors[i],
                     diverged,
-                    steps: steps[i],
-                    random_fault: faults[i].1,
-                    interrupted,
+                    steps: self.steps[i],
+                    random_fault: self.drawn_fault[i],
+                    interrupted: self.interrupted,
+                    law_failure: self.failed[i].clone(),
                 }
             })
             .collect()
@@ -421,7 +713,26 @@ impl LaneKernel for Kernel<'_> {
                 with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_with::<C, N, L, T>(law, seeds, obs))
             }
         }
-        self.cl.controller.with(ForLaw::<L, T>(self, std::marker::PhantomData))
+        match &self.cl.controller {
+            Law::Builtin(spec) => spec.with(ForLaw::<L, T>(self, std::marker::PhantomData)),
+            Law::Batched(factory) => {
+                let Kernel { cl, seeds, obs } = self;
+                // A law that cannot even be set up fails every run before its first step.
+                let mut law: Box<dyn BatchLaw + '_> = factory
+                    .make(seeds.len(), cl.scenario.dt)
+                    .unwrap_or_else(|message| Box::new(Refused(message)));
+                with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_batch::<N, L, T>(law.as_mut(), seeds, obs))
+            }
+        }
+    }
+}
+
+/// The law of a batch whose factory failed: it fails every run at its first step.
+struct Refused(String);
+
+impl BatchLaw for Refused {
+    fn force(&mut self, _: f64, _: &[f64], _: &[f64], _: &[f64], _: &mut [f64]) -> std::result::Result<(), String> {
+        Err(self.0.clone())
     }
 }
 
@@ -684,6 +995,7 @@ mod tests {
             b.extend([f.thruster as u64, f.at.to_bits(), f.remaining.to_bits()]);
             b.push(f.known_after.map_or(u64::MAX, f64::to_bits));
         }
+        b.push(r.law_failure.as_ref().map_or(u64::MAX, |f| f.step as u64));
         b
     }
 
@@ -735,6 +1047,122 @@ mod tests {
         }
         // Says which kernels this CPU could check (`cargo test -- --nocapture`).
         println!("bit-identical on {ran:?}; this CPU's best is {:?}", Simd::best());
+    }
+
+    /// PD written as a batch law over flat rows, as a law from outside the crate would be;
+    /// `fail` makes it raise at a step (`None` row) or answer NaN for one row there.
+    struct RowPd {
+        pd: Pd,
+        model: Plant<f64>,
+        fail: Option<(usize, Option<usize>)>,
+        dt: f64,
+    }
+
+    impl BatchLaw for RowPd {
+        fn force(&mut self, t: f64, x: &[f64], g: &[f64], c: &[f64], tau: &mut [f64]) -> std::result::Result<(), String> {
+            let step = (t / self.dt).round() as usize;
+            for r in 0..x.len() / 6 {
+                let f = self.pd.force(
+                    &self.model,
+                    &(),
+                    &Vector6::from_column_slice(&x[6 * r..6 * r + 6]),
+                    &Vector3::from_column_slice(&g[3 * r..3 * r + 3]),
+                    &Vector2::from_column_slice(&c[2 * r..2 * r + 2]),
+                );
+                tau[3 * r..3 * r + 3].copy_from_slice(f.as_slice());
+            }
+            match self.fail {
+                Some((at, None)) if at == step => Err("boom".into()),
+                Some((at, Some(row))) if at == step && row < x.len() / 6 => {
+                    tau[3 * row + 1] = f64::NAN;
+                    Ok(())
+                }
+                _ => Ok(()),
+            }
+        }
+    }
+
+    struct RowPdLaw(Option<(usize, Option<usize>)>);
+
+    impl BatchLawFactory for RowPdLaw {
+        fn make(&self, _n: usize, dt: f64) -> std::result::Result<Box<dyn BatchLaw + '_>, String> {
+            let model = Plant::gather(&[&Vehicle::paper()]);
+            Ok(Box::new(RowPd { pd: Pd::default(), model, fail: self.0, dt }))
+        }
+    }
+
+    fn hard_scenario() -> (Scenario, RandomFault) {
+        let mut ts = crate::ThrusterLayout::ring(6, 0.35, 1.0, 60.0).unwrap().thrusters().to_vec();
+        ts[1].time_constant = 0.15;
+        ts[2].rate_limit = Some(300.0);
+        let faults =
+            crate::Faults::new(&[crate::ThrusterFault { thruster: 5, at: 1.0, remaining: 0.5, known_after: None }])
+                .unwrap();
+        let sc = Scenario {
+            duration: 4.0,
+            thrusters: crate::ThrusterLayout::new(&ts).unwrap(),
+            faults,
+            start: Vector3::new(1.5, -1.0, 0.4),
+            ..Scenario::paper_simulation()
+        };
+        (sc, RandomFault { at: (0.5, 3.5), remaining: 0.0, known_after: Some(0.3) })
+    }
+
+    #[test]
+    fn a_batched_law_gives_the_builtins_bits_on_every_width_and_thread_count() {
+        let (sc, rf) = hard_scenario();
+        let builtin = closed_loop(sc, ControllerSpec::Pd(Pd::default()), AllocationMethod::Exact)
+            .with_random_fault(rf)
+            .unwrap();
+        let mut batched = builtin.clone();
+        batched.controller = Law::Batched(std::sync::Arc::new(RowPdLaw(None)));
+        let seeds = crate::montecarlo::run_seeds(3, 0, 19);
+        let all = |out: Vec<RunSummary>| out.iter().map(bits).collect::<Vec<_>>();
+        let reference = all(crate::montecarlo::sweep_on(Simd::Sse2, &builtin, &seeds));
+        assert!(builtin.run(seeds[0], &mut ()).metrics.saturated_fraction > 0.0);
+        for simd in Simd::ALL.into_iter().filter(|s| s.available()) {
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let out = pool.install(|| crate::montecarlo::sweep_on(simd, &batched, &seeds));
+                assert_eq!(all(out), reference, "{simd:?} on {threads} threads");
+            }
+        }
+        // A single run is a batch of one, and its trajectory the built-in's.
+        let (mut a, mut b) = (Trajectory::default(), Trajectory::default());
+        assert_eq!(bits(&batched.run(seeds[4], &mut a)), reference[4]);
+        builtin.run(seeds[4], &mut b);
+        assert_eq!((a.state, a.thrust), (b.state, b.thrust));
+    }
+
+    #[test]
+    fn a_law_that_fails_ends_its_runs_only_and_says_where() {
+        let (sc, _) = hard_scenario();
+        let builtin = closed_loop(sc, ControllerSpec::Pd(Pd::default()), AllocationMethod::Exact);
+        let seeds = crate::montecarlo::run_seeds(5, 0, 11);
+        let reference = crate::montecarlo::sweep(&builtin, &seeds);
+        let with = |fail| {
+            let mut cl = builtin.clone();
+            cl.controller = Law::Batched(std::sync::Arc::new(RowPdLaw(Some(fail))));
+            // One batch: row r is run r.
+            cl.run_lanes(&seeds, &mut vec![(); seeds.len()])
+        };
+        // NaN for run 9 at step 7: that run fails there; every other run is unchanged.
+        let out = with((7, Some(9)));
+        for (i, r) in out.iter().enumerate() {
+            if i == 9 {
+                let f = r.law_failure.as_ref().unwrap();
+                assert_eq!((f.step, r.steps), (7, 7));
+                assert!(f.message.contains("not finite") && r.metrics.max_position_error_m.is_nan() && !r.diverged);
+            } else {
+                assert_eq!(bits(r), bits(&reference[i]), "run {i}");
+                assert!(r.law_failure.is_none());
+            }
+        }
+        // Raising at step 12 fails the whole batch there.
+        for r in with((12, None)) {
+            let f = r.law_failure.unwrap();
+            assert_eq!((f.step, r.steps, &*f.message), (12, 12, "boom"));
+        }
     }
 
     #[test]

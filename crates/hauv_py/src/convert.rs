@@ -5,6 +5,7 @@ use hauv_core::nalgebra::Vector3;
 use hauv_core::{HauvError, Vehicle, VehicleParams};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
+use pyo3::types::{PyFloat, PyInt, PyList, PyTuple};
 
 /// Exactly N finite values.
 pub fn fixed<const N: usize>(name: &'static str, v: &[f64]) -> PyResult<[f64; N]> {
@@ -51,16 +52,49 @@ pub fn vehicle(params: &[f64]) -> PyResult<Vehicle> {
     Vehicle::new(VehicleParams::from_array(params).map_err(to_py)?).map_err(to_py)
 }
 
-/// `obj`'s N values when it is a 1-d contiguous float64 numpy array of length N with every
-/// value finite, read in place (no list is built); `None` for anything else. The fast paths
-/// of per-step calls take this; on `None` they hand the arguments to the checked path, so
-/// that every other kind of argument (a list, another dtype, a wrong length, a NaN) gets
-/// exactly the answer or error it always got.
+/// `obj`'s N values, in one pass, when it is a 1-d contiguous float64 numpy array of length
+/// N (read in place) or a tuple or list of N Python floats or ints (not bools), every value
+/// finite; `None` for anything else. The fast paths of per-step calls take this; on `None`
+/// they hand the arguments to the checked path, so that every other kind of argument
+/// (another dtype, a wrong length, a bool, a NaN) gets exactly the answer or error it
+/// always got.
 pub fn finite_array<const N: usize>(obj: &Bound<'_, PyAny>) -> Option<[f64; N]> {
-    let arr = obj.cast::<PyArray1<f64>>().ok()?;
-    let view = arr.try_readonly().ok()?;
-    let v: [f64; N] = view.as_slice().ok()?.try_into().ok()?;
+    let v: [f64; N] = if let Ok(arr) = obj.cast::<PyArray1<f64>>() {
+        let view = arr.try_readonly().ok()?;
+        view.as_slice().ok()?.try_into().ok()?
+    } else if let Ok(t) = obj.cast_exact::<PyTuple>() {
+        numbers(t.len(), |i| t.get_borrowed_item(i).ok().and_then(|x| number(&x)))?
+    } else if let Ok(l) = obj.cast_exact::<PyList>() {
+        numbers(l.len(), |i| l.get_item(i).ok().and_then(|x| number(&x)))?
+    } else {
+        return None;
+    };
     v.iter().all(|x| x.is_finite()).then_some(v)
+}
+
+/// N values from a sequence of `len` items, `None` unless every item is a number.
+fn numbers<const N: usize>(len: usize, item: impl Fn(usize) -> Option<f64>) -> Option<[f64; N]> {
+    if len != N {
+        return None;
+    }
+    let mut out = [0.0; N];
+    for (i, x) in out.iter_mut().enumerate() {
+        *x = item(i)?;
+    }
+    Some(out)
+}
+
+/// A Python float (a numpy float64 is one) or an int that is no bool and fits int64 (numpy
+/// reads larger ones as objects, which the checked path refuses), as f64: what the checked
+/// path's `vector` takes as a number without a question.
+fn number(x: &Bound<'_, PyAny>) -> Option<f64> {
+    if let Ok(f) = x.cast::<PyFloat>() {
+        return Some(f.value());
+    }
+    if x.is_exact_instance_of::<PyInt>() {
+        return x.extract::<i64>().ok().map(|v| v as f64);
+    }
+    None
 }
 
 /// `finite_array` for an optional argument: `default` when it is absent.

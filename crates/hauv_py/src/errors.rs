@@ -28,10 +28,18 @@ pub fn to_py(e: CoreError) -> PyErr {
     })
 }
 
+/// A user's law failed (`message` says how): `hauv.errors.ControllerError`.
+pub fn controller_error(msg: String) -> PyErr {
+    Python::attach(|py| match class(py, "ControllerError") {
+        Ok(ty) => PyErr::from_type(ty, msg),
+        Err(_) => PyValueError::new_err(msg),
+    })
+}
+
 /// The classes, also as attributes of `_hauv`.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
-    for name in ["HauvError", "ParameterError", "ShapeError", "ModelError", "ChoiceError"] {
+    for name in ["HauvError", "ParameterError", "ShapeError", "ModelError", "ChoiceError", "ControllerError"] {
         m.add(name, class(py, name)?)?;
     }
     Ok(())

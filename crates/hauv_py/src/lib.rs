@@ -4,6 +4,7 @@
 
 mod convert;
 mod errors;
+mod laws;
 mod spec;
 
 use convert::{finite_array, finite_array_or, finite_row, fixed, vector3};
@@ -433,6 +434,7 @@ fn simulate<'py>(py: Python<'py>, spec: spec::RunSpec, seed: u64) -> PyResult<Bo
     out.set_item("current", rows(traj.current, 2)?)?;
     out.set_item("factors", Array1::from_vec(summary.factors.to_vec()).into_pyarray(py))?;
     out.set_item("diverged", summary.diverged)?;
+    out.set_item("law_failure", summary.law_failure.map(|f| (f.step, f.message.to_string())))?;
     out.set_item("samples", n)?;
     let metrics = PyDict::new(py);
     for (name, v) in METRIC_NAMES.iter().zip(summary.metrics.to_array()) {
@@ -498,6 +500,14 @@ fn monte_carlo<'py>(
     out.set_item("metrics", metrics.into_pyarray(py))?;
     out.set_item("factors", factors.into_pyarray(py))?;
     out.set_item("diverged", Array1::from_iter(summaries.iter().map(|s| s.diverged)).into_pyarray(py))?;
+    out.set_item("failed", Array1::from_iter(summaries.iter().map(|s| s.law_failure.is_some())).into_pyarray(py))?;
+    // (run index in this call, control step, message) of each run whose law failed.
+    let failures: Vec<(u64, usize, String)> = summaries
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| s.law_failure.as_ref().map(|f| (start + i as u64, f.step, f.message.to_string())))
+        .collect();
+    out.set_item("failures", failures)?;
     out.set_item("run_seeds", Array1::from_vec(seeds).into_pyarray(py))?;
     let fault = |f: fn(&hauv_core::ThrusterFault) -> f64| -> Array1<f64> {
         summaries.iter().map(|s| s.random_fault.as_ref().map_or(f64::NAN, f)).collect()
@@ -617,6 +627,7 @@ fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Plant>()?;
     m.add_class::<ControlLaw>()?;
     m.add_class::<Allocator>()?;
+    m.add_class::<laws::BatchedLaw>()?;
     m.add_function(wrap_pyfunction!(thruster_matrix, m)?)?;
     m.add_function(wrap_pyfunction!(allocate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;

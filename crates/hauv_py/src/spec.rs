@@ -145,12 +145,20 @@ pub fn controller(c: &ModelSpec) -> PyResult<ControllerSpec> {
     Ok(law)
 }
 
+/// A run's law: a built-in one's spec, or a user's own (`BatchedLaw`). The pyclass comes
+/// first: it never reads as a spec.
+#[derive(FromPyObject)]
+pub enum ControllerArg {
+    Batched(crate::laws::BatchedLaw),
+    Builtin(ModelSpec),
+}
+
 /// `hauv.simulation.run_spec(...)`: a whole run.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 pub struct RunSpec {
     scenario: ScenarioSpec,
-    controller: ModelSpec,
+    controller: ControllerArg,
     allocation: String,
     weights: Option<Vec<f64>>,
     priority: Option<[f64; 3]>,
@@ -168,7 +176,11 @@ pub fn closed_loop(r: &RunSpec) -> PyResult<ClosedLoop> {
     let allocation =
         AllocationSpec::new(&scenario.thrusters, method(&r.allocation)?, r.weights.as_deref(), r.priority)
             .map_err(to_py)?;
-    let cl = ClosedLoop::new(scenario, controller(&r.controller)?, allocation).map_err(to_py)?;
+    let law = match &r.controller {
+        ControllerArg::Builtin(spec) => controller(spec)?.into(),
+        ControllerArg::Batched(b) => b.law(),
+    };
+    let cl = ClosedLoop::new(scenario, law, allocation).map_err(to_py)?;
     match &r.random_fault {
         None => Ok(cl),
         Some(f) => cl.with_random_fault(f.to_core()).map_err(to_py),

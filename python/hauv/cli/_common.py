@@ -103,6 +103,7 @@ def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: b
                                               "(--controller smc --controller pd)")
     else:
         g.add_argument("--controller", choices=CONTROLLERS, help=controller_help)
+    add_allow_import_option(g)
     add_law_options(g)
     g = parser.add_argument_group("thruster failures")
     g.add_argument("--fault", nargs=2, action="append", metavar=("THRUSTER", "AT_S"),
@@ -191,8 +192,22 @@ def _file(args: argparse.Namespace) -> dict:
 
 
 def file_controller(args: argparse.Namespace):
-    """The law of the --config file's [controller] table, or None."""
-    return config.controller(_file(args), str(args.config)) if args.config else None
+    """The law of the --config file (its [controller] table, or a law of your own it names
+    by import path, imported only with --allow-import), or None."""
+    if not args.config:
+        return None
+    return config.controller(_file(args), str(args.config), None, getattr(args, "allow_import", False))
+
+
+def is_builtin(law) -> bool:
+    """Whether `law` is one of hauv's laws (not a law of your own)."""
+    return isinstance(getattr(law, "_info", None), dict)
+
+
+def add_allow_import_option(g) -> None:
+    g.add_argument("--allow-import", action="store_true",
+                   help="let a --config file name a law of your own by import path (controller = "
+                        "\"package.module:Class\", with [controller_args]): importing it runs that module's code")
 
 
 def controller_names(args: argparse.Namespace) -> list:
@@ -202,6 +217,8 @@ def controller_names(args: argparse.Namespace) -> list:
     if given:
         return list(dict.fromkeys(given))
     law = file_controller(args)
+    if law is not None and not is_builtin(law):
+        return [type(law).__name__]  # the --config file's own law, under its class name
     return [law._info["short"] if law is not None else "smc"]
 
 
@@ -209,8 +226,10 @@ def controller_from_args(args: argparse.Namespace, kind: Optional[str] = None):
     """The law `kind` (default: the only one `controller_names` gives) with the gains
     the options give; the --config file's [controller] is the base when it is that law."""
     kind = kind or controller_names(args)[0]
-    cls = control_law_class(kind)
     base = file_controller(args)
+    if kind not in CONTROLLERS:  # the file's own law (controller_names named it)
+        return base
+    cls = control_law_class(kind)
     changes = {}
     for dest, (p, infos) in LAW_OPTIONS.items():
         value = getattr(args, dest)
@@ -222,7 +241,7 @@ def controller_from_args(args: argparse.Namespace, kind: Optional[str] = None):
 
 def check_controller_options(args: argparse.Namespace, kinds) -> None:
     """Refuse gains for controllers that are not run (--kp with only the SMC, say)."""
-    run = {control_law_class(k).__name__ for k in kinds}
+    run = {control_law_class(k).__name__ for k in kinds if k in CONTROLLERS}
     for dest, (p, infos) in LAW_OPTIONS.items():
         value = getattr(args, dest)
         if value is not None and not any(i["name"] in run for i in infos):
@@ -233,7 +252,12 @@ def check_controller_options(args: argparse.Namespace, kinds) -> None:
 
 
 def controller_spec(controller) -> dict:
-    """A controller as plain data for JSON: its kind and gains."""
+    """A controller as plain data for JSON: its kind and gains (a law of your own: its
+    class, and its fields if it is a dataclass)."""
+    if not is_builtin(controller):
+        cls = type(controller)
+        return {"kind": f"{cls.__module__}:{cls.__qualname__}",
+                **(dataclasses.asdict(controller) if dataclasses.is_dataclass(controller) else {})}
     return {"kind": type(controller).__name__, **dataclasses.asdict(controller)}
 
 

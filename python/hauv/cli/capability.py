@@ -12,7 +12,8 @@ from .. import io as config
 from .._optional import require
 from .._version import __version__
 from ..io import json_safe, write_json
-from ._common import CONTROLLERS, UsageError, _add_vehicle_options, _capability_vehicle, control_law_class, output_dir
+from ._common import (CONTROLLERS, UsageError, _add_vehicle_options, _capability_vehicle, add_allow_import_option,
+                      control_law_class, is_builtin, output_dir)
 
 def _failed_option(value: str):
     """--failed: "all", "none" or a thruster index."""
@@ -53,7 +54,7 @@ def cmd_capability(args: argparse.Namespace) -> int:
         caps = {alloc: capability(allocation=alloc, **common) for alloc in ("exact", "clip")}
     else:
         # The file's [controller] unless --controller names another law.
-        law = config.controller(given, str(args.vehicle), None) if args.vehicle else None
+        law = config.controller(given, str(args.vehicle), None, args.allow_import) if args.vehicle else None
         if args.controller is not None or law is None:
             law = control_law_class(args.controller or "smc")()
         controller = law
@@ -71,8 +72,10 @@ def cmd_capability(args: argparse.Namespace) -> int:
 
     table = pd.concat({alloc: cap.to_pandas() for alloc, cap in caps.items()}, names=["allocation"])
     table.to_csv(out / "capability.csv")
-    for alloc, cap in caps.items():  # hauv.load reads each back
-        cap.save(out / f"result_{alloc}.parquet")
+    saved = all(cap.controller is None or is_builtin(cap.controller) for cap in caps.values())
+    for alloc, cap in caps.items():  # hauv.load reads each back (files record built-in laws only)
+        if saved:
+            cap.save(out / f"result_{alloc}.parquet")
     write_json(out / "capability.json", json_safe({
         "envelopes": {alloc: cap.to_dict() for alloc, cap in caps.items()},
         "vehicle": dataclasses.asdict(sc.vehicle),
@@ -85,7 +88,7 @@ def cmd_capability(args: argparse.Namespace) -> int:
     for name, fig in figures.items():
         save(fig, out / name)
     print(f"wrote to {out.resolve()}/ in {elapsed:.1f} s (envelopes): capability.csv, capability.json, "
-          + ", ".join([*(f"result_{a}.parquet" for a in caps), *figures]))
+          + ", ".join([*(f"result_{a}.parquet" for a in caps if saved), *figures]))
     return 0
 
 
@@ -108,7 +111,8 @@ def add(sub) -> None:
     g.add_argument("--failed", default="all", metavar="all|none|I",
                    help="single failures to compute: all (default), none, or one thruster index")
     g = p.add_argument_group("simulate only")
-    g.add_argument("--controller", choices=CONTROLLERS, help="default smc")
+    g.add_argument("--controller", choices=CONTROLLERS, help="default smc, or the --vehicle file's law")
+    add_allow_import_option(g)
     g.add_argument("--allocation", choices=("exact", "clip"),
                    help="default exact (static computes both)")
     g.add_argument("--runs", type=int, help="Monte Carlo runs per probe (default 100)")

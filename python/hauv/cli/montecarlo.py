@@ -11,7 +11,7 @@ from .._version import __version__
 from ..io import write_json
 from ..model.faults import RandomFault
 from ..model.metrics import METRIC_NAMES
-from ._common import (UsageError, _known_after, _remaining, add_scenario_options, add_seed_option,
+from ._common import (UsageError, _known_after, _remaining, add_scenario_options, add_seed_option, is_builtin,
                       check_controller_options, controller_from_args, controller_names, controller_spec, output_dir,
                       scenario_from_args)
 
@@ -105,7 +105,9 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     df = results.to_pandas().reset_index()  # columns controller and run, then run_seed, metrics, factors
     df.to_parquet(out / "runs.parquet", index=False)
     df.to_csv(out / "runs.csv", index=False)
-    results.save(out / "result.parquet")  # hauv.load reads it back; --config runs its scenario again
+    saved = all(is_builtin(res.controller) for res in results.values())  # files record built-in laws only
+    if saved:
+        results.save(out / "result.parquet")  # hauv.load reads it back; --config runs its scenario again
     options = {
         "runs": runs, "seed": args.seed, "allocation": args.allocation, "keep_every": keep_every,
         "threads": threads, "scheduler": args.scheduler, "base_scenario": args.scenario,
@@ -133,7 +135,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         save(make(), out / file)
     print(f"\nwrote to {out.resolve()}/ (sweeps {swept - start:.1f} s, then files and figures "
           f"{time.perf_counter() - swept:.1f} s):")
-    for file in ("runs.parquet", "runs.csv", "result.parquet", "summary.json", *figures):
+    for file in ("runs.parquet", "runs.csv", *(["result.parquet"] if saved else []), "summary.json", *figures):
         print(f"  {file}")
     return 0
 

@@ -8,7 +8,8 @@ import dataclasses
 from ..engines.simulation import simulate
 from ..io import write_json
 from ._common import (UsageError, add_scenario_options, add_seed_option, check_controller_options, controller_from_args,
-                      controller_names, controller_spec, format_metrics, output_dir, scenario_from_args)
+                      controller_names, controller_spec, format_metrics, is_builtin, output_dir,
+                      scenario_from_args)
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     check_controller_options(args, controller_names(args))
@@ -32,8 +33,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         df.to_csv(table)
     else:
         df.to_parquet(table)
-    # The result file: hauv.load reads it back, --config runs what made it again.
-    result = run.save(out / "result.parquet")
+    # The result file: hauv.load reads it back, --config runs what made it again. It records
+    # built-in laws only.
+    result = run.save(out / "result.parquet") if is_builtin(controller) else "(no result.parquet: a law of your own)"
     write_json(out / "metrics.json", {
         "metrics": run.metrics, "diverged": run.diverged, "seed": run.seed, "allocation": run.allocation,
         "controller": controller_spec(controller), "scenario": dataclasses.asdict(scenario),

@@ -21,7 +21,7 @@ import numpy as np
 
 from .._optional import require
 from .._validate import HauvTypeError, ParameterError, angle_rad, choice, count, flag, instance, real
-from ..model.control import LAW_NAMES, Controller, SlidingMode
+from ..model.control import LAW_NAMES, LAW_TYPES, Law, SlidingMode
 from ..model.current import Current
 from ..model.faults import ThrusterFault
 from ..model.scenario import Scenario
@@ -177,7 +177,7 @@ def capability(
     tolerance: Optional[float] = None,
     failed="all",
     weights=None,
-    controller: Optional[Controller] = None,
+    controller: Optional[Law] = None,
     runs: Optional[int] = None,
     radius: Optional[float] = None,
     duration: Optional[float] = None,
@@ -241,7 +241,7 @@ def capability(
     simulate_only = dict(controller=controller, runs=runs, radius=radius, duration=duration, dt=dt,
                          uncertainty=uncertainty, current=current, seed=seed, threads=threads)
     # Kinds first, whatever the method: a wrong kind is a TypeError, not an unused option.
-    for name, kind, what in (("controller", Controller, LAW_NAMES),
+    for name, kind, what in (("controller", LAW_TYPES, LAW_NAMES),
                              ("current", Current, "a hauv.Current")):
         if simulate_only[name] is not None:
             instance(name, simulate_only[name], kind, what)
@@ -309,7 +309,7 @@ def _static_probe(vehicle, thrusters, allocation, margin, weights):
 def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller, runs, radius, duration, dt,
                      uncertainty, current, seed, threads):
 
-    controller = SlidingMode() if controller is None else instance("controller", controller, Controller,
+    controller = SlidingMode() if controller is None else instance("controller", controller, LAW_TYPES,
                                                                    LAW_NAMES)
     runs = count("runs", runs, 1)
     radius = real("radius", radius)

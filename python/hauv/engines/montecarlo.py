@@ -18,7 +18,7 @@ from .. import _hauv
 from .._optional import require
 from .._validate import ParameterError, count, flag, instance
 from .._validate import seed as check_seed
-from ..model.control import LAW_NAMES, Controller, SlidingMode
+from ..model.control import LAW_NAMES, LAW_TYPES, Law, SlidingMode
 from ..model.faults import RandomFault
 from ..model.metrics import METRIC_NAMES
 from ..model.scenario import Scenario
@@ -39,7 +39,7 @@ def _sweep_chunk(spec: dict, seed: int, start: int, count: int, threads: int, ke
 def monte_carlo(
     scenario: Optional[Scenario] = None,
     runs: int = 1000,
-    controller: Optional[Controller] = None,
+    controller: Optional[Law] = None,
     allocation: str = "exact",
     seed: int = 0,
     threads: Optional[int] = None,
@@ -99,6 +99,9 @@ def monte_carlo(
             bar.close()
     metrics = {name: out["metrics"][:, i] for i, name in enumerate(METRIC_NAMES)}
     metrics["diverged"] = out["diverged"]
+    metrics["failed"] = out["failed"]
+    failures = {int(i): f"control step {step} (t = {step * scenario.dt:g} s): {message}"
+                for i, step, message in out["failures"]}
     return MonteCarloResult(
         metrics=metrics,
         run_seeds=out["run_seeds"],
@@ -113,6 +116,7 @@ def monte_carlo(
         fault_at=out["fault_at"] if random_fault is not None else None,
         random_fault=random_fault,
         elapsed_s=time.perf_counter() - t0,
+        failures=failures,
     )
 
 
@@ -145,7 +149,8 @@ def _on_dask(client, spec, seed, runs, threads, every, chunk_size, bar) -> dict:
         done += counts[index[fut.key]]
         if bar:
             bar.update_to(done)
-    return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    return {key: ([f for p in parts for f in p[key]] if key == "failures" else np.concatenate([p[key] for p in parts]))
+            for key in parts[0]}
 
 
 def _progress_bar(total: int, enabled: bool, label: str):
@@ -162,7 +167,7 @@ def _progress_bar(total: int, enabled: bool, label: str):
 
 def compare(
     scenario: Optional[Scenario],
-    controllers: Mapping[str, Controller],
+    controllers: Mapping[str, Law],
     runs: int = 1000,
     seed: int = 0,
     **kwargs,
@@ -182,7 +187,7 @@ def compare(
     if not controllers:
         raise ParameterError("controllers must name at least one controller")
     for name, c in controllers.items():
-        instance(f"controllers[{name!r}]", c, Controller, LAW_NAMES)
+        instance(f"controllers[{name!r}]", c, LAW_TYPES, LAW_NAMES)
     return Comparison(
         (name, monte_carlo(scenario, runs=runs, controller=c, seed=seed, **kwargs)) for name, c in controllers.items()
     )

@@ -9,19 +9,20 @@ import numpy as np
 
 from .. import _hauv
 from .._validate import choice, instance, vector
+from ..errors import ControllerError
 from .._validate import seed as check_seed
-from ..model.control import LAW_NAMES, Controller, SlidingMode
+from ..model.control import LAW_NAMES, LAW_TYPES, Law, SlidingMode
 from ..model.faults import RandomFault
 from ..model.scenario import Scenario
 from ..model.thrusters import ALLOCATION_METHODS
 from ..results.run import Run
 
 
-def run_spec(scenario: Scenario, controller: Controller, allocation: str, weights=None, priority=None,
+def run_spec(scenario: Scenario, controller: Law, allocation: str, weights=None, priority=None,
              random_fault=None) -> dict:
     """The run description the Rust core reads (shared by `simulate` and the Monte Carlo)."""
     instance("scenario", scenario, Scenario, "a hauv.Scenario")
-    instance("controller", controller, Controller, LAW_NAMES)
+    instance("controller", controller, LAW_TYPES, LAW_NAMES)
     choice("allocation", allocation, ALLOCATION_METHODS)
     if random_fault is not None:
         instance("random_fault", random_fault, RandomFault, "a hauv.RandomFault or None")
@@ -38,7 +39,7 @@ def run_spec(scenario: Scenario, controller: Controller, allocation: str, weight
 
 def simulate(
     scenario: Optional[Scenario] = None,
-    controller: Optional[Controller] = None,
+    controller: Optional[Law] = None,
     allocation: str = "exact",
     seed: int = 0,
     weights=None,
@@ -65,6 +66,10 @@ def simulate(
     controller = SlidingMode() if controller is None else controller
     s = check_seed(seed)
     out = _hauv.simulate(run_spec(scenario, controller, allocation, weights, priority), s)
+    if out["law_failure"] is not None:
+        step, message = out["law_failure"]
+        raise ControllerError(f"controller {controller!r} failed in the run with seed {s} at control step {step} "
+                              f"(t = {step * scenario.dt:g} s): {message}")
     run = Run(
         t=out["t"],
         state=out["state"],

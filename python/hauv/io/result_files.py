@@ -272,19 +272,23 @@ def read_scenario(path, base: Optional[Scenario] = None) -> Scenario:
     return apply(base, load(path), str(path))
 
 
-def read_controller(path, default=None):
-    """The built-in law of a scenario file's [controller] table (or a result file's law),
-    or `default` without one.
+def read_controller(path, default=None, allow_import: bool = False):
+    """The law of a scenario file (or a result file's law), or `default` without one: a
+    built-in law from its [controller] table, or a law of your own from a top-level
+    ``controller = "module:Class"`` and [controller_args].
 
     Parameters
     ----------
     path : str or os.PathLike
     default : optional
-        What to return when the file has no [controller].
+        What to return when the file names no law.
+    allow_import : bool, default False
+        Import and run the module a ``controller = "module:Class"`` names (a ConfigError
+        otherwise: reading a file should not run code unless asked to).
 
     Returns
     -------
-    hauv.SlidingMode, hauv.PD, hauv.SuperTwisting or `default`
+    hauv.SlidingMode, hauv.PD, hauv.SuperTwisting, a hauv.Controller, a hauv.NativeController or `default`
 
     Examples
     --------
@@ -295,4 +299,4 @@ def read_controller(path, default=None):
     >>> hauv.read_controller(f) == hauv.PD(kp=(50.0, 50.0, 20.0))
     True
     """
-    return controller(load(path), str(path), default)
+    return controller(load(path), str(path), default, allow_import)

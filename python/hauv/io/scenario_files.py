@@ -28,6 +28,15 @@ speed = 0.4
 kind = "super_twisting"    # "sliding_mode" | "pd" | "super_twisting" (or "smc", "pd", "sta")
 k1 = [30.0, 30.0, 8.0]
 ```
+A law of your own (a `hauv.Controller` or `hauv.NativeController`) is named by import path
+instead, its keyword arguments in a table; reading it imports and runs that module, so it is
+done only when allowed (``allow_import=True``, the CLI's ``--allow-import``):
+
+```toml
+controller = "mypkg.laws:PID"
+[controller_args]
+kp = [100.0, 100.0, 50.0]
+```
 Instead of `[[thruster]]` tables, `[thrusters]` takes the paper family's `theta_deg, d_f, d_s,
 limit` or `preset = "paper" | "bluerov2_heavy"`. Unknown keys, and values of the wrong kind
 (a string or a boolean where a number belongs), are refused with the file and key named.
@@ -36,6 +45,7 @@ limit` or `preset = "paper" | "bluerov2_heavy"`. Unknown keys, and values of the
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
 import math
 import os
@@ -43,9 +53,9 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping
 
-from .._validate import HauvError, HauvTypeError, instance
+from .._validate import HauvError, HauvTypeError, flag, instance
 from ..errors import ConfigError
-from ..model.control import LAWS, law_class
+from ..model.control import LAW_NAMES, LAW_TYPES, LAWS, law_class
 from ..model.current import Current
 from ..model.faults import ThrusterFault
 from ..model.scenario import Scenario
@@ -127,7 +137,15 @@ def check(data: Any, source: str) -> dict:
     tables = {"current": _fields(Current), "vehicle": ("preset",) + _fields(VehicleParams),
               "thrusters": ("preset",) + _SYMMETRIC, "controller": _CONTROLLER_KEYS}
     arrays = {"thruster": _fields(Thruster), "fault": _fields(ThrusterFault)}
-    _check_keys(data, TOP_KEYS + tuple(tables) + tuple(arrays), "the top level", source)
+    _check_keys(data, TOP_KEYS + tuple(tables) + tuple(arrays) + ("controller_args",), "the top level", source)
+    if isinstance(data.get("controller"), str):  # a law of your own, named by import path
+        tables = {k: v for k, v in tables.items() if k != "controller"}
+    elif "controller_args" in data:
+        raise ConfigError(f"{source}: [controller_args] belongs to controller = \"module:Class\" (a law of your "
+                          "own); a built-in law takes its parameters in [controller]")
+    if "controller_args" in data and not isinstance(data["controller_args"], dict):
+        raise ConfigError(f"{source}: 'controller_args' must be a table ([controller_args]), "
+                          f"got {data['controller_args']!r}")
     for key in TOP_KEYS:
         if key in data:
             _check_numbers(data[key], key, source)
@@ -161,13 +179,19 @@ _CONTROLLER_KEYS = ("kind",) + tuple(dict.fromkeys(p["name"] for info in LAWS.va
 _FLAGS = tuple(p["name"] for info in LAWS.values() for p in info["params"] if p["kind"] == "flag")
 
 
-def controller(config: Mapping, source: str, default=None):
-    """The built-in law a loaded scenario file's [controller] table describes (its `kind`
-    and that law's parameters), or `default` if the file has none."""
+def controller(config: Mapping, source: str, default=None, allow_import: bool = False):
+    """The law a loaded scenario file describes, or `default` if the file has none: a
+    built-in law from its [controller] table (its `kind` and that law's parameters), or a law
+    of your own from a top-level ``controller = "module:Class"`` called with the keyword
+    arguments of [controller_args], which imports and runs that module: only if
+    `allow_import` (the CLI's --allow-import), a ConfigError naming it otherwise."""
     instance("config", config, Mapping, "a loaded scenario file (a mapping)")
+    allow_import = flag("allow_import", allow_import)
     if "controller" not in config:
         return default
     table = config["controller"]
+    if isinstance(table, str):
+        return _imported_law(table, config.get("controller_args", {}), source, allow_import)
     if not isinstance(table, Mapping):
         raise ConfigError(f"{source}: 'controller' must be a table ([controller]), got {table!r}")
     table = dict(table)
@@ -180,6 +204,30 @@ def controller(config: Mapping, source: str, default=None):
     except HauvError:
         raise ConfigError(f"{source}: [controller] kind = {kind!r} is unknown; allowed: {kinds}") from None
     return _build(cls, table, f"[controller] of {source}")
+
+
+def _imported_law(path: str, args, source: str, allow_import: bool):
+    """The law `module:attribute(**args)` names, checked to be a law."""
+    if not allow_import:
+        raise ConfigError(f"{source}: controller = {path!r} names a law of your own to import, which runs that "
+                          "module's code; allow it with allow_import=True (on the command line: --allow-import)")
+    module, sep, name = path.partition(":")
+    if not sep or not module or not name:
+        raise ConfigError(f"{source}: controller = {path!r} is invalid: a law of your own is named "
+                          "\"package.module:Class\"; a built-in one is a [controller] table")
+    try:
+        target = importlib.import_module(module)
+        for part in name.split("."):
+            target = getattr(target, part)
+    except (ImportError, AttributeError) as exc:
+        raise ConfigError(f"{source}: controller = {path!r} cannot be imported: {exc}") from exc
+    if not callable(target):
+        raise ConfigError(f"{source}: controller = {path!r} is not a class or a function that makes a law")
+    law = _build(target, dict(args), f"controller = {path!r} with [controller_args] of {source}")
+    if not isinstance(law, LAW_TYPES):
+        raise ConfigError(f"{source}: controller = {path!r} made a {type(law).__name__}, not a law "
+                          f"({LAW_NAMES})")
+    return law
 
 
 def scenario_table(scenario: Scenario) -> dict:
@@ -203,7 +251,8 @@ def scenario_table(scenario: Scenario) -> dict:
 def controller_table(law) -> dict:
     """A built-in law as a scenario file's [controller] table: its kind and every parameter."""
     if not isinstance(getattr(law, "_info", None), dict) or law._info.get("kind") not in LAWS:
-        raise HauvTypeError(f"law must be a built-in law (hauv.SlidingMode, hauv.PD, ...), got {type(law).__name__}")
+        raise HauvTypeError(f"law must be a built-in law (hauv.SlidingMode, hauv.PD, ...), got {type(law).__name__}: "
+                            "files record built-in laws only (save a law of your own's numbers with to_pandas())")
     return {"kind": law._info["kind"],
             **{k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(law).items()}}
 

@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import TYPE_CHECKING, Optional, Tuple
+from typing import TYPE_CHECKING, Optional, Tuple, Union
 
 import numpy as np
 
 from .. import _hauv
 from .._validate import HauvTypeError, ParameterError, angle_rad, finite_result, flag, instance, real, vector
 from ._described import Described, dataclass_transform, described
+from .own_law import Controller, NativeController
 from .vehicle import VehicleParams
 
 #: Every built-in law's description from the core, by kind ("sliding_mode", "pd", ...).
@@ -212,7 +213,12 @@ _CLASSES = {cls._info["kind"]: cls for cls in (SlidingMode, PD, SuperTwisting)}
 if set(_CLASSES) != set(LAWS):  # a law registered in the core but given no class here
     raise RuntimeError(f"hauv.model.control has no class for the core's laws {sorted(set(LAWS) - set(_CLASSES))}")
 
-#: The base class of the built-in laws (the own-law issue opens it to user laws).
-Controller = _Law
+#: The base class of the built-in laws.
+BuiltinLaw = _Law
+#: What every study accepts as its law: a built-in one, or a user's own (Python or native).
+LAW_TYPES = (_Law, Controller, NativeController)
+#: The type of a study's law, for annotations.
+Law = Union[_Law, Controller, NativeController]
 #: How error messages name the laws a function accepts.
-LAW_NAMES = " or ".join(f"hauv.{cls.__name__}" for cls in _CLASSES.values())
+LAW_NAMES = (", ".join(f"hauv.{cls.__name__}" for cls in _CLASSES.values())
+             + ", a hauv.Controller subclass or a hauv.NativeController")

@@ -15,7 +15,7 @@ from .. import plotting
 from .._optional import require
 from ..io import json_safe, write_json
 from . import claims as paper
-from ..model.control import PD, Controller, SlidingMode
+from ..model.control import PD, Law, SlidingMode
 from ..model.faults import ThrusterFault
 from ..engines.montecarlo import monte_carlo
 from ..model.scenario import Scenario
@@ -28,7 +28,7 @@ class PaperRun(NamedTuple):
     name: str
     label: str
     scenario: Callable[[], Scenario]
-    controller: Callable[[], Controller]
+    controller: Callable[[], Law]
     allocation: str
 
 

@@ -493,16 +493,23 @@ def _sweep_results(results, what: str) -> dict:
     return dict(results)
 
 
+def _completed(result: MonteCarloResult) -> np.ndarray:
+    """The runs that went to their end (a diverged or failed run's metrics are NaN)."""
+    return result.completed
+
+
 def _kept(result: MonteCarloResult, metric: str) -> np.ndarray:
-    """The metric over the runs that did not diverge (a diverged run's metrics are NaN)."""
-    return result.metrics[metric][~result.metrics["diverged"]]
+    """The metric over the runs that went to their end."""
+    return result.metrics[metric][_completed(result)]
 
 
 def _runs_note(result: MonteCarloResult) -> str:
     diverged = int(np.count_nonzero(result.metrics["diverged"]))
-    if not diverged:
+    failed = int(np.count_nonzero(result.metrics["failed"]))
+    if not diverged and not failed:
         return f"{result.runs} runs, none diverged"
-    return f"{result.runs - diverged} of {result.runs} runs ({diverged} diverged, not shown)"
+    lost = ", ".join(f"{k} {what}" for k, what in ((diverged, "diverged"), (failed, "failed by their law")) if k)
+    return f"{result.runs - diverged - failed} of {result.runs} runs ({lost}, not shown)"
 
 
 def _describe_sweep(results: Mapping[str, MonteCarloResult]) -> str:
@@ -616,7 +623,7 @@ MAX_DRAWN_PATHS = 5000
 def _watch_circle_panel(ax, legend_ax, name: str, result: MonteCarloResult, color) -> None:
     """One controller's trajectories (kept samples) and its 95th-percentile watch circle;
     the legend goes to `legend_ax` (an empty axes below, so it never hides a path)."""
-    ok = ~result.metrics["diverged"]
+    ok = _completed(result)
     x_d, y_d, _ = result.scenario.target
     errors = result.metrics["max_position_error_m"][ok]
     reach = float(np.hypot(result.scenario.start[0] - x_d, result.scenario.start[1] - y_d))
@@ -707,7 +714,7 @@ def plot_error_vs_factors(result: MonteCarloResult, metric: str = "max_position_
     {figure}
     """
     _check_metric(metric)
-    ok, div = ~result.metrics["diverged"], result.metrics["diverged"]
+    ok, div = _completed(result), result.metrics["diverged"]
     y = result.metrics[metric][ok]
     rows, cols = 3, 5
     fig = _canvas(fig, (17, 10))
@@ -762,7 +769,7 @@ def plot_error_vs_fault(result: MonteCarloResult, metric: str = "max_position_er
     _check_metric(metric)
     if result.fault_thruster is None:
         raise ParameterError("plot_error_vs_fault needs a Monte Carlo run with random_fault=hauv.RandomFault(...)")
-    ok, div = ~result.metrics["diverged"], result.metrics["diverged"]
+    ok, div = _completed(result), result.metrics["diverged"]
     y, which, when = result.metrics[metric], result.fault_thruster, result.fault_at
     n = len(result.scenario.thrusters)
     fig = _canvas(fig, (15, 5.5))

@@ -13,7 +13,7 @@ from .._optional import require
 from .._validate import HauvError, choice, real
 from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
-from ..model.control import Controller
+from ..model.control import Law
 from ..model.current import Current
 from ..model.scenario import Scenario
 from ..model.thrusters import ThrusterLayout
@@ -55,7 +55,7 @@ class Capability:
     thrusters: ThrusterLayout
     options: dict = field(default_factory=dict)
     weights: Optional[np.ndarray] = None
-    controller: Optional[Controller] = None
+    controller: Optional[Law] = None
     current: Optional[Current] = None
 
     @property

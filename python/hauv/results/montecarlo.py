@@ -14,7 +14,7 @@ from .._optional import require
 from .._validate import HauvError, ParameterError, count, instance
 from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
-from ..model.control import Controller
+from ..model.control import Law
 from ..model.faults import RandomFault
 from ..model.metrics import METRIC_NAMES, headline, metric_label, summary_html
 from ..model.scenario import Scenario
@@ -65,7 +65,7 @@ class MonteCarloResult:
     run_seeds: np.ndarray
     factors: np.ndarray
     scenario: Scenario
-    controller: Controller
+    controller: Law
     allocation: str
     seed: int
     states: Optional[np.ndarray] = None
@@ -77,15 +77,28 @@ class MonteCarloResult:
     weights: Optional[np.ndarray] = None
     priority: Optional[np.ndarray] = None
     extra: dict = field(default_factory=dict)
+    failures: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # Only a user's own law can fail; results made before that existed have no column.
+        self.metrics.setdefault("failed", np.zeros(len(self.run_seeds), dtype=bool))
 
     @property
     def runs(self) -> int:
         return len(self.run_seeds)
 
+    @property
+    def completed(self) -> np.ndarray:
+        """Which runs went to their end (neither diverged nor failed by their law): the runs
+        whose metrics are numbers."""
+        return ~(self.metrics["diverged"] | self.metrics["failed"])
+
     def _title(self) -> str:
         diverged = int(np.sum(self.metrics["diverged"]))
+        failed = int(np.sum(self.metrics["failed"]))
         return (f"{type(self.controller).__name__}, allocation {self.allocation!r}, seed {self.seed}: "
                 f"{self.runs} runs of {self.scenario.steps} steps, {diverged} diverged"
+                + (f", {failed} failed by their law" if failed else "")
                 + (f", random failure at {self.random_fault.at[0]:g}-{self.random_fault.at[1]:g} s"
                    if self.random_fault is not None else ""))
 
@@ -106,12 +119,13 @@ class MonteCarloResult:
 
     @property
     def failure_rate(self) -> float:
-        return float(np.mean(self.metrics["diverged"])) if self.runs else math.nan
+        """The fraction of runs that did not complete: diverged, or failed by their law."""
+        return float(np.mean(~self.completed)) if self.runs else math.nan
 
     def summary(self) -> dict:
         """Percentiles (5, 50, 95) and max of each metric over the runs that did not diverge,
         and the failure (divergence) rate."""
-        ok = ~self.metrics["diverged"]
+        ok = self.completed
         out: dict = {"runs": self.runs, "failure_rate": self.failure_rate}
         for name in METRIC_NAMES:
             v = self.metrics[name][ok]
@@ -126,6 +140,8 @@ class MonteCarloResult:
         a list of samples x 6 numbers per run)."""
         cols = {"run_seed": self.run_seeds}
         cols.update({name: self.metrics[name] for name in (*METRIC_NAMES, "diverged")})
+        if self.metrics["failed"].any():
+            cols["failed"] = self.metrics["failed"]
         cols.update({f"factor_{n}": self.factors[:, i] for i, n in enumerate(FACTOR_NAMES)})
         if self.random_fault is not None:
             cols["fault_thruster"] = self.fault_thruster

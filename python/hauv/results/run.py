@@ -12,7 +12,7 @@ from .._optional import require
 from .._validate import HauvError, vector
 from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
-from ..model.control import Controller
+from ..model.control import Law
 from ..model.metrics import METRIC_NAMES, headline, metric_label, summary_html
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
@@ -51,7 +51,7 @@ class Run:
     metrics: dict
     diverged: bool
     scenario: Scenario
-    controller: Controller
+    controller: Law
     allocation: str
     seed: int
     weights: Optional[np.ndarray] = None
