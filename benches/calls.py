@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Benchmark: the cost of one call of hauv's per-step functions from Python, in a caller's
 own vehicle loop, against a 3x3 numpy mat-vec (`A @ x`, A (3, 3) and x (3,) float64) timed
-in the same process: SlidingMode().force and PD().force with numpy float64 arguments, and
+in the same process: SlidingMode().force and PD().force with numpy float64 arrays, tuples and
+lists (the kinds the docs use), and
 hauv.allocate with each allocation method (default layout; also with a bounds box).
 
 Every contender is timed with timeit's loop in blocks of --number calls; the blocks of all
@@ -34,10 +35,16 @@ def contenders() -> list[tuple[str, callable]]:
     inside = np.array([30.0, -20.0, 5.0])  # within the paper layout's box: T^+ tau serves it
     beyond = np.array([150.0, 90.0, 20.0])  # beyond it: exact solves its QP
     lo, hi = np.full(4, -80.0), np.full(4, 80.0)
+    # The argument kinds the docs use: tuples (as in the guides), lists and numpy arrays.
+    st, tt, ct = tuple(state.tolist()), (0.0, 0.0, 10.0), (0.1, 0.2)
+    sl, tl, cl = list(st), list(tt), list(ct)
     out = [
         ("numpy A @ x (3x3 mat-vec)", lambda: a @ x),
         ("SlidingMode().force", lambda: smc.force(state, target, current)),
+        ("SlidingMode().force, tuples", lambda: smc.force(st, tt, ct)),
+        ("SlidingMode().force, lists", lambda: smc.force(sl, tl, cl)),
         ("PD().force", lambda: pd.force(state, target, current)),
+        ("PD().force, tuples", lambda: pd.force(st, tt, ct)),
     ]
     for m in hauv.ALLOCATION_METHODS:
         out.append((f"allocate {m}", lambda m=m: hauv.allocate(inside, method=m)))

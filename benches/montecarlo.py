@@ -1126,17 +1126,10 @@ def main() -> int:
 
 def _machine() -> str:
     """The CPU this ran on and the widest lane type it has (the figures depend on both)."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            info = f.read()
-        model = next((line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith("model name")),
-                     "unknown CPU")
-        flags = next((line for line in info.splitlines() if line.startswith("flags")), "")
-        width = "AVX-512" if " avx512f" in flags else "AVX2" if " avx2" in flags else "SSE2"
-    except OSError:
-        model, width = "unknown CPU", "unknown lane width"
-    forced = os.environ.get("HAUV_SIMD")
-    return f"{model}, {os.cpu_count()} CPUs, {width}" + (f" (HAUV_SIMD={forced} forced)" if forced else "")
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
+    from _machine import describe
+
+    return describe()
 
 
 def markdown(report: dict, machine: str) -> str:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -88,9 +89,13 @@ def main() -> int:
         with open(args.json, "w") as f:
             json.dump({"duration": duration, "runs": runs, "repeat": args.repeat, "rows": rows}, f, indent=2)
     if args.markdown:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
+        from _machine import describe
+
         with open(args.markdown, "w") as f:
-            f.write(f"Measured by `python benches/own_law.py` (hauv {hauv.__version__}): "
-                    f"Scenario(duration={duration:g}), exact allocation, best of {args.repeat} interleaved rounds.\n\n"
+            f.write(f"Written by `python benches/own_law.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
+                    f"({describe()}; hauv {hauv.__version__}): Scenario(duration={duration:g}), exact allocation, "
+                    f"best of {args.repeat} interleaved rounds. Mvs/s: million vehicle-steps per second.\n\n"
                     + "\n".join(lines) + "\n")
     return 0
 

@@ -38,3 +38,12 @@ def test_the_monte_carlo_benchmark_sets_up_the_cores_current():
         want += [mean, decay, sigma * math.sqrt((1 - decay * decay) / (2 * mu)), lo, hi]
     assert c.speed == 0.5 and c.direction_deg == 60.0
     assert problem.current == tuple(want)
+
+
+def test_the_own_law_benchmark_runs(tmp_path):
+    md = tmp_path / "own_law.md"
+    out = subprocess.run([sys.executable, str(BENCHES / "own_law.py"), "--quick", "--markdown", str(md)],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    text = md.read_text()
+    assert "overhead per vehicle-step" in text and "| SMC | 2 |" in text and "CPUs" in text

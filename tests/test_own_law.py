@@ -130,19 +130,34 @@ def test_inside_a_sweep_a_failing_law_fails_its_runs_and_the_sweep_goes_on():
     assert {m for m in late.failures.values()} == {"control step 200 (t = 2 s): RuntimeError: sensor lost"}
 
 
-def test_only_the_runs_whose_force_is_not_finite_fail():
-    """NaN for the vehicles east of x = 0.05 m: runs started there fail, the others are PD's."""
-    starts = [(0.2, 0.0, 0.0), (-0.2, 0.0, 0.0)]
-    for start in starts:
-        sc = hauv.Scenario(duration=3.0, start=start)
-        res = hauv.monte_carlo(sc, runs=9, controller=Broken("nan-far", at=0.0), progress=False)
-        ref = hauv.monte_carlo(sc, runs=9, controller=hauv.PD(), progress=False)
-        if start[0] > 0.05:
-            assert res.metrics["failed"].all()
-        else:
-            assert not res.metrics["failed"].any()
-            np.testing.assert_allclose(res.metrics["max_position_error_m"], ref.metrics["max_position_error_m"],
-                                       atol=1e-9)
+class NanBeyond(hauv.Controller):
+    """PD, but NaN for every vehicle east of x = `edge` m."""
+
+    def __init__(self, edge):
+        self.edge, self.pd = edge, reference.PythonPD()
+
+    def force(self, t, state, target, current):
+        tau = self.pd.force(t, state, target, current)
+        tau[state[:, 0] > self.edge] = np.nan
+        return tau
+
+
+def test_only_the_runs_whose_force_is_not_finite_fail_and_where():
+    """Half the runs drift east of the edge under PD: exactly those fail, at the first
+    control step they are beyond it; the others are PD's runs, in the same batch."""
+    sc = hauv.Scenario(duration=8.0)
+    ref = hauv.monte_carlo(sc, runs=16, controller=hauv.PD(), keep_every=1, progress=False, threads=1)
+    x = ref.states[:, :-1, 0]  # x at each control step
+    edge = float(np.median(x.max(axis=1)))
+    res = hauv.monte_carlo(sc, runs=16, controller=NanBeyond(edge), progress=False, threads=1)
+    beyond = x.max(axis=1) > edge
+    assert 0 < beyond.sum() < 16
+    np.testing.assert_array_equal(res.metrics["failed"], beyond)
+    for i in np.flatnonzero(beyond):
+        assert res.failures[int(i)].startswith(f"control step {int(np.argmax(x[i] > edge))} ")
+    ok = ~beyond
+    np.testing.assert_allclose(res.metrics["max_position_error_m"][ok], ref.metrics["max_position_error_m"][ok],
+                               atol=1e-9)
 
 
 def test_compare_runs_an_own_law_on_the_builtins_draws():
@@ -154,10 +169,12 @@ def test_compare_runs_an_own_law_on_the_builtins_draws():
 
 
 def test_capability_simulates_an_own_law_like_the_builtin():
-    kw = dict(method="simulate", directions=4, runs=2, duration=20.0, tolerance=0.05, progress=False)
+    kw = dict(method="simulate", directions_deg=[0.0, 90.0], runs=2, duration=10.0, tolerance=0.05, failed=None,
+              max_speed=1.0)
     mine = hauv.capability(controller=reference.PythonPD(), **kw)
     ref = hauv.capability(controller=hauv.PD(), **kw)
-    np.testing.assert_allclose(mine.max_speed, ref.max_speed, atol=1e-6)
+    np.testing.assert_array_equal(mine.speed, ref.speed)  # the same bisection, run by run
+    assert np.all(ref.speed > 0)
 
 
 def test_a_controller_without_force_says_so():

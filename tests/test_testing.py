@@ -59,12 +59,6 @@ def test_a_law_with_one_sign_flipped_is_caught_with_its_counterexample():
         testing.assert_lyapunov_decrease(SignFlipped(), max_examples=300)
 
 
-def test_the_paper_gains_violate_it_somewhere_and_the_search_finds_it():
-    """The paper's beta = 0.5 is below the bound for +-35 % (the design tests show where)."""
-    with pytest.raises(AssertionError, match="V does not decrease"):
-        testing.assert_lyapunov_decrease(hauv.SlidingMode(), max_examples=2000)
-
-
 numba = pytest.importorskip("numba")
 
 

@@ -264,7 +264,13 @@ impl ClosedLoop {
     /// instantiate every kernel again.
     #[inline(never)]
     fn run_pack(&self, simd: Simd, seeds: &[u64], obs: &mut dyn Observers) -> Vec<RunSummary> {
-        simd.run(Kernel { cl: self, seeds, obs })
+        // Two kernels, so that each width's copy of the built-in laws' loops is the function
+        // it was before batched laws existed: in one function with the batch driver's copies
+        // as well, the built-ins ran about 10 % slower.
+        match &self.controller {
+            Law::Builtin(law) => simd.run(Kernel { cl: self, law, seeds, obs }),
+            Law::Batched(factory) => simd.run(BatchKernel { cl: self, factory: factory.as_ref(), seeds, obs }),
+        }
     }
 
     /// This run's failures: the scenario's, and the one drawn from its seed.
@@ -320,6 +326,9 @@ impl ClosedLoop {
         let mut packs: Vec<PackRun<'_, N, L, T>> =
             seeds.chunks(L).enumerate().map(|(p, s)| PackRun::new(self, s, obs, p * L)).collect();
         let mut io = BatchBuffers::new(seeds.len(), &self.scenario.target);
+        // Kept here, not in the packs: a pack holds only plain numbers, which the compiler
+        // keeps in registers across the built-ins' step loop.
+        let mut failures: Vec<Option<LawFailure>> = vec![None; seeds.len()];
         for k in 0..self.scenario.steps() {
             if k % POLL_STEPS == POLL_STEPS - 1 && !obs.keep_going() {
                 packs.iter_mut().for_each(PackRun::interrupt);
@@ -334,13 +343,17 @@ impl ClosedLoop {
                 match &answer {
                     Err(message) => {
                         let failure = LawFailure { step: k, message: message.as_str().into() };
-                        (0..pack.runs).for_each(|i| pack.fail(i, &failure));
+                        for i in (0..pack.runs).filter(|&i| pack.fail(i)) {
+                            failures[p * L + i] = Some(failure.clone());
+                        }
                     }
                     Ok(()) => {
                         for i in (0..pack.runs).filter(|&i| !io.row_is_finite(p * L + i)) {
                             let row = &io.tau[3 * (p * L + i)..3 * (p * L + i) + 3];
                             let message = format!("the law's force for this run is not finite: {row:?}");
-                            pack.fail(i, &LawFailure { step: k, message: message.into() });
+                            if pack.fail(i) {
+                                failures[p * L + i] = Some(LawFailure { step: k, message: message.into() });
+                            }
                         }
                     }
                 }
@@ -352,7 +365,14 @@ impl ClosedLoop {
                 break;
             }
         }
-        packs.into_iter().flat_map(PackRun::finish).collect()
+        let mut out: Vec<RunSummary> = packs.iter().flat_map(PackRun::finish).collect();
+        for (summary, failure) in out.iter_mut().zip(failures) {
+            if failure.is_some() {
+                summary.metrics = Metrics::nan();
+                summary.law_failure = failure;
+            }
+        }
+        out
     }
 }
 
@@ -498,7 +518,7 @@ struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
     alive: [bool; L],
     /// Which lanes left their bounds (at any step, the last one included).
     blew_up: [bool; L],
-    failed: [Option<LawFailure>; L],
+    failed: [bool; L],
     interrupted: bool,
 }
 
@@ -570,7 +590,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             steps,
             alive,
             blew_up: [false; L],
-            failed: std::array::from_fn(|_| None),
+            failed: [false; L],
             interrupted: false,
         }
     }
@@ -662,21 +682,25 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         }
     }
 
-    /// Lane `i`'s law failed at this step: the run ends here, held at rest.
-    fn fail(&mut self, i: usize, failure: &LawFailure) {
-        if self.alive[i] {
+    /// Lane `i`'s law failed at this step: the run ends here, held at rest. Whether it was
+    /// still going (the caller keeps why it failed).
+    fn fail(&mut self, i: usize) -> bool {
+        let going = self.alive[i];
+        if going {
             self.alive[i] = false;
+            self.failed[i] = true;
             self.steps[i] = self.k;
-            self.failed[i] = Some(failure.clone());
             set_lane(&mut self.x, i, &self.rest);
         }
+        going
     }
 
-    fn finish(self) -> Vec<RunSummary> {
+    /// The runs' summaries (a failed run's `law_failure` is its caller's to fill in).
+    fn finish(&self) -> Vec<RunSummary> {
         (0..self.runs)
             .map(|i| {
                 let diverged = self.blew_up[i] || !self.plant_ok[i];
-                let over = diverged || self.interrupted || self.failed[i].is_some();
+                let over = diverged || self.interrupted || self.failed[i];
                 RunSummary {
                     metrics: if over { Metrics::nan() } else { self.acc.finish(i) },
                     factors: self.factors[i],
@@ -684,7 +708,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
                     steps: self.steps[i],
                     random_fault: self.drawn_fault[i],
                     interrupted: self.interrupted,
-                    law_failure: self.failed[i].clone(),
+                    law_failure: None,
                 }
             })
             .collect()
@@ -696,6 +720,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
 /// is compiled for it.
 struct Kernel<'a> {
     cl: &'a ClosedLoop,
+    law: &'a ControllerSpec,
     seeds: &'a [u64],
     obs: &'a mut dyn Observers,
 }
@@ -709,21 +734,32 @@ impl LaneKernel for Kernel<'_> {
             type Output = Vec<RunSummary>;
             #[inline(always)]
             fn call<C: Controller>(self, law: &C) -> Vec<RunSummary> {
-                let Kernel { cl, seeds, obs } = self.0;
+                let Kernel { cl, seeds, obs, .. } = self.0;
                 with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_with::<C, N, L, T>(law, seeds, obs))
             }
         }
-        match &self.cl.controller {
-            Law::Builtin(spec) => spec.with(ForLaw::<L, T>(self, std::marker::PhantomData)),
-            Law::Batched(factory) => {
-                let Kernel { cl, seeds, obs } = self;
-                // A law that cannot even be set up fails every run before its first step.
-                let mut law: Box<dyn BatchLaw + '_> = factory
-                    .make(seeds.len(), cl.scenario.dt)
-                    .unwrap_or_else(|message| Box::new(Refused(message)));
-                with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_batch::<N, L, T>(law.as_mut(), seeds, obs))
-            }
-        }
+        self.law.with(ForLaw::<L, T>(self, std::marker::PhantomData))
+    }
+}
+
+/// All of a batch's runs under a batched law, for [`Simd::run`]: the thruster count is
+/// dispatched inside the width's copy, as for the built-ins.
+struct BatchKernel<'a> {
+    cl: &'a ClosedLoop,
+    factory: &'a dyn BatchLawFactory,
+    seeds: &'a [u64],
+    obs: &'a mut dyn Observers,
+}
+
+impl LaneKernel for BatchKernel<'_> {
+    type Output = Vec<RunSummary>;
+    #[inline(always)]
+    fn run<const L: usize, T: Wide<L>>(self) -> Vec<RunSummary> {
+        let BatchKernel { cl, factory, seeds, obs } = self;
+        // A law that cannot even be set up fails every run before its first step.
+        let mut law: Box<dyn BatchLaw + '_> =
+            factory.make(seeds.len(), cl.scenario.dt).unwrap_or_else(|message| Box::new(Refused(message)));
+        with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_batch::<N, L, T>(law.as_mut(), seeds, obs))
     }
 }
 

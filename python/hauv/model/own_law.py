@@ -220,7 +220,7 @@ class NativeController:
     ...         tau[i] = 0.0
     ...     return 0
     >>> law = hauv.NativeController(hold_still)
-    >>> hauv.simulate(hauv.Scenario(duration=1.0), controller=law).tau.max()
+    >>> float(abs(hauv.simulate(hauv.Scenario(duration=1.0), controller=law).tau).max())
     0.0
     """
 

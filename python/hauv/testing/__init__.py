@@ -127,13 +127,14 @@ def layouts(min_thrusters: int = 3, max_thrusters: int = 8):
 
 def faults(thrusters: int = 4, duration: float = 60.0, max_faults: int = 2):
     """Lists of up to `max_faults` failures of distinct thrusters among `thrusters`, each at a
-    time within `duration` s with a remaining fraction of its thrust in [0, 1) and known to the
+    time in [0, `duration`) s (so that it acts in a run of that duration) with a remaining fraction of its thrust in [0, 1) and known to the
     allocator after 0 to 2 s (or never); lists of `hauv.ThrusterFault`."""
     n = count("thrusters", thrusters, 1, 8)
-    t_end = _unit("duration", duration, 0.0, 1e7)
+    t_end = _unit("duration", duration, 1e-6, 1e7)
     k = count("max_faults", max_faults, 0, n)
     fault = st.builds(lambda i, at, rem, known: ThrusterFault(i, at, rem, known), st.integers(0, n - 1),
-                      st.floats(0.0, t_end), st.floats(0.0, 0.99), st.none() | st.floats(0.0, 2.0))
+                      st.floats(0.0, t_end, exclude_max=t_end > 0), st.floats(0.0, 0.99),
+                      st.none() | st.floats(0.0, 2.0))
     return st.lists(fault, max_size=k, unique_by=lambda f: f.thruster)
 
 
