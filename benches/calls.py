@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import time
 import timeit
 
 import numpy as np
@@ -89,7 +91,11 @@ def main() -> int:
         with open(args.json, "w") as f:
             json.dump({"repeat": args.repeat, "number": args.number, "rows": rows}, f, indent=2)
     if args.markdown:
-        lines = [f"Written by `python benches/calls.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')}: best "
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
+        from _machine import describe
+
+        lines = [f"Written by `python benches/calls.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
+                 f"({describe()}): best "
                  f"of {args.repeat} interleaved blocks of {args.number} calls, against a 3x3 numpy mat-vec in the "
                  "same process.", "", "| call | ns per call | x mat-vec |", "|---|---:|---:|"]
         lines += [f"| `{r['call']}` | {r['ns_per_call']:.0f} | {r['ratio_to_matvec']:.2f} |" for r in rows]

@@ -297,7 +297,7 @@ impl ClosedLoop {
         seeds: &[u64],
         obs: &mut dyn Observers,
     ) -> Vec<RunSummary> {
-        let mut pack = PackRun::<N, L, T>::new(self, seeds, obs, 0);
+        let (mut pack, mut x) = PackRun::<N, L, T>::new(self, seeds, obs, 0);
         let mut memory = law.init::<T>();
         for k in 0..pack.steps_total {
             if k % POLL_STEPS == POLL_STEPS - 1 && !obs.keep_going() {
@@ -305,8 +305,8 @@ impl ClosedLoop {
                 break;
             }
             let vc = pack.begin();
-            let tau = law.force(&pack.nominal, &memory, &pack.x, &pack.target, &vc);
-            pack.step(&tau, obs, |step| law.update(&mut memory, step));
+            let tau = law.force(&pack.nominal, &memory, &x, &pack.target, &vc);
+            pack.step(&mut x, &vc, &tau, obs, |step| law.update(&mut memory, step));
             if pack.done() {
                 break;
             }
@@ -323,8 +323,9 @@ impl ClosedLoop {
         seeds: &[u64],
         obs: &mut dyn Observers,
     ) -> Vec<RunSummary> {
-        let mut packs: Vec<PackRun<'_, N, L, T>> =
-            seeds.chunks(L).enumerate().map(|(p, s)| PackRun::new(self, s, obs, p * L)).collect();
+        let (mut packs, mut xs): (Vec<PackRun<'_, N, L, T>>, Vec<Vector6<T>>) =
+            seeds.chunks(L).enumerate().map(|(p, s)| PackRun::new(self, s, obs, p * L)).unzip();
+        let mut vcs: Vec<Vector2<T>> = vec![Vector2::zeros(); packs.len()];
         let mut io = BatchBuffers::new(seeds.len(), &self.scenario.target);
         // Kept here, not in the packs: a pack holds only plain numbers, which the compiler
         // keeps in registers across the built-ins' step loop.
@@ -335,15 +336,16 @@ impl ClosedLoop {
                 break;
             }
             for (p, pack) in packs.iter_mut().enumerate() {
-                let vc = pack.begin();
-                io.gather(p * L, pack.runs, &pack.x, &vc);
+                vcs[p] = pack.begin();
+                io.gather::<L, T>(p * L, pack.runs, &xs[p], &vcs[p]);
             }
             let answer = law.force(k as f64 * self.scenario.dt, &io.state, &io.target, &io.current, &mut io.tau);
             for (p, pack) in packs.iter_mut().enumerate() {
+                let x = &mut xs[p];
                 match &answer {
                     Err(message) => {
                         let failure = LawFailure { step: k, message: message.as_str().into() };
-                        for i in (0..pack.runs).filter(|&i| pack.fail(i)) {
+                        for i in (0..pack.runs).filter(|&i| pack.fail(x, i)) {
                             failures[p * L + i] = Some(failure.clone());
                         }
                     }
@@ -351,7 +353,7 @@ impl ClosedLoop {
                         for i in (0..pack.runs).filter(|&i| !io.row_is_finite(p * L + i)) {
                             let row = &io.tau[3 * (p * L + i)..3 * (p * L + i) + 3];
                             let message = format!("the law's force for this run is not finite: {row:?}");
-                            if pack.fail(i) {
+                            if pack.fail(x, i) {
                                 failures[p * L + i] = Some(LawFailure { step: k, message: message.into() });
                             }
                         }
@@ -359,7 +361,7 @@ impl ClosedLoop {
                 }
                 // Runs that are over (and spare lanes) get no force: only live rows are read.
                 let tau = io.scatter::<L, T>(p * L, pack.runs, &pack.alive);
-                pack.step(&tau, obs, |_| {});
+                pack.step(x, &vcs[p], &tau, obs, |_| {});
             }
             if packs.iter().all(PackRun::done) {
                 break;
@@ -457,16 +459,19 @@ impl BatchBuffers {
         }
     }
 
-    /// Rows `first .. first + runs` from a pack's lanes.
+    /// Rows `first .. first + runs` from a pack's lanes (each register stored once, not
+    /// extracted lane by lane).
     #[inline(always)]
-    fn gather<T: Real>(&mut self, first: usize, runs: usize, x: &Vector6<T>, vc: &Vector2<T>) {
+    fn gather<const L: usize, T: Wide<L>>(&mut self, first: usize, runs: usize, x: &Vector6<T>, vc: &Vector2<T>) {
+        let (x, vc): ([[f64; L]; 6], [[f64; L]; 2]) =
+            (std::array::from_fn(|j| x[j].to_array()), std::array::from_fn(|j| vc[j].to_array()));
         for i in 0..runs {
             let r = first + i;
             for j in 0..6 {
-                self.state[6 * r + j] = x[j].extract(i);
+                self.state[6 * r + j] = x[j][i];
             }
-            self.current[2 * r] = vc[0].extract(i);
-            self.current[2 * r + 1] = vc[1].extract(i);
+            self.current[2 * r] = vc[0][i];
+            self.current[2 * r + 1] = vc[1][i];
         }
     }
 
@@ -508,10 +513,7 @@ struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
     current: CurrentState<T>,
     draws: bool,
     rest: Vector6<f64>,
-    x: Vector6<T>,
     target: Vector3<T>,
-    /// This step's current (set by `begin`).
-    vc: Vector2<T>,
     k: usize,
     steps_total: usize,
     steps: [usize; L],
@@ -524,7 +526,9 @@ struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
 
 impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     #[inline(always)]
-    fn new(cl: &'a ClosedLoop, seeds: &[u64], obs: &mut dyn Observers, offset: usize) -> Self {
+    /// The pack and its state at the start; the driver keeps the state itself, as a local
+    /// the compiler holds in registers across the step loop.
+    fn new(cl: &'a ClosedLoop, seeds: &[u64], obs: &mut dyn Observers, offset: usize) -> (Self, Vector6<T>) {
         assert!(!seeds.is_empty() && seeds.len() <= L);
         let sc = &cl.scenario;
         let runs = seeds.len();
@@ -564,7 +568,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         for i in 0..runs {
             obs.start(offset + i, &x0);
         }
-        Self {
+        let pack = Self {
             cl,
             runs,
             offset,
@@ -582,9 +586,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             current,
             draws,
             rest,
-            x,
             target: splat_matrix(&sc.target),
-            vc: Vector2::zeros(),
             k: 0,
             steps_total: n,
             steps,
@@ -592,7 +594,8 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             blew_up: [false; L],
             failed: [false; L],
             interrupted: false,
-        }
+        };
+        (pack, x)
     }
 
     /// Starts the next control step: the failures due now, and the current the law is given.
@@ -600,28 +603,30 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     fn begin(&mut self) -> Vector2<T> {
         self.bank.begin_step(self.k);
         let (s, c) = sin_cos(self.current.direction);
-        self.vc = Vector2::new(self.current.speed * c, self.current.speed * s);
-        self.vc
+        Vector2::new(self.current.speed * c, self.current.speed * s)
     }
 
-    /// Ends the step `begin` started under the law's force `tau`: allocation, the thrusters,
-    /// one RK4 step, the metrics and the current's next value. `after` sees what the step
-    /// commanded and allocated before the state moves on (a law's memory is stepped there).
+    /// Ends the step `begin` started (current `vc`) under the law's force `tau`, moving the
+    /// state `x` on: allocation, the thrusters, one RK4 step, the metrics and the current's
+    /// next value. `after` sees what the step commanded and allocated before the state moves
+    /// on (a law's memory is stepped there).
     #[inline(always)]
     fn step(
         &mut self,
+        x: &mut Vector6<T>,
+        vc: &Vector2<T>,
         tau: &Vector3<T>,
         obs: &mut dyn Observers,
         after: impl FnOnce(&ControlStep<'_, T, N>),
     ) {
         let (dt, k, method, offset) = (self.cl.scenario.dt, self.k, self.cl.allocation.method, self.offset);
-        let vc = self.vc;
+        let vc = *vc;
         let (lo, hi) = self.bank.command_box();
         let thrust = self.alloc.allocate(tau, lo, hi, method);
         let set = self.bank.deliver(&thrust, method != AllocationMethod::Pinv);
         // The thrusters' forces at the step's start (what the run records) and the body
         // force over the step: held, or three RK4 samples of the lag.
-        let (plant, t_mat, x) = (&self.plant, &self.t_mat, &self.x);
+        let (plant, t_mat) = (&self.plant, &self.t_mat);
         let (actual, mut next) = if self.bank.lags() {
             let (at_start, [start, mid, end]) = self.bank.lag(&set);
             let (a, b, c) = (mat_vec(t_mat, &start), mat_vec(t_mat, &mid), mat_vec(t_mat, &end));
@@ -664,7 +669,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             let (a, b) = self.noise.next_pair();
             self.current.advance((T::from_array(a), T::from_array(b)));
         }
-        self.x = next;
+        *x = next;
         self.k += 1;
     }
 
@@ -684,13 +689,13 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
 
     /// Lane `i`'s law failed at this step: the run ends here, held at rest. Whether it was
     /// still going (the caller keeps why it failed).
-    fn fail(&mut self, i: usize) -> bool {
+    fn fail(&mut self, x: &mut Vector6<T>, i: usize) -> bool {
         let going = self.alive[i];
         if going {
             self.alive[i] = false;
             self.failed[i] = true;
             self.steps[i] = self.k;
-            set_lane(&mut self.x, i, &self.rest);
+            set_lane(x, i, &self.rest);
         }
         going
     }

@@ -169,7 +169,7 @@ struct NativeBatch<'a> {
 /// Runs per batch of a compiled law at most: its call costs next to nothing, so a batch need
 /// only be large enough to amortise it, and one this small keeps its packs' state (about
 /// 15 KB per pack of 8 runs) in the core's cache while every pack takes its step.
-const NATIVE_BATCH: usize = 256;
+const NATIVE_BATCH: usize = 64;
 
 impl BatchLawFactory for NativeLaw {
     fn make(&self, n: usize, _dt: f64) -> Result<Box<dyn BatchLaw + '_>, String> {
