@@ -92,7 +92,15 @@ ODD = {
     "nested list": lambda v: [list(v)],
     "tuple with a float32": lambda v: (np.float32(v[0]), *v[1:]),
     "list with None": lambda v: [None, *v[1:]],
+    "tuple with a float subclass": lambda v: (_OddFloat(v[0]), *v[1:]),
 }
+
+
+class _OddFloat(float):
+    """A float whose __float__ (what numpy asks) is not its value."""
+
+    def __float__(self):
+        return 2.0
 
 
 @pytest.mark.parametrize("kind", sorted(ODD))

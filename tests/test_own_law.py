@@ -274,6 +274,26 @@ def test_ctypes_pointers_are_checked_and_bare_addresses_need_unsafe():
         hauv.NativeController(ptr, memory=1.5)
     with pytest.raises(hauv.HauvTypeError, match="cannot be pickled"):
         pickle.dumps(law)
+    # Read-only: the kernel holds the function's address and the data's pointer.
+    with pytest.raises(AttributeError, match="read-only"):
+        law.user_data = None
+    assert law.user_data is cf.user_data and law.memory == 0
+
+
+def test_evaluate_checks_its_rows_and_the_answer():
+    from hauv.model.own_law import evaluate
+
+    x = np.array([[0.3, -0.2, 0.1, 0.0, 0.1, 0.0]])
+    got = evaluate(reference.native_pd(), 0.0, x, np.zeros((1, 3)), np.zeros((1, 2)))
+    np.testing.assert_allclose(got[0], hauv.PD().force(x[0]), atol=1e-12)
+    with pytest.raises(hauv.ControllerError, match="not finite for row 0"):
+        evaluate(NanBeyond(-1.0), 0.0, x, np.zeros((1, 3)), np.zeros((1, 2)))
+    with pytest.raises(hauv.HauvTypeError):
+        evaluate(reference.PythonPD(), 0.0, x.astype(bool), np.zeros((1, 3)), np.zeros((1, 2)))
+    with pytest.raises(hauv.ShapeError):
+        evaluate(reference.PythonPD(), 0.0, x[:, :5], np.zeros((1, 3)), np.zeros((1, 2)))
+    with pytest.raises(hauv.ParameterError, match="dt"):
+        evaluate(reference.PythonPD(), 0.0, x, np.zeros((1, 3)), np.zeros((1, 2)), dt=0.0)
 
 
 # --- scenario files and the command line ---------------------------------------------------

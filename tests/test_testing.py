@@ -93,3 +93,5 @@ def test_bad_arguments_are_refused_by_kind_and_value():
         testing.vehicles(uncertainty=2.0)
     with pytest.raises(hauv.HauvTypeError, match="max_speed"):
         testing.currents(max_speed="fast")
+    with pytest.raises(hauv.HauvTypeError, match="seed"):
+        testing.assert_lyapunov_decrease(hauv.PD(), seed=[1])

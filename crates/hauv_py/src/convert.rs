@@ -84,11 +84,12 @@ fn numbers<const N: usize>(len: usize, item: impl Fn(usize) -> Option<f64>) -> O
     Some(out)
 }
 
-/// A Python float (a numpy float64 is one) or an int that is no bool and fits int64 (numpy
-/// reads larger ones as objects, which the checked path refuses), as f64: what the checked
-/// path's `vector` takes as a number without a question.
+/// A Python float (exactly: a subclass may answer `__float__` otherwise than its value, as
+/// numpy asks it to) or an int that is no bool and fits int64 (numpy reads larger ones as
+/// objects, which the checked path refuses), as f64: what the checked path's `vector` takes
+/// as a number without a question.
 fn number(x: &Bound<'_, PyAny>) -> Option<f64> {
-    if let Ok(f) = x.cast::<PyFloat>() {
+    if let Ok(f) = x.cast_exact::<PyFloat>() {
         return Some(f.value());
     }
     if x.is_exact_instance_of::<PyInt>() {

@@ -330,9 +330,9 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
         faults = () if fail is None else (ThrusterFault(fail, at=0.0, remaining=0.0, known_after=0.0),)
         res = monte_carlo(base.replace(current=cur, faults=faults), runs=runs, controller=controller,
                           allocation=allocation, seed=seed, threads=threads, progress=False, weights=weights)
-        # A diverged run holds nothing: the largest double, not inf, so that the percentile's
-        # interpolation never meets inf * 0.
-        err = np.where(res.metrics["diverged"], np.finfo(float).max, res.metrics["max_position_error_m"])
+        # A run that diverged (or whose law failed) holds nothing: the largest double, not inf,
+        # so that the percentile's interpolation never meets inf * 0.
+        err = np.where(res.completed, res.metrics["max_position_error_m"], np.finfo(float).max)
         return bool(np.percentile(err, 95) <= radius)
 
     options = {"runs": runs, "radius_m": radius, "duration_s": base.duration, "dt_s": base.dt,

@@ -16,9 +16,9 @@ import numpy as np
 
 from .. import _hauv
 from .._optional import require
-from .._validate import ParameterError, count, flag, instance
+from .._validate import HauvTypeError, ParameterError, count, flag, instance
 from .._validate import seed as check_seed
-from ..model.control import LAW_NAMES, LAW_TYPES, Law, SlidingMode
+from ..model.control import LAW_NAMES, LAW_TYPES, Law, NativeController, SlidingMode
 from ..model.faults import RandomFault
 from ..model.metrics import METRIC_NAMES
 from ..model.scenario import Scenario
@@ -76,6 +76,9 @@ def monte_carlo(
     progress = flag("progress", progress)
     if client is not None:
         _check_client(client)
+        if isinstance(controller, NativeController):
+            raise HauvTypeError("controller is a hauv.NativeController, a function pointer in this process, which "
+                                "cannot be sent to Dask workers: run it with threads, or give client=None")
     seed = check_seed(seed)
     n_threads = 0 if threads is None else count("threads", threads, 1, MAX_THREADS)
     every = 0 if keep_every is None else count("keep_every", keep_every, 1, 2**63 - 1)

@@ -16,19 +16,23 @@ per vehicle, SI units, angles in radians:
 
 Rows are independent runs: a law must compute row i from row i (and its own memory for
 vehicle i) only, so that a run's numbers do not depend on which batch it was in, and results
-stay bit-identical for any number of threads or chunking.
+stay bit-identical for any number of threads or chunking. A non-finite row fails its run
+alone; a raise fails every run of the call's batch (whose make-up depends on the threads),
+so a law that must give up on one vehicle answers NaN for its row.
 """
 
 from __future__ import annotations
 
 import copy
 import ctypes
+import math
 from typing import Any, Optional
 
 import numpy as np
 
 from .. import _hauv
-from .._validate import HauvTypeError, ParameterError, count, flag
+from .._validate import HauvTypeError, ParameterError, ShapeError, _real_array, count, flag, real
+from ..errors import ControllerError
 
 #: The C signature of a `NativeController`'s function.
 NATIVE_CONTROLLER_SIGNATURE = (
@@ -41,8 +45,9 @@ NATIVE_CONTROLLER_SIGNATURE = (
 _ARGTYPES = ("int64", "double", "double*", "double*", "double*", "double*", "double*", "void*")
 _RESTYPE = "int32"
 _CFFI_TYPE = "int32_t(*)(int64_t, double, double *, double *, double *, double *, double *, void *)"
-# More memory per vehicle than any observer or integral needs; it bounds n x memory.
-MAX_MEMORY = 1 << 20
+# More memory per vehicle than any observer or integral needs; it bounds the memory of a
+# batch (64 vehicles x 8 bytes x this, per thread) far below what could fail to allocate.
+MAX_MEMORY = 4096
 
 
 class Controller:
@@ -227,17 +232,42 @@ class NativeController:
     def __init__(self, function, memory: int = 0, user_data: Optional[np.ndarray] = None, *,
                  unsafe_address: bool = False):
         unsafe_address = flag("unsafe_address", unsafe_address)
-        self.address = _address(function, unsafe_address)
-        self.function = function  # kept alive for as long as the kernel may call it
-        self.memory = count("memory", memory, 0, MAX_MEMORY)
+        address = _address(function, unsafe_address)
+        words = count("memory", memory, 0, MAX_MEMORY)
         if user_data is not None:
             if not isinstance(user_data, np.ndarray):
                 raise HauvTypeError(f"user_data must be a numpy array or None, got {type(user_data).__name__}")
             if not user_data.flags.c_contiguous:
                 raise ParameterError("user_data is invalid: must be C-contiguous (np.ascontiguousarray)")
-        self.user_data = user_data
-        self._law = _hauv.BatchedLaw.native(self.address, self.memory,
-                                            0 if user_data is None else user_data.ctypes.data)
+        # Read-only attributes: the kernel holds the function's address and the data's pointer,
+        # so neither may be replaced (and freed) while this object lives.
+        object.__setattr__(self, "_state", (address, function, words, user_data))
+        object.__setattr__(self, "_law", _hauv.BatchedLaw.native(address, words,
+                                                                 0 if user_data is None else user_data.ctypes.data))
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"a hauv.NativeController is read-only: make a new one instead of setting {name!r}")
+
+    @property
+    def address(self) -> int:
+        """The function's entry point."""
+        return self._state[0]
+
+    @property
+    def function(self):
+        """The function, kept alive for as long as the kernel may call it."""
+        return self._state[1]
+
+    @property
+    def memory(self) -> int:
+        """Doubles of memory per vehicle."""
+        return self._state[2]
+
+    @property
+    def user_data(self) -> Optional[np.ndarray]:
+        """The array whose data pointer the function receives (its values may be changed in
+        place; it cannot be replaced)."""
+        return self._state[3]
 
     def __repr__(self) -> str:
         name = getattr(self.function, "__name__", None) or getattr(getattr(self.function, "_pyfunc", None),
@@ -252,12 +282,33 @@ class NativeController:
         return self._law
 
 
-def evaluate(law, t: float, state: np.ndarray, target: np.ndarray, current: np.ndarray,
-             dt: float = 0.01) -> np.ndarray:
+def evaluate(law, t: float, state, target, current, dt: float = 0.01) -> np.ndarray:
     """One call of a user law (`Controller` or `NativeController`) on a fresh batch of the
-    rows given (float64 arrays (n, 6), (n, 3), (n, 2)), as the kernel makes it, its memory
-    at its start: the (n, 3) forces, or a ControllerError if the law fails."""
-    return law._spec().evaluate(t, state, target, current, dt)
+    rows given (arrays (n, 6), (n, 3), (n, 2) of finite numbers), as the kernel makes it, its
+    memory at its start: the (n, 3) forces, or a ControllerError if the law fails or answers
+    a force that is not finite (which fails a run in the kernel)."""
+    if not isinstance(law, (Controller, NativeController)):
+        raise HauvTypeError(f"law must be a hauv.Controller or a hauv.NativeController, got {type(law).__name__}")
+    rows = [_rows(name, v, cols) for name, v, cols in (("state", state, 6), ("target", target, 3),
+                                                      ("current", current, 2))]
+    t, dt = real("t", t), real("dt", dt)
+    if not (math.isfinite(t) and math.isfinite(dt) and dt > 0):
+        raise ParameterError(f"t = {t!r}, dt = {dt!r} is invalid: t must be finite and dt finite and > 0")
+    tau = law._spec().evaluate(t, *rows, dt)
+    bad = np.flatnonzero(~np.isfinite(tau).all(axis=1))
+    if bad.size:
+        raise ControllerError(f"the law's force is not finite for row {int(bad[0])}: {tau[bad[0]].tolist()}")
+    return tau
+
+
+def _rows(name: str, value, cols: int) -> np.ndarray:
+    """`value` as a C-contiguous float64 (n, cols) array of finite numbers."""
+    arr = np.ascontiguousarray(_real_array(name, value), dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != cols:
+        raise ShapeError(f"{name} must have shape (n, {cols}), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ParameterError(f"{name} is invalid: every component must be finite")
+    return arr
 
 
 def is_own_law(law) -> bool:

@@ -29,6 +29,7 @@ import numpy as np
 
 from .._optional import require
 from .._validate import HauvTypeError, ParameterError, count, instance, real
+from .._validate import seed as check_seed
 from ..errors import HauvError
 from ..engines.design import Envelope
 from ..model.control import LAW_NAMES, LAW_TYPES
@@ -208,6 +209,7 @@ def assert_lyapunov_decrease(controller, V: Optional[Callable] = None, *, envelo
         raise HauvTypeError(f"exclude must be a callable exclude(state, target) -> bool or None, "
                             f"got {type(exclude).__name__}")
     examples = count("max_examples", max_examples, 1, 10**7)
+    seed = None if seed is None else check_seed(seed)
     lam = np.asarray(getattr(controller, "lam", PAPER_LAMBDA), dtype=float)
     phi = np.asarray(getattr(controller, "phi", PAPER_PHI), dtype=float)
 
