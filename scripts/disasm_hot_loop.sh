@@ -61,8 +61,10 @@ done
 # With the register lane types an operation left out of line is a call per f64 operation
 # (measured 5x slower): fail when a kernel copy calls a function that calls a core::arch
 # intrinsic out of line, other than the per-lane paths that run at a few steps of a run
-# (the saturated fallback, failure events, setting a diverged lane, a run's start and end).
-cold='solve_lane|apply_events|set_lane|MetricsAccumulator<T>::finish|Plant<T>::gather'
+# (the saturated fallback, failure events, setting a diverged lane, a run's start and end),
+# and the copies between a batched law's rows and the lanes (BatchBuffers: once per pack and
+# step around a call of the law, which costs more than they do).
+cold='solve_lane|apply_events|set_lane|MetricsAccumulator<T>::finish|Plant<T>::gather|BatchBuffers::'
 callers=$(awk '/^[0-9a-f]+ <.*>:$/ { f = $0; sub(/^[0-9a-f]+ /, "", f); next } /call .*core_arch/ { print f }' "$dis" | sort -u)
 for name in 'hauv_core::lanes::dispatch::on_avx512' 'hauv_core::lanes::dispatch::on_avx2'; do
     hot=$(body "$name" | sed -nE 's/.*call +[0-9a-f]+ (<.*>)$/\1:/p' | sort -u |

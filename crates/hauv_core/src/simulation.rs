@@ -323,8 +323,17 @@ impl ClosedLoop {
         seeds: &[u64],
         obs: &mut dyn Observers,
     ) -> Vec<RunSummary> {
+        // A loop, not a closure: everything the kernel runs must be inlined into the width's
+        // `#[target_feature]` copy (a closure is compiled apart, and its lane intrinsics with
+        // it: scripts/disasm_hot_loop.sh refuses that).
+        let count = seeds.len().div_ceil(L);
         let (mut packs, mut xs): (Vec<PackRun<'_, N, L, T>>, Vec<Vector6<T>>) =
-            seeds.chunks(L).enumerate().map(|(p, s)| PackRun::new(self, s, obs, p * L)).unzip();
+            (Vec::with_capacity(count), Vec::with_capacity(count));
+        for (p, s) in seeds.chunks(L).enumerate() {
+            let (pack, x) = PackRun::new(self, s, obs, p * L);
+            packs.push(pack);
+            xs.push(x);
+        }
         let mut vcs: Vec<Vector2<T>> = vec![Vector2::zeros(); packs.len()];
         let mut io = BatchBuffers::new(seeds.len(), &self.scenario.target);
         // Kept here, not in the packs: a pack holds only plain numbers, which the compiler
@@ -332,7 +341,9 @@ impl ClosedLoop {
         let mut failures: Vec<Option<LawFailure>> = vec![None; seeds.len()];
         for k in 0..self.scenario.steps() {
             if k % POLL_STEPS == POLL_STEPS - 1 && !obs.keep_going() {
-                packs.iter_mut().for_each(PackRun::interrupt);
+                for pack in packs.iter_mut() {
+                    pack.interrupt();
+                }
                 break;
             }
             for (p, pack) in packs.iter_mut().enumerate() {
@@ -363,11 +374,14 @@ impl ClosedLoop {
                 let tau = io.scatter::<L, T>(p * L, pack.runs, &pack.alive);
                 pack.step(x, &vcs[p], &tau, obs, |_| {});
             }
-            if packs.iter().all(PackRun::done) {
+            if packs.iter().all(|pack| pack.done()) {
                 break;
             }
         }
-        let mut out: Vec<RunSummary> = packs.iter().flat_map(PackRun::finish).collect();
+        let mut out: Vec<RunSummary> = Vec::with_capacity(seeds.len());
+        for pack in &packs {
+            out.extend(pack.finish());
+        }
         for (summary, failure) in out.iter_mut().zip(failures) {
             if failure.is_some() {
                 summary.metrics = Metrics::nan();
@@ -482,9 +496,23 @@ impl BatchBuffers {
     /// A pack's force from rows `first .. first + runs`, zero in lanes not `alive`.
     #[inline(always)]
     fn scatter<const L: usize, T: Wide<L>>(&self, first: usize, runs: usize, alive: &[bool; L]) -> Vector3<T> {
-        Vector3::from_fn(|a, _| {
-            T::from_array(std::array::from_fn(|i| if i < runs && alive[i] { self.tau[3 * (first + i) + a] } else { 0.0 }))
-        })
+        Vector3::new(
+            self.axis::<L, T>(0, first, runs, alive),
+            self.axis::<L, T>(1, first, runs, alive),
+            self.axis::<L, T>(2, first, runs, alive),
+        )
+    }
+
+    /// Component `a` of rows `first .. first + runs` as one lane value, zero where not `alive`.
+    #[inline(always)]
+    fn axis<const L: usize, T: Wide<L>>(&self, a: usize, first: usize, runs: usize, alive: &[bool; L]) -> T {
+        let mut v = [0.0; L];
+        for (i, x) in v.iter_mut().enumerate().take(runs) {
+            if alive[i] {
+                *x = self.tau[3 * (first + i) + a];
+            }
+        }
+        T::from_array(v)
     }
 }
 
@@ -680,6 +708,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     }
 
     /// An observer stopped the runs before step `k`.
+    #[inline(always)]
     fn interrupt(&mut self) {
         self.interrupted = true;
         for i in (0..L).filter(|&i| self.alive[i]) {
@@ -689,6 +718,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
 
     /// Lane `i`'s law failed at this step: the run ends here, held at rest. Whether it was
     /// still going (the caller keeps why it failed).
+    #[inline(always)]
     fn fail(&mut self, x: &mut Vector6<T>, i: usize) -> bool {
         let going = self.alive[i];
         if going {
@@ -701,6 +731,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     }
 
     /// The runs' summaries (a failed run's `law_failure` is its caller's to fill in).
+    #[inline(always)]
     fn finish(&self) -> Vec<RunSummary> {
         (0..self.runs)
             .map(|i| {

@@ -106,6 +106,7 @@ pub struct ThrusterBank<T, const N: usize> {
 
 impl<T: Real, const N: usize> ThrusterBank<T, N> {
     /// Lane i fails as `faults(i)` lists (lanes beyond `T::LANES` are ignored).
+    #[inline(always)]
     pub fn new<'f>(layout: &ThrusterLayout, dt: f64, faults: impl Fn(usize) -> &'f [ThrusterFault]) -> Self {
         let th = layout.thrusters();
         let col = |f: &dyn Fn(usize) -> f64| SVector::<f64, N>::from_fn(|i, _| f(i));
