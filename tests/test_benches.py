@@ -9,6 +9,8 @@ import pathlib
 import subprocess
 import sys
 
+import pytest
+
 import hauv
 
 BENCHES = pathlib.Path(__file__).resolve().parents[1] / "benches"
@@ -40,10 +42,14 @@ def test_the_monte_carlo_benchmark_sets_up_the_cores_current():
     assert problem.current == tuple(want)
 
 
-def test_the_own_law_benchmark_runs(tmp_path):
-    md = tmp_path / "own_law.md"
-    out = subprocess.run([sys.executable, str(BENCHES / "own_law.py"), "--quick", "--markdown", str(md)],
+@pytest.mark.parametrize("script, marks", [
+    ("own_law.py", ("overhead per vehicle-step", "| SMC | 2 |")),
+    ("plant.py", ("| Plant.step |", "| StationKeepingVector |")),
+])
+def test_the_per_feature_benchmarks_run(tmp_path, script, marks):
+    md = tmp_path / "out.md"
+    out = subprocess.run([sys.executable, str(BENCHES / script), "--quick", "--markdown", str(md)],
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     text = md.read_text()
-    assert "overhead per vehicle-step" in text and "| SMC | 2 |" in text and "CPUs" in text
+    assert all(m in text for m in marks) and "CPUs" in text

@@ -22,6 +22,7 @@ from .results import Capability, Comparison, MonteCarloResult, Run, load
 from .engines.simulation import simulate
 from .engines.montecarlo import compare, monte_carlo, run_seed
 from .engines.capability import capability
+from .engines.plant import DivergedWarning, Plant, PlantRollout
 from .engines import design
 from . import io
 from .io import read_controller, read_scenario
@@ -36,6 +37,7 @@ __all__ = [
     "Controller",
     "ControllerError",
     "Current",
+    "DivergedWarning",
     "FACTOR_NAMES",
     "HauvError",
     "HauvTypeError",
@@ -46,6 +48,8 @@ __all__ = [
     "MonteCarloResult",
     "PARAM_NAMES",
     "PD",
+    "Plant",
+    "PlantRollout",
     "ParameterError",
     "RandomFault",
     "Run",

@@ -13,6 +13,7 @@ EXTRAS = {
     "pyarrow": ("pyarrow", "tables"),
     "tqdm": ("tqdm", "progress"),
     "dask": ("dask[distributed]", "distributed"),
+    "gymnasium": ("gymnasium", "gym"),
 }
 
 

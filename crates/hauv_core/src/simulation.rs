@@ -10,7 +10,7 @@ use crate::error::Result;
 use crate::faults::{RandomFault, ThrusterFault, MAX_FAULTS};
 use crate::integrator::{rk4_step, Rhs, Stage};
 use crate::lanes::Mask;
-use crate::lanes::{mat_vec, sin_cos, splat_matrix, vector_of, LaneKernel, Real, Simd, Wide};
+use crate::lanes::{clamp_each, mat_vec, sin_cos, splat_matrix, vector_of, LaneKernel, Real, Simd, Wide};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::normals::LaneNormals;
 use crate::params::N_FACTORS;
@@ -119,6 +119,26 @@ pub trait Observers {
     /// Step `rec` of lane `lane`.
     fn step(&mut self, lane: usize, rec: &StepRecord<'_>);
     fn keep_going(&mut self) -> bool;
+}
+
+/// What a caller's step gives a pack: a body force to allocate, or each thruster's command.
+pub(crate) enum StepInput<T, const N: usize> {
+    Force(Vector3<T>),
+    Thrust(SVector<T, N>),
+}
+
+/// Observers that keep nothing (a plant stepped by its caller, who reads its state).
+pub(crate) struct Silent;
+
+impl Observers for Silent {
+    fn records(&self) -> bool {
+        false
+    }
+    fn start(&mut self, _: usize, _: &Vector6<f64>) {}
+    fn step(&mut self, _: usize, _: &StepRecord<'_>) {}
+    fn keep_going(&mut self) -> bool {
+        true
+    }
 }
 
 /// One pack's observers, one per lane.
@@ -520,34 +540,34 @@ impl BatchBuffers {
 /// next, so that the step loop can be driven by a built-in law computed in the lanes
 /// (`run_with`) or by one law call for a whole batch of packs (`run_batch`) through the same
 /// code. Spare lanes repeat the first seed.
-struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
-    cl: &'a ClosedLoop,
+pub(crate) struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
+    pub(crate) cl: &'a ClosedLoop,
     /// Real runs in this pack (the lanes after them are spare).
-    runs: usize,
+    pub(crate) runs: usize,
     /// Index of lane 0 among the observers.
     offset: usize,
     records: bool,
-    factors: [[f64; N_FACTORS]; L],
+    pub(crate) factors: [[f64; N_FACTORS]; L],
     noise: LaneNormals<L>,
     drawn_fault: [Option<ThrusterFault>; L],
-    plant_ok: [bool; L],
+    pub(crate) plant_ok: [bool; L],
     plant: Plant<T>,
     /// The controller's model, gathered once.
-    nominal: Plant<T>,
-    alloc: Allocator<'a, N>,
-    t_mat: SMatrix<T, 3, N>,
+    pub(crate) nominal: Plant<T>,
+    pub(crate) alloc: Allocator<'a, N>,
+    pub(crate) t_mat: SMatrix<T, 3, N>,
     bank: ThrusterBank<T, N>,
     acc: MetricsAccumulator<T>,
     current: CurrentState<T>,
     draws: bool,
     rest: Vector6<f64>,
-    target: Vector3<T>,
-    k: usize,
+    pub(crate) target: Vector3<T>,
+    pub(crate) k: usize,
     steps_total: usize,
-    steps: [usize; L],
-    alive: [bool; L],
+    pub(crate) steps: [usize; L],
+    pub(crate) alive: [bool; L],
     /// Which lanes left their bounds (at any step, the last one included).
-    blew_up: [bool; L],
+    pub(crate) blew_up: [bool; L],
     failed: [bool; L],
     interrupted: bool,
 }
@@ -556,7 +576,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     #[inline(always)]
     /// The pack and its state at the start; the driver keeps the state itself, as a local
     /// the compiler holds in registers across the step loop.
-    fn new(cl: &'a ClosedLoop, seeds: &[u64], obs: &mut dyn Observers, offset: usize) -> (Self, Vector6<T>) {
+    pub(crate) fn new(cl: &'a ClosedLoop, seeds: &[u64], obs: &mut dyn Observers, offset: usize) -> (Self, Vector6<T>) {
         assert!(!seeds.is_empty() && seeds.len() <= L);
         let sc = &cl.scenario;
         let runs = seeds.len();
@@ -628,7 +648,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
 
     /// Starts the next control step: the failures due now, and the current the law is given.
     #[inline(always)]
-    fn begin(&mut self) -> Vector2<T> {
+    pub(crate) fn begin(&mut self) -> Vector2<T> {
         self.bank.begin_step(self.k);
         let (s, c) = sin_cos(self.current.direction);
         Vector2::new(self.current.speed * c, self.current.speed * s)
@@ -639,19 +659,59 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     /// next value. `after` sees what the step commanded and allocated before the state moves
     /// on (a law's memory is stepped there).
     #[inline(always)]
-    fn step(
+    pub(crate) fn step(
         &mut self,
         x: &mut Vector6<T>,
         vc: &Vector2<T>,
         tau: &Vector3<T>,
         obs: &mut dyn Observers,
         after: impl FnOnce(&ControlStep<'_, T, N>),
-    ) {
-        let (dt, k, method, offset) = (self.cl.scenario.dt, self.k, self.cl.allocation.method, self.offset);
-        let vc = *vc;
+    ) -> SVector<T, N> {
+        let method = self.cl.allocation.method;
         let (lo, hi) = self.bank.command_box();
         let thrust = self.alloc.allocate(tau, lo, hi, method);
-        let set = self.bank.deliver(&thrust, method != AllocationMethod::Pinv);
+        self.apply(x, vc, tau, thrust, method != AllocationMethod::Pinv, obs, after);
+        thrust
+    }
+
+    /// [`Self::step`] under a force, or with each thruster's command `u` given instead of a
+    /// body force (a caller's own allocation, `hauv.Plant.step(thrust=...)`): `u` is clamped
+    /// into this step's command box (the known limits, narrowed by the rate limits) and then
+    /// goes through the thrusters as an allocated command does; the force it stands for,
+    /// `T u`, is what the step records as commanded. Returns the commands the thrusters got.
+    /// One function for both, so a plant's kernel holds one copy of the step.
+    #[inline(always)]
+    pub(crate) fn step_input(&mut self, x: &mut Vector6<T>, vc: &Vector2<T>, input: &StepInput<T, N>) -> SVector<T, N> {
+        let method = self.cl.allocation.method;
+        let (lo, hi) = self.bank.command_box();
+        let (tau, thrust, within_box) = match input {
+            StepInput::Force(tau) => (*tau, self.alloc.allocate(tau, lo, hi, method), method != AllocationMethod::Pinv),
+            StepInput::Thrust(u) => {
+                let thrust = clamp_each(u, lo, hi);
+                (mat_vec(&self.t_mat, &thrust), thrust, true)
+            }
+        };
+        self.apply(x, vc, &tau, thrust, within_box, &mut Silent, |_| {});
+        thrust
+    }
+
+    /// The rest of a step once the thrusters' commands are known (`within_box`: they lie
+    /// in this step's command box).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn apply(
+        &mut self,
+        x: &mut Vector6<T>,
+        vc: &Vector2<T>,
+        tau: &Vector3<T>,
+        thrust: SVector<T, N>,
+        within_box: bool,
+        obs: &mut dyn Observers,
+        after: impl FnOnce(&ControlStep<'_, T, N>),
+    ) {
+        let (dt, k, offset) = (self.cl.scenario.dt, self.k, self.offset);
+        let vc = *vc;
+        let set = self.bank.deliver(&thrust, within_box);
         // The thrusters' forces at the step's start (what the run records) and the body
         // force over the step: held, or three RK4 samples of the lag.
         let (plant, t_mat) = (&self.plant, &self.t_mat);
@@ -703,7 +763,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
 
     /// Whether every real run is over (spare lanes repeat the first, so they are too).
     #[inline(always)]
-    fn done(&self) -> bool {
+    pub(crate) fn done(&self) -> bool {
         !self.alive[..self.runs].iter().any(|&a| a)
     }
 
@@ -719,7 +779,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     /// Lane `i`'s law failed at this step: the run ends here, held at rest. Whether it was
     /// still going (the caller keeps why it failed).
     #[inline(always)]
-    fn fail(&mut self, x: &mut Vector6<T>, i: usize) -> bool {
+    pub(crate) fn fail(&mut self, x: &mut Vector6<T>, i: usize) -> bool {
         let going = self.alive[i];
         if going {
             self.alive[i] = false;
@@ -732,7 +792,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
 
     /// The runs' summaries (a failed run's `law_failure` is its caller's to fill in).
     #[inline(always)]
-    fn finish(&self) -> Vec<RunSummary> {
+    pub(crate) fn finish(&self) -> Vec<RunSummary> {
         (0..self.runs)
             .map(|i| {
                 let diverged = self.blew_up[i] || !self.plant_ok[i];

@@ -5,6 +5,7 @@
 mod convert;
 mod errors;
 mod laws;
+mod plant;
 mod spec;
 
 use convert::{finite_array, finite_array_or, finite_row, fixed, vector3};
@@ -111,6 +112,52 @@ impl ControlLaw {
         }
         let tau = self.tau(s, t.into(), c, z);
         tau.iter().all(|x| x.is_finite()).then(|| PyArray1::from_slice(py, tau.as_slice()))
+    }
+
+    /// `force` for a batch, one row per vehicle: `states` (n, 6), `targets` (n, 3) with the
+    /// heading in DEGREES, `currents` (n, 2); the (n, 3) forces, with the GIL released.
+    /// Memoryless (the integral starts at zero), as the kernel's first step of a run.
+    fn force_rows<'py>(
+        &self,
+        py: Python<'py>,
+        states: PyReadonlyArray2<'py, f64>,
+        targets: PyReadonlyArray2<'py, f64>,
+        currents: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let (s, t, c) = (states.as_array(), targets.as_array(), currents.as_array());
+        let n = s.shape()[0];
+        for (name, a, w, expected) in [("state", &s, 6, "(n, 6)"), ("target", &t, 3, "(n, 3) or (3,)"), ("current", &c, 2, "(n, 2) or (2,)")] {
+            if a.shape() != [n, w] {
+                return Err(to_py(hauv_core::HauvError::Shape { name, expected, got: format!("{:?}", a.shape()) }));
+            }
+        }
+        let rows = |a: &numpy::ndarray::ArrayView2<'_, f64>| -> Vec<f64> { a.iter().copied().collect() };
+        let (s, mut t, c) = (rows(&s), rows(&t), rows(&c));
+        for i in 0..n {
+            // As Python's math.radians, so the batch sees the kernel's heading to the bit.
+            t[3 * i + 2] *= std::f64::consts::PI / 180.0;
+            let bad = |name: &'static str, row: &[f64]| {
+                (!row.iter().all(|x| x.is_finite())).then(|| format!("{name} row {i} is not finite: {row:?}"))
+            };
+            let msg = bad("state", &s[6 * i..6 * i + 6]).or_else(|| bad("target", &t[3 * i..3 * i + 3])).or_else(|| bad("current", &c[2 * i..2 * i + 2]));
+            let msg = msg.or_else(|| {
+                (!(s[6 * i + 2].abs() <= MAX_ANGLE && t[3 * i + 2].abs() <= MAX_ANGLE))
+                    .then(|| format!("row {i}: a heading beyond +-{MAX_ANGLE:e} rad"))
+            });
+            if let Some(m) = msg {
+                return Err(to_py(hauv_core::HauvError::Parameter { name: "state", value: m, allowed: "finite rows, headings within double precision's reach" }));
+            }
+        }
+        let out = py.detach(|| {
+            let mut out = vec![0.0; 3 * n];
+            for i in 0..n {
+                let x: [f64; 6] = std::array::from_fn(|j| s[6 * i + j]);
+                let tau = self.tau(x, Vector3::new(t[3 * i], t[3 * i + 1], t[3 * i + 2]), [c[2 * i], c[2 * i + 1]], None);
+                out[3 * i..3 * i + 3].copy_from_slice(tau.as_slice());
+            }
+            out
+        });
+        Ok(Array2::from_shape_vec((n, 3), out).expect("3 per row").into_pyarray(py))
     }
 
     /// `V = 1/2 sigma^T M^ sigma` of the SMC proof (Eq. 48); `None` for other laws.
@@ -625,6 +672,7 @@ fn laws(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
 #[pymodule]
 fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Plant>()?;
+    m.add_class::<plant::PlantCore>()?;
     m.add_class::<ControlLaw>()?;
     m.add_class::<Allocator>()?;
     m.add_class::<laws::BatchedLaw>()?;

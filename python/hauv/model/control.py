@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Optional, Tuple, Union
 import numpy as np
 
 from .. import _hauv
-from .._validate import HauvTypeError, ParameterError, angle_rad, finite_result, flag, instance, real, vector
+from .._validate import HauvTypeError, ParameterError, ShapeError, angle_rad, finite_result, flag, instance, real, vector
 from ._described import Described, dataclass_transform, described
 from .own_law import Controller, NativeController
 from .vehicle import VehicleParams
@@ -38,6 +38,20 @@ def _state_and_target(state, target) -> tuple[list, list]:
     within the angles double-precision trigonometry resolves."""
     x, t = vector("state", state, 6).tolist(), vector("target", target, 3).tolist()
     return [*x[:2], angle_rad("state heading psi", x[2]), *x[3:]], [t[0], t[1], angle_rad("target heading", math.radians(t[2]))]
+
+
+def _batch(name: str, value, width: int, n: Optional[int]) -> np.ndarray:
+    """`value` as a C-contiguous float64 (n, width) array of real numbers (a bool, complex or
+    string array is refused, not converted); a (width,) row is repeated for each of n."""
+    a = np.asarray(value)
+    if a.dtype.kind not in "fiu":
+        raise HauvTypeError(f"{name} must be an array of real numbers, got dtype {a.dtype}")
+    if n is not None and a.shape == (width,):
+        a = np.broadcast_to(a, (n, width))
+    if a.ndim != 2 or a.shape[1] != width or (n is not None and a.shape[0] != n):
+        want = f"(n, {width})" if n is None else f"({n}, {width}) or ({width},)"
+        raise ShapeError(f"{name} must have shape {want}, got {a.shape}")
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 # force()'s defaults, as objects its fast path recognises by identity (no check needed).
@@ -82,11 +96,24 @@ class _Law(Described):
                                            None if current is _STILL_WATER else current, integral)
             if tau is not None:
                 return tau
+        if np.ndim(state) == 2:
+            return self._force_rows(state, target, current, vehicle, integral)
         law = self.bind(vehicle)
         x, t = _state_and_target(state, target)
         z = None if integral is None else vector("integral", integral, 3).tolist()
         return finite_result("force", law.force(x, t, vector("current", current, 2).tolist(), z),
                              "state, target, current and integral")
+
+    def _force_rows(self, state, target, current, vehicle, integral) -> np.ndarray:
+        """`force` for a batch: state (n, 6); target (3,) or (n, 3) with headings in degrees;
+        current (2,) or (n, 2). Each row is the single-vehicle force to the bit."""
+        if integral is not None:
+            raise ParameterError("integral is for one vehicle's force; a batch's laws start from zero memory "
+                                 "(hauv.Plant.rollout steps a law with memory)")
+        x = _batch("state", state, 6, None)
+        n = x.shape[0]
+        law = self._nominal if vehicle is None else self.bind(vehicle)
+        return law.force_rows(x, _batch("target", target, 3, n), _batch("current", current, 2, n))
 
     def integrate(self, integral, state, target=(0.0, 0.0, 0.0), dt: float = 0.01, saturated: bool = False) -> np.ndarray:
         """The law's integral state after one control step of dt s at `state`, as the kernel

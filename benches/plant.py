@@ -1,0 +1,104 @@
+#!/usr/bin/env python
+"""Benchmark: stepping vehicles yourself (`hauv.Plant`, `hauv.gym.StationKeepingVector`)
+against the sweep kernel (`hauv.monte_carlo`), in vehicle-steps per second, timed in the same
+process on the same scenario (the paper's, 10 s), allocation (exact) and thread count.
+
+1. The kernel: `monte_carlo(sc, runs=n, threads=t)` under `hauv.SlidingMode()`: plant, law,
+   allocation and thrusters in Rust, the runs' metrics reduced as they go.
+2. `Plant.step(tau)` at n vehicles: one Python call per control step, the force given (a
+   fixed (n, 3) array, so the law's cost is not counted on this side: the plant does the
+   kernel's work less the law's).
+3. `StationKeepingVector(num_envs=n)` under random actions, uniform over the action box
+   and drawn in the timed loop: observation, reward, episode ends and autoreset in numpy;
+   with body-force actions (the default, allocated exactly) and with thruster commands.
+
+Contenders are interleaved (round r of each before round r + 1 of any) so a slow spell of the
+shared machine hits them all; the best round counts.
+
+    python benches/plant.py [--vehicles 4096] [--threads 2] [--repeat 5] [--quick] [--markdown OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+import hauv
+
+
+def kernel(sc, n, threads) -> float:
+    t0 = time.perf_counter()
+    hauv.monte_carlo(sc, runs=n, threads=threads, progress=False)
+    return time.perf_counter() - t0
+
+
+def plant_steps(sc, n, threads) -> float:
+    plant = hauv.Plant(sc, vehicles=n, threads=threads)
+    tau = np.tile([5.0, -5.0, 1.0], (n, 1))
+    t0 = time.perf_counter()
+    for _ in range(sc.steps):
+        plant.step(tau)
+    return time.perf_counter() - t0
+
+
+def gym_steps(sc, n, threads, action="force") -> float:
+    from hauv.gym import StationKeepingVector
+
+    envs = StationKeepingVector(sc, num_envs=n, threads=threads, action=action)
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    low, high = envs.single_action_space.low, envs.single_action_space.high
+    t0 = time.perf_counter()
+    for _ in range(sc.steps):
+        # Uniform over the action box, drawn in the loop (Box.sample() does the same draw
+        # with more bookkeeping).
+        envs.step(low + (high - low) * rng.random((n, low.size)))
+    return time.perf_counter() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--vehicles", type=int, default=4096)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=5, help="interleaved rounds (best counts)")
+    ap.add_argument("--quick", action="store_true", help="a short scenario, one round: a smoke test")
+    ap.add_argument("--markdown", metavar="OUT", help="also write the table to OUT as Markdown")
+    args = ap.parse_args()
+    duration = 0.5 if args.quick else 10.0
+    if args.quick:
+        args.repeat, args.vehicles = 1, min(args.vehicles, 256)
+    sc = hauv.Scenario(duration=duration)
+    n, t = args.vehicles, args.threads
+    contenders = {"monte_carlo (kernel)": kernel, "Plant.step": plant_steps, "StationKeepingVector": gym_steps,
+                  'StationKeepingVector(action="thrust")': lambda sc, n, t: gym_steps(sc, n, t, "thrust")}
+    for f in contenders.values():  # warm up
+        f(hauv.Scenario(duration=0.05), min(n, 64), t)
+    best = {k: float("inf") for k in contenders}
+    for _ in range(args.repeat):
+        for k, f in contenders.items():
+            best[k] = min(best[k], f(sc, n, t))
+    base = n * sc.steps / best["monte_carlo (kernel)"]
+    lines = ["| contender | vehicles | threads | M vehicle-steps/s | / kernel |", "|---|---:|---:|---:|---:|"]
+    for k, s in best.items():
+        v = n * sc.steps / s
+        lines.append(f"| {k} | {n} | {t} | {v / 1e6:.2f} | {v / base:.2f} |")
+    print(f"hauv {hauv.__version__}; Scenario(duration={duration:g}) ({sc.steps} steps), exact allocation, "
+          f"best of {args.repeat}")
+    print("\n".join(lines))
+    if args.markdown:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from _machine import describe
+
+        with open(args.markdown, "w") as f:
+            f.write(f"Written by `python benches/plant.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
+                    f"({describe()}; hauv {hauv.__version__}): Scenario(duration={duration:g}), exact allocation, "
+                    f"best of {args.repeat} interleaved rounds.\n\n" + "\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

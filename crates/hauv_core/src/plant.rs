@@ -1,0 +1,860 @@
+//! A plant its caller steps: n vehicles of a closed loop without its law, advanced one
+//! control step at a time by a force (or per-thruster commands) the caller gives, in the
+//! same packs and with the same code (`PackRun`) as every run of `ClosedLoop`. Vehicle i of
+//! a plant made from run seeds `seeds` is, step for step and to the bit, the run of
+//! `ClosedLoop::run(seeds[i])` fed the same forces.
+//!
+//! Why worker threads that live as long as the plant: a pack's state is typed by its lane
+//! width and thruster count, and its step must run inside the width's `#[target_feature]`
+//! copy of the kernel (`Simd::run`). Each worker enters that copy once and serves commands
+//! from it, keeping its packs on its own stack between calls, so a caller's step costs one
+//! hand-off per worker and no re-dispatch, and the packs need no type erasure.
+//!
+//! The caller's arrays (state, current, time, the force in, ...) are shared buffers the
+//! workers write in place, each worker its own rows, only while it serves a command: the
+//! caller touches them only between commands (`PlantRunner` methods take `&mut self` and
+//! return when every worker has answered). That protocol is what makes the one `unsafe`
+//! here sound.
+
+use crate::control::{ControlStep, ControllerSpec};
+use crate::error::{HauvError, Result};
+use crate::lanes::{LaneKernel, Simd, Wide};
+use crate::simulation::{BatchLaw, ClosedLoop, Law, LawFailure, PackRun, Silent, StepInput};
+use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
+use std::cell::UnsafeCell;
+use std::ops::Range;
+use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::Arc;
+
+/// A buffer the plant's workers and its caller share, never at the same time (see the
+/// module's documentation). `UnsafeCell` because its elements are written through a
+/// shared reference.
+pub struct SharedBuf<E> {
+    cells: Box<[UnsafeCell<E>]>,
+}
+
+// SAFETY: the workers and the caller access a buffer in turns, each worker only its own
+// rows, ordered by the channel hand-offs (which synchronise memory); see the module docs.
+#[allow(unsafe_code)]
+unsafe impl<E: Send> Sync for SharedBuf<E> {}
+
+impl<E: Copy> SharedBuf<E> {
+    fn new(len: usize, value: E) -> Self {
+        Self { cells: (0..len).map(|_| UnsafeCell::new(value)).collect() }
+    }
+
+    /// The buffer's first element, for a view that lives as long as the buffer (the
+    /// bindings' numpy arrays).
+    pub fn as_ptr(&self) -> *mut E {
+        UnsafeCell::raw_get(self.cells.as_ptr())
+    }
+
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+
+    /// Elements `range`, to read or write.
+    ///
+    /// # Safety
+    /// No one else may access `range` while the slice lives: the caller between commands,
+    /// a worker (its own rows) while it serves one.
+    #[allow(unsafe_code)]
+    unsafe fn slice(&self, range: Range<usize>) -> &mut [E] {
+        assert!(range.start <= range.end && range.end <= self.cells.len());
+        // SAFETY: in bounds (checked above); exclusive by the caller's promise; UnsafeCell<E>
+        // has E's layout.
+        unsafe { std::slice::from_raw_parts_mut(self.as_ptr().add(range.start), range.len()) }
+    }
+}
+
+/// Everything a plant shares with its caller, row-major, one row per vehicle.
+pub struct PlantBuffers {
+    pub vehicles: usize,
+    pub thrusters: usize,
+    /// `[x, y, psi, u, v, r]` (n x 6).
+    pub state: SharedBuf<f64>,
+    /// The true earth-frame current the next step is held at (n x 2).
+    pub current: SharedBuf<f64>,
+    /// Each vehicle's time, s (n).
+    pub time: SharedBuf<f64>,
+    /// The body force the next `step` applies (n x 3), the caller's to fill.
+    pub tau: SharedBuf<f64>,
+    /// Per-thruster commands the next `step_thrust` applies (n x N), the caller's to fill.
+    pub thrust_command: SharedBuf<f64>,
+    /// The command each thruster got in the last step, after allocation and limits (n x N).
+    pub thrust: SharedBuf<f64>,
+    /// Whether a vehicle's state left its bounds (or its drawn model could not be
+    /// simulated): it is frozen where it was last within them.
+    pub diverged: SharedBuf<bool>,
+    /// The step it diverged at; -1 while it has not.
+    pub diverged_at: SharedBuf<i64>,
+}
+
+impl PlantBuffers {
+    fn new(n: usize, thrusters: usize) -> Self {
+        Self {
+            vehicles: n,
+            thrusters,
+            state: SharedBuf::new(6 * n, 0.0),
+            current: SharedBuf::new(2 * n, 0.0),
+            time: SharedBuf::new(n, 0.0),
+            tau: SharedBuf::new(3 * n, 0.0),
+            thrust_command: SharedBuf::new(thrusters * n, 0.0),
+            thrust: SharedBuf::new(thrusters * n, 0.0),
+            diverged: SharedBuf::new(n, false),
+            diverged_at: SharedBuf::new(n, -1),
+        }
+    }
+
+    /// Rows `rows` of a buffer of `width` columns.
+    ///
+    /// # Safety
+    /// As [`SharedBuf::slice`].
+    #[allow(unsafe_code)]
+    unsafe fn rows<'b, E: Copy>(buf: &'b SharedBuf<E>, rows: &Range<usize>, width: usize) -> &'b mut [E] {
+        // SAFETY: passed on to the caller.
+        unsafe { buf.slice(rows.start * width..rows.end * width) }
+    }
+}
+
+/// The trajectories of a rollout, one worker's rows (or, assembled, all of them): time
+/// step major, then vehicle, then component.
+#[derive(Debug, Clone, Default)]
+pub struct Rollout {
+    pub rows: Range<usize>,
+    /// (steps + 1) x rows x 6, the first the state the rollout started from.
+    pub state: Vec<f64>,
+    /// steps x rows x 3: the law's force.
+    pub tau: Vec<f64>,
+    /// steps x rows x N: the thrusters' commands.
+    pub thrust: Vec<f64>,
+    /// steps x rows x 2: the current each step was held at.
+    pub current: Vec<f64>,
+    /// The rollout's law failed these rows (their vehicles are frozen from that step on).
+    pub failures: Vec<(usize, LawFailure)>,
+}
+
+enum Command {
+    /// Every row anew from these run seeds (one per row of the worker).
+    Reset(Vec<u64>),
+    /// These rows anew from these run seeds, the others going on.
+    Restart(Vec<(usize, u64)>),
+    /// One step under the shared force (`thrust`: the shared per-thruster commands).
+    Step { thrust: bool },
+    /// `steps` steps under a law evaluated in the worker.
+    Rollout { steps: usize, law: Law },
+}
+
+enum Reply {
+    Done,
+    Rollout(Rollout),
+}
+
+struct Worker {
+    rows: Range<usize>,
+    commands: Option<Sender<Command>>,
+    replies: Receiver<Reply>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+/// n vehicles of a closed loop, stepped by their caller (see the module's documentation).
+pub struct PlantRunner {
+    cl: Arc<ClosedLoop>,
+    buffers: Arc<PlantBuffers>,
+    workers: Vec<Worker>,
+    /// Every row has been at the same time since the last reset (no restart since).
+    in_step: bool,
+}
+
+impl PlantRunner {
+    /// A plant of one vehicle per run seed, split over at most `threads` workers (whole
+    /// packs of the width `simd` each), at its start.
+    pub fn new(cl: ClosedLoop, seeds: &[u64], threads: usize, simd: Simd) -> Result<Self> {
+        let n = seeds.len();
+        if n == 0 {
+            return Err(HauvError::Parameter { name: "vehicles", value: "0".into(), allowed: "at least 1" });
+        }
+        let simd = simd.resolved();
+        let lanes = simd.lanes();
+        let per = n.div_ceil(threads.max(1)).div_ceil(lanes) * lanes;
+        let cl = Arc::new(cl);
+        let buffers = Arc::new(PlantBuffers::new(n, cl.scenario.thrusters.len()));
+        let mut workers = Vec::new();
+        for start in (0..n).step_by(per) {
+            let rows = start..(start + per).min(n);
+            let (commands, inbox) = channel();
+            let (outbox, replies) = channel();
+            let kernel = PlantKernel { cl: cl.clone(), buffers: buffers.clone(), rows: rows.clone(), inbox, outbox };
+            let handle = std::thread::Builder::new()
+                .name(format!("hauv-plant-{}", workers.len()))
+                .spawn(move || simd.run(kernel))
+                .map_err(|e| HauvError::Parameter {
+                    name: "threads",
+                    value: format!("{threads} ({e})"),
+                    allowed: "as many as this system can start",
+                })?;
+            workers.push(Worker { rows, commands: Some(commands), replies, handle: Some(handle) });
+        }
+        let mut plant = Self { cl, buffers, workers, in_step: true };
+        plant.reset(seeds)?;
+        Ok(plant)
+    }
+
+    /// The shared buffers, for views that outlive a borrow (the bindings' numpy arrays);
+    /// a Rust caller reads and writes them through the methods below.
+    pub fn buffers(&self) -> &Arc<PlantBuffers> {
+        &self.buffers
+    }
+
+    /// All of a buffer, between commands: no worker touches it until the next `&mut self`
+    /// call, which the borrow of `self` rules out while the slice lives.
+    #[allow(unsafe_code)]
+    fn whole<'s, E: Copy>(&'s self, buf: &'s SharedBuf<E>) -> &'s [E] {
+        // SAFETY: see above; workers write only while serving a command.
+        unsafe { buf.slice(0..buf.len()) }
+    }
+
+    pub fn state(&self) -> &[f64] {
+        self.whole(&self.buffers.state)
+    }
+
+    pub fn current(&self) -> &[f64] {
+        self.whole(&self.buffers.current)
+    }
+
+    pub fn time(&self) -> &[f64] {
+        self.whole(&self.buffers.time)
+    }
+
+    pub fn thrust(&self) -> &[f64] {
+        self.whole(&self.buffers.thrust)
+    }
+
+    pub fn diverged_at(&self) -> &[i64] {
+        self.whole(&self.buffers.diverged_at)
+    }
+
+    /// The force the next [`Self::step`] applies, to fill.
+    #[allow(unsafe_code)]
+    pub fn tau_mut(&mut self) -> &mut [f64] {
+        // SAFETY: `&mut self`: no command is being served.
+        unsafe { self.buffers.tau.slice(0..self.buffers.tau.len()) }
+    }
+
+    /// The per-thruster commands the next `step(true)` applies, to fill.
+    #[allow(unsafe_code)]
+    pub fn thrust_command_mut(&mut self) -> &mut [f64] {
+        // SAFETY: as `tau_mut`.
+        unsafe { self.buffers.thrust_command.slice(0..self.buffers.thrust_command.len()) }
+    }
+
+    pub fn closed_loop(&self) -> &ClosedLoop {
+        &self.cl
+    }
+
+    /// Whether every vehicle has been at the same time since the last reset.
+    pub fn in_step(&self) -> bool {
+        self.in_step
+    }
+
+    /// Every vehicle at its start again, vehicle i the run of `seeds[i]`.
+    pub fn reset(&mut self, seeds: &[u64]) -> Result<()> {
+        assert_eq!(seeds.len(), self.buffers.vehicles);
+        let commands: Vec<Command> = self.workers.iter().map(|w| Command::Reset(seeds[w.rows.clone()].to_vec())).collect();
+        self.in_step = true;
+        self.serve(commands).map(drop)
+    }
+
+    /// The vehicles `rows` at their start again as the runs of `seeds`, the others going on.
+    pub fn restart(&mut self, rows: &[usize], seeds: &[u64]) -> Result<()> {
+        assert_eq!(rows.len(), seeds.len());
+        let n = self.buffers.vehicles;
+        if let Some(&r) = rows.iter().find(|&&r| r >= n) {
+            return Err(HauvError::Parameter { name: "vehicles", value: r.to_string(), allowed: "indices below the plant's vehicle count" });
+        }
+        let commands: Vec<Command> = self
+            .workers
+            .iter()
+            .map(|w| {
+                Command::Restart(rows.iter().zip(seeds).filter(|(r, _)| w.rows.contains(r)).map(|(&r, &s)| (r, s)).collect())
+            })
+            .collect();
+        self.in_step = false;
+        self.serve(commands).map(drop)
+    }
+
+    /// One control step under the force in `buffers().tau` (or, with `thrust`, the commands
+    /// in `buffers().thrust_command`), which the caller fills between steps.
+    pub fn step(&mut self, thrust: bool) -> Result<()> {
+        let commands = self.workers.iter().map(|_| Command::Step { thrust }).collect();
+        self.serve(commands).map(drop)
+    }
+
+    /// `steps` steps under `law`, evaluated by the workers (a batched law: once per step per
+    /// worker, all its rows at once), returning the trajectories. A law's memory starts
+    /// afresh at each rollout.
+    pub fn rollout(&mut self, steps: usize, law: &Law) -> Result<Rollout> {
+        if !self.in_step {
+            return Err(HauvError::Parameter {
+                name: "rollout",
+                value: "vehicles at different times (some were restarted)".into(),
+                allowed: "a plant whose vehicles are all at the same time: reset it first",
+            });
+        }
+        let commands = self.workers.iter().map(|_| Command::Rollout { steps, law: law.clone() }).collect();
+        let parts = self.serve(commands)?;
+        let n = self.buffers.vehicles;
+        let w = self.buffers.thrusters;
+        let mut out = Rollout {
+            rows: 0..n,
+            state: vec![0.0; (steps + 1) * n * 6],
+            tau: vec![0.0; steps * n * 3],
+            thrust: vec![0.0; steps * n * w],
+            current: vec![0.0; steps * n * 2],
+            failures: Vec::new(),
+        };
+        for part in parts.into_iter().flatten() {
+            let m = part.rows.len();
+            let place = |to: &mut Vec<f64>, from: &[f64], width: usize, count: usize| {
+                for k in 0..count {
+                    to[(k * n + part.rows.start) * width..(k * n + part.rows.end) * width]
+                        .copy_from_slice(&from[k * m * width..(k + 1) * m * width]);
+                }
+            };
+            place(&mut out.state, &part.state, 6, steps + 1);
+            place(&mut out.tau, &part.tau, 3, steps);
+            place(&mut out.thrust, &part.thrust, w, steps);
+            place(&mut out.current, &part.current, 2, steps);
+            out.failures.extend(part.failures);
+        }
+        out.failures.sort_by_key(|(r, _)| *r);
+        Ok(out)
+    }
+
+    /// Hands each worker its command and waits for every answer.
+    fn serve(&mut self, commands: Vec<Command>) -> Result<Vec<Option<Rollout>>> {
+        let lost = || HauvError::Parameter {
+            name: "plant",
+            value: "a worker thread that stopped".into(),
+            allowed: "a plant whose workers are running (make a new one)",
+        };
+        for (w, c) in self.workers.iter().zip(commands) {
+            w.commands.as_ref().ok_or_else(lost)?.send(c).map_err(|_| lost())?;
+        }
+        let mut out = Vec::with_capacity(self.workers.len());
+        for w in &self.workers {
+            out.push(match w.replies.recv().map_err(|_| lost())? {
+                Reply::Done => None,
+                Reply::Rollout(r) => Some(r),
+            });
+        }
+        Ok(out)
+    }
+}
+
+impl Drop for PlantRunner {
+    fn drop(&mut self) {
+        for w in &mut self.workers {
+            w.commands = None; // the worker's loop ends when its channel closes
+        }
+        for w in &mut self.workers {
+            if let Some(h) = w.handle.take() {
+                let _ = h.join();
+            }
+        }
+    }
+}
+
+/// One worker, for [`Simd::run`]: it serves commands from inside the width's copy.
+struct PlantKernel {
+    cl: Arc<ClosedLoop>,
+    buffers: Arc<PlantBuffers>,
+    rows: Range<usize>,
+    inbox: Receiver<Command>,
+    outbox: Sender<Reply>,
+}
+
+impl LaneKernel for PlantKernel {
+    type Output = ();
+    #[inline(always)]
+    fn run<const L: usize, T: Wide<L>>(self) {
+        crate::with_thruster_count!(self.cl.scenario.thrusters.len(), N => serve::<N, L, T>(&self))
+    }
+}
+
+/// A pack in a plant: its run, its state and current, and the plant rows its lanes are.
+struct Slot<'a, const N: usize, const L: usize, T: Wide<L>> {
+    run: PackRun<'a, N, L, T>,
+    x: Vector6<T>,
+    vc: Vector2<T>,
+    /// The plant row of each real lane.
+    rows: [usize; L],
+    /// Whether the lane is still its row's vehicle (a restart moves a row to a new pack).
+    owned: [bool; L],
+}
+
+/// A worker's rows of the shared buffers, for the length of one command.
+struct RowViews<'b> {
+    first: usize,
+    state: &'b mut [f64],
+    current: &'b mut [f64],
+    time: &'b mut [f64],
+    tau: &'b mut [f64],
+    thrust_command: &'b mut [f64],
+    thrust: &'b mut [f64],
+    diverged: &'b mut [bool],
+    diverged_at: &'b mut [i64],
+}
+
+impl<'b> RowViews<'b> {
+    /// # Safety
+    /// Only while serving a command (the caller waits), and `rows` are this worker's own.
+    #[allow(unsafe_code)]
+    unsafe fn new(b: &'b PlantBuffers, rows: &Range<usize>) -> Self {
+        let n = b.thrusters;
+        // SAFETY: passed on to the caller.
+        unsafe {
+            Self {
+                first: rows.start,
+                state: PlantBuffers::rows(&b.state, rows, 6),
+                current: PlantBuffers::rows(&b.current, rows, 2),
+                time: PlantBuffers::rows(&b.time, rows, 1),
+                tau: PlantBuffers::rows(&b.tau, rows, 3),
+                thrust_command: PlantBuffers::rows(&b.thrust_command, rows, n),
+                thrust: PlantBuffers::rows(&b.thrust, rows, n),
+                diverged: PlantBuffers::rows(&b.diverged, rows, 1),
+                diverged_at: PlantBuffers::rows(&b.diverged_at, rows, 1),
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn serve<const N: usize, const L: usize, T: Wide<L>>(k: &PlantKernel) {
+    let cl = &*k.cl;
+    let mut slots: Vec<Slot<'_, N, L, T>> = Vec::new();
+    while let Ok(command) = k.inbox.recv() {
+        // SAFETY: the caller waits for this command's reply; these rows are this worker's.
+        #[allow(unsafe_code)]
+        let mut v = unsafe { RowViews::new(&k.buffers, &k.rows) };
+        // Each command comes down to new packs for some rows, then some steps: one call
+        // site each, so the kernel holds one copy of a pack's construction and of its step
+        // (each is inlined whole, and a copy per command would multiply the build's code).
+        let (fresh, steps, thrust, law): (Vec<(usize, u64)>, usize, bool, Option<Law>) = match command {
+            Command::Reset(seeds) => {
+                slots.clear();
+                (k.rows.clone().zip(seeds).collect(), 0, false, None)
+            }
+            Command::Restart(list) => {
+                for &(row, _) in &list {
+                    stop_row(&mut slots, row);
+                }
+                (list, 0, false, None)
+            }
+            Command::Step { thrust } => (Vec::new(), 1, thrust, None),
+            Command::Rollout { steps, law } => (Vec::new(), steps, false, Some(law)),
+        };
+        slots.retain(|s| s.owned[..s.run.runs].iter().any(|&o| o));
+        let (rows, seeds): (Vec<usize>, Vec<u64>) = fresh.into_iter().unzip();
+        add_slots(cl, &mut slots, &rows, &seeds, &mut v);
+        let out = run_steps(cl, &mut slots, steps, thrust, law.as_ref(), &k.rows, &mut v);
+        let reply = if law.is_some() { Reply::Rollout(out) } else { Reply::Done };
+        if k.outbox.send(reply).is_err() {
+            break;
+        }
+    }
+}
+
+/// New packs for `rows` (run seeds `seeds`), L at a time, published at their start.
+#[inline(always)]
+fn add_slots<'a, const N: usize, const L: usize, T: Wide<L>>(
+    cl: &'a ClosedLoop,
+    slots: &mut Vec<Slot<'a, N, L, T>>,
+    rows: &[usize],
+    seeds: &[u64],
+    v: &mut RowViews<'_>,
+) {
+    for (r, s) in rows.chunks(L).zip(seeds.chunks(L)) {
+        let (mut run, x) = PackRun::<N, L, T>::new(cl, s, &mut Silent, 0);
+        let vc = run.begin();
+        let mut lanes = [0; L];
+        lanes[..r.len()].copy_from_slice(r);
+        let slot = Slot { run, x, vc, rows: lanes, owned: std::array::from_fn(|i| i < r.len()) };
+        for i in 0..r.len() {
+            let row = r[i] - v.first;
+            let dead = !slot.run.plant_ok[i];
+            v.diverged[row] = dead;
+            v.diverged_at[row] = if dead { 0 } else { -1 };
+            v.thrust[row * N..(row + 1) * N].fill(0.0);
+        }
+        publish(&slot, v, true);
+        slots.push(slot);
+    }
+}
+
+/// The lanes of a pack from the worker's rows of a buffer of `width` columns (zero where a
+/// lane is not its row's vehicle, or is over).
+#[inline(always)]
+fn rows_to_lanes<const N: usize, const L: usize, T: Wide<L>, const D: usize>(
+    buf: &[f64],
+    width: usize,
+    first: usize,
+    s: &Slot<'_, N, L, T>,
+) -> SVector<T, D> {
+    let mut cols = [[0.0; L]; D];
+    for i in 0..s.run.runs {
+        if s.owned[i] && s.run.alive[i] {
+            let row = s.rows[i] - first;
+            for (j, c) in cols.iter_mut().enumerate() {
+                c[i] = buf[row * width + j];
+            }
+        }
+    }
+    SVector::from_fn(|j, _| T::from_array(cols[j]))
+}
+
+/// After a step: the commands the thrusters got, newly diverged vehicles, the next step's
+/// current (`begin`), and the rows published.
+#[inline(always)]
+fn after_step<const N: usize, const L: usize, T: Wide<L>>(s: &mut Slot<'_, N, L, T>, applied: &SVector<T, N>, v: &mut RowViews<'_>) {
+    let u: [[f64; L]; N] = std::array::from_fn(|j| applied[j].to_array());
+    let first = v.first;
+    for i in 0..s.run.runs {
+        if !s.owned[i] {
+            continue;
+        }
+        let row = s.rows[i] - first;
+        if v.diverged[row] {
+            continue; // frozen
+        }
+        for j in 0..N {
+            v.thrust[row * N + j] = u[j][i];
+        }
+        if s.run.blew_up[i] {
+            v.diverged[row] = true;
+            v.diverged_at[row] = s.run.steps[i] as i64;
+        }
+    }
+    s.vc = s.run.begin();
+    publish(s, v, false);
+}
+
+/// A pack's state, current and time into its rows (not those of vehicles that diverged:
+/// they stay where they last were within bounds, unless `all`).
+#[inline(always)]
+fn publish<const N: usize, const L: usize, T: Wide<L>>(s: &Slot<'_, N, L, T>, v: &mut RowViews<'_>, all: bool) {
+    let x: [[f64; L]; 6] = std::array::from_fn(|j| s.x[j].to_array());
+    let c: [[f64; L]; 2] = std::array::from_fn(|j| s.vc[j].to_array());
+    let t = s.run.k as f64 * s.run.cl.scenario.dt;
+    for i in 0..s.run.runs {
+        let row = s.rows[i] - v.first;
+        if !s.owned[i] || (!all && v.diverged[row]) {
+            continue;
+        }
+        for j in 0..6 {
+            v.state[6 * row + j] = x[j][i];
+        }
+        v.current[2 * row] = c[0][i];
+        v.current[2 * row + 1] = c[1][i];
+        v.time[row] = t;
+    }
+}
+
+/// The law of a rollout, for one worker's rows.
+enum RolloutLaw<'f> {
+    /// No law: the caller gave the force (or commands) in the shared buffers.
+    Caller,
+    /// A built-in law evaluated row by row on f64, with its memory (the three numbers a
+    /// caller's loop keeps) stepped as the kernel steps it: the same operations as in lanes,
+    /// so the same bits.
+    Rows { spec: ControllerSpec, memory: Vec<Vector3<f64>> },
+    Batched(Box<dyn BatchLaw + 'f>),
+    /// The batched law could not be made: every row fails at the first step.
+    Refused(String),
+}
+
+/// `steps` steps of every pack: under the caller's force (or, with `thrust`, commands) in
+/// the shared buffers, or under `law` evaluated here each step (a rollout, whose
+/// trajectories it returns; empty without a law).
+#[inline(always)]
+fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
+    cl: &ClosedLoop,
+    slots: &mut [Slot<'_, N, L, T>],
+    steps: usize,
+    thrust: bool,
+    law: Option<&Law>,
+    rows: &Range<usize>,
+    v: &mut RowViews<'_>,
+) -> Rollout {
+    let m = rows.len();
+    let dt = cl.scenario.dt;
+    let records = law.is_some();
+    let mut out = Rollout { rows: rows.clone(), ..Rollout::default() };
+    if records {
+        out.state.reserve((steps + 1) * m * 6);
+        out.tau.reserve(steps * m * 3);
+        out.thrust.reserve(steps * m * N);
+        out.current.reserve(steps * m * 2);
+        out.state.extend_from_slice(v.state);
+    }
+    let mut law = match law {
+        None => RolloutLaw::Caller,
+        Some(Law::Builtin(spec)) => RolloutLaw::Rows { spec: *spec, memory: vec![Vector3::zeros(); m] },
+        Some(Law::Batched(f)) => match f.make(m, dt) {
+            Ok(l) => RolloutLaw::Batched(l),
+            Err(message) => RolloutLaw::Refused(message),
+        },
+    };
+    let target: Vec<f64> = if records { cl.scenario.target.as_slice().repeat(m) } else { Vec::new() };
+    let t_mat: SMatrix<f64, 3, N> = *cl.allocation.for_n::<N>().matrix();
+    let nominal = cl.nominal.plant();
+    let mut failed: Vec<Option<LawFailure>> = vec![None; if records { m } else { 0 }];
+    let before = |v: &RowViews<'_>, r: usize| Vector6::from_column_slice(&v.state[6 * r..6 * r + 6]);
+    // Every pack is at the same step (a rollout needs the vehicles in step).
+    let k0 = slots.first().map_or(0, |s| s.run.k);
+    let mut states: Vec<Vector6<f64>> = Vec::new();
+    for k in 0..steps {
+        let t = (k0 + k) as f64 * dt;
+        let mut answer: std::result::Result<(), String> = Ok(());
+        match &mut law {
+            RolloutLaw::Caller => {}
+            RolloutLaw::Rows { spec, memory } => {
+                for r in 0..m {
+                    let vc = Vector2::new(v.current[2 * r], v.current[2 * r + 1]);
+                    let tau = spec.force_with(nominal, &memory[r], &before(v, r), &cl.scenario.target, &vc);
+                    v.tau[3 * r..3 * r + 3].copy_from_slice(tau.as_slice());
+                }
+                states = (0..m).map(|r| before(v, r)).collect();
+            }
+            RolloutLaw::Batched(l) => answer = l.force(t, v.state, &target, v.current, v.tau),
+            RolloutLaw::Refused(message) => answer = Err(message.clone()),
+        }
+        if records {
+            // Which rows the law failed this step: all still going on an error, else those
+            // whose force is not finite. Their vehicles stop here, held where they are.
+            for r in 0..m {
+                if failed[r].is_some() || v.diverged[r] {
+                    continue;
+                }
+                let message = match &answer {
+                    Err(message) => Some(message.as_str().into()),
+                    Ok(()) => {
+                        let row = &v.tau[3 * r..3 * r + 3];
+                        (!row.iter().all(|x| x.is_finite()))
+                            .then(|| format!("the law's force for this run is not finite: {row:?}").into())
+                    }
+                };
+                if let Some(message) = message {
+                    failed[r] = Some(LawFailure { step: k, message });
+                    stop_row(slots, rows.start + r);
+                }
+            }
+            out.current.extend_from_slice(v.current);
+        }
+        for s in slots.iter_mut() {
+            let input = if thrust {
+                StepInput::Thrust(rows_to_lanes(v.thrust_command, N, v.first, s))
+            } else {
+                StepInput::Force(rows_to_lanes(v.tau, 3, v.first, s))
+            };
+            let applied = s.run.step_input(&mut s.x, &s.vc, &input);
+            after_step(s, &applied, v);
+        }
+        if let RolloutLaw::Rows { spec, memory } = &mut law {
+            for r in 0..m {
+                let tau = Vector3::from_column_slice(&v.tau[3 * r..3 * r + 3]);
+                let u = SVector::<f64, N>::from_column_slice(&v.thrust[N * r..N * r + N]);
+                let step = ControlStep { state: &states[r], target: &cl.scenario.target, commanded: &tau, thrust: &u, t: &t_mat, dt };
+                memory[r] = spec.advance(&memory[r], &states[r], &cl.scenario.target, dt, step.saturated());
+            }
+        }
+        if records {
+            out.state.extend_from_slice(v.state);
+            out.tau.extend_from_slice(v.tau);
+            out.thrust.extend_from_slice(v.thrust);
+        }
+    }
+    out.failures = failed.into_iter().enumerate().filter_map(|(r, f)| f.map(|f| (rows.start + r, f))).collect();
+    out
+}
+
+/// The vehicle of plant row `row` stops where it is (its law failed).
+#[inline(always)]
+fn stop_row<const N: usize, const L: usize, T: Wide<L>>(slots: &mut [Slot<'_, N, L, T>], row: usize) {
+    for s in slots.iter_mut() {
+        for i in 0..s.run.runs {
+            if s.owned[i] && s.rows[i] == row {
+                s.owned[i] = false;
+                s.run.fail(&mut s.x, i);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::allocation::AllocationMethod;
+    use crate::control::SlidingMode;
+    use crate::faults::{RandomFault, ThrusterFault};
+    use crate::scenario::Scenario;
+    use crate::seeds::run_seed;
+    use crate::simulation::Trajectory;
+
+    fn widths() -> Vec<Simd> {
+        [Simd::Sse2, Simd::Avx2, Simd::Avx512].into_iter().filter(|s| s.available()).collect()
+    }
+
+    /// The paper's loop for 1.5 s with a lagging and a rate-limited thruster, a listed
+    /// failure and one drawn per run.
+    fn closed_loop(method: AllocationMethod) -> ClosedLoop {
+        let sc = Scenario::paper_simulation();
+        let mut ts = sc.thrusters.thrusters().to_vec();
+        ts[1].time_constant = 0.15;
+        ts[2].rate_limit = Some(300.0);
+        let faults = crate::Faults::new(&[ThrusterFault { thruster: 3, at: 0.4, remaining: 0.3, known_after: Some(0.2) }]).unwrap();
+        let sc = Scenario { duration: 1.5, thrusters: crate::ThrusterLayout::new(&ts).unwrap(), faults, ..sc };
+        ClosedLoop::with_method(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), method)
+            .unwrap()
+            .with_random_fault(RandomFault { at: (0.2, 1.2), remaining: 0.0, known_after: Some(0.1) })
+            .unwrap()
+    }
+
+    fn runs(cl: &ClosedLoop, simd: Simd, seeds: &[u64]) -> Vec<Trajectory> {
+        let mut trajs: Vec<Trajectory> = seeds.iter().map(|_| Trajectory::default()).collect();
+        cl.run_lanes_on(simd, seeds, &mut trajs);
+        trajs
+    }
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    #[test]
+    fn a_rollout_and_steps_under_the_recorded_force_are_the_loops_runs() {
+        let cl = closed_loop(AllocationMethod::Exact);
+        let seeds: Vec<u64> = (0..11).map(|i| run_seed(7, i)).collect();
+        let n = seeds.len();
+        let steps = cl.scenario.steps();
+        for simd in widths() {
+            let want = runs(&cl, simd, &seeds);
+            for threads in [1, 2] {
+                let mut plant = PlantRunner::new(cl.clone(), &seeds, threads, simd).unwrap();
+                let r = plant.rollout(steps, &cl.controller).unwrap();
+                assert!(r.failures.is_empty());
+                for (i, w) in want.iter().enumerate() {
+                    for k in 0..=steps {
+                        let got = &r.state[(k * n + i) * 6..(k * n + i) * 6 + 6];
+                        assert_eq!(bits(got), bits(&w.state[6 * k..6 * k + 6]), "{simd:?} {threads} threads run {i} step {k}");
+                    }
+                    for k in 0..steps {
+                        assert_eq!(bits(&r.tau[(k * n + i) * 3..(k * n + i) * 3 + 3]), bits(&w.tau[3 * k..3 * k + 3]));
+                        assert_eq!(bits(&r.current[(k * n + i) * 2..(k * n + i) * 2 + 2]), bits(&w.current[2 * k..2 * k + 2]));
+                        assert_eq!(bits(&r.thrust[(k * n + i) * 4..(k * n + i) * 4 + 4]), bits(&w.thrust[4 * k..4 * k + 4]));
+                    }
+                }
+                // The same runs stepped by the caller with the recorded forces.
+                plant.reset(&seeds).unwrap();
+                for k in 0..steps {
+                    for (i, w) in want.iter().enumerate() {
+                        assert_eq!(bits(&plant.current()[2 * i..2 * i + 2]), bits(&w.current[2 * k..2 * k + 2]));
+                        plant.tau_mut()[3 * i..3 * i + 3].copy_from_slice(&w.tau[3 * k..3 * k + 3]);
+                    }
+                    plant.step(false).unwrap();
+                    for (i, w) in want.iter().enumerate() {
+                        assert_eq!(bits(&plant.state()[6 * i..6 * i + 6]), bits(&w.state[6 * (k + 1)..6 * (k + 2)]), "step {k} run {i}");
+                        assert_eq!(plant.time()[i], (k + 1) as f64 * cl.scenario.dt);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn stepping_with_the_allocated_commands_is_the_run() {
+        // Clip allocation: every recorded command lies in its step's box, so the caller's
+        // commands pass through unchanged and the vehicles move as in the loop.
+        let cl = closed_loop(AllocationMethod::Clip);
+        let seeds: Vec<u64> = (0..5).map(|i| run_seed(3, i)).collect();
+        let want = runs(&cl, Simd::current(), &seeds);
+        let mut plant = PlantRunner::new(cl.clone(), &seeds, 2, Simd::current()).unwrap();
+        for k in 0..cl.scenario.steps() {
+            for (i, w) in want.iter().enumerate() {
+                plant.thrust_command_mut()[4 * i..4 * i + 4].copy_from_slice(&w.thrust[4 * k..4 * k + 4]);
+            }
+            plant.step(true).unwrap();
+            for (i, w) in want.iter().enumerate() {
+                assert_eq!(bits(&plant.state()[6 * i..6 * i + 6]), bits(&w.state[6 * (k + 1)..6 * (k + 2)]), "step {k} run {i}");
+                assert_eq!(bits(&plant.thrust()[4 * i..4 * i + 4]), bits(&w.thrust[4 * k..4 * k + 4]));
+            }
+        }
+        // Commands beyond the limits are clamped to them.
+        plant.thrust_command_mut().fill(1e9);
+        plant.step(true).unwrap();
+        let limit = cl.scenario.thrusters.thrusters()[0].forward_max;
+        assert!(plant.thrust().iter().all(|&u| u <= limit), "{:?}", plant.thrust());
+    }
+
+    #[test]
+    fn a_restarted_vehicle_is_its_new_seeds_run_and_the_others_go_on() {
+        let cl = closed_loop(AllocationMethod::Exact);
+        let seeds: Vec<u64> = (0..6).map(|i| run_seed(1, i)).collect();
+        let fresh = run_seed(99, 0);
+        let want = runs(&cl, Simd::current(), &seeds);
+        let again = runs(&cl, Simd::current(), &[fresh]).remove(0);
+        let mut plant = PlantRunner::new(cl.clone(), &seeds, 2, Simd::current()).unwrap();
+        let (first, then) = (40, 30);
+        for k in 0..first + then {
+            for (i, w) in want.iter().enumerate() {
+                let tau = if i == 4 && k >= first { &again.tau[3 * (k - first)..3 * (k - first) + 3] } else { &w.tau[3 * k..3 * k + 3] };
+                plant.tau_mut()[3 * i..3 * i + 3].copy_from_slice(tau);
+            }
+            plant.step(false).unwrap();
+            if k + 1 == first {
+                plant.restart(&[4], &[fresh]).unwrap();
+                assert_eq!(bits(&plant.state()[24..30]), bits(&again.state[0..6]));
+                assert_eq!(plant.time()[4], 0.0);
+                assert!(!plant.in_step());
+            }
+        }
+        for (i, w) in want.iter().enumerate() {
+            let (got, expect) = if i == 4 {
+                (&plant.state()[24..30], &again.state[6 * then..6 * then + 6])
+            } else {
+                (&plant.state()[6 * i..6 * i + 6], &w.state[6 * (first + then)..6 * (first + then) + 6])
+            };
+            assert_eq!(bits(got), bits(expect), "vehicle {i}");
+        }
+        assert!(plant.rollout(1, &cl.controller).is_err(), "a rollout needs the vehicles in step");
+    }
+
+    #[test]
+    fn a_vehicle_that_diverges_is_reported_and_frozen() {
+        // The light BlueROV2 at dt = 0.3 s: explicit RK4 cannot follow it and its state
+        // leaves the bounds in the first step.
+        let sc = Scenario {
+            duration: 3.0,
+            dt: 0.3,
+            vehicle: crate::params::VehicleParams::from_array(&[
+                13.5, 0.37, 0.0, 0.0, -6.3567, -7.1206, 0.0, 0.0, -0.2215, -13.7, 0.0, 0.0, -141.0, -217.0, -1.5,
+            ])
+            .unwrap(),
+            start: Vector3::new(1.0, 0.0, 0.0),
+            target: Vector3::zeros(),
+            uncertainty: 0.0,
+            ..Scenario::paper_simulation()
+        };
+        let cl = ClosedLoop::with_method(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), AllocationMethod::Exact).unwrap();
+        let mut plant = PlantRunner::new(cl.clone(), &[1, 2], 1, Simd::current()).unwrap();
+        let r = plant.rollout(3, &cl.controller).unwrap();
+        assert_eq!(plant.diverged_at(), &[1, 1]);
+        // Frozen where it last was within the bounds: its start.
+        assert_eq!(&plant.state()[..6], &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!(r.state.iter().all(|x| x.is_finite()));
+        assert_eq!(plant.time()[0], 0.0);
+    }
+}

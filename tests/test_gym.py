@@ -1,0 +1,92 @@
+"""hauv.gym: the environments pass gymnasium's own checker, keep gymnasium 1.x's vector
+contract (next-step autoreset, per-environment seeding) and step the draws of monte_carlo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import hauv
+
+gymnasium = pytest.importorskip("gymnasium")
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from hauv.gym import StationKeeping, StationKeepingVector, station_keeping_reward  # noqa: E402
+
+
+@pytest.mark.parametrize("action", ["force", "thrust"])
+def test_the_env_passes_gymnasiums_checker(action):
+    check_env(StationKeeping(hauv.Scenario(duration=1.0), action=action), skip_render_check=True)
+
+
+def test_an_episode_is_its_seeds_run_and_ends_on_time():
+    sc = hauv.Scenario(duration=0.5)
+    env = StationKeeping(sc, observation=("position_error", "heading_error", "velocity", "current"))
+    law = hauv.SlidingMode()
+    for episode in range(2):
+        obs, info = env.reset(seed=9) if episode == 0 else env.reset()
+        run = hauv.simulate(sc, law, seed=hauv.run_seed(9, episode))
+        assert info["run_seed"] == hauv.run_seed(9, episode)
+        assert np.array_equal(obs[6:], run.current[0])
+        for k in range(sc.steps):
+            tau = law.force(env.plant.state[0], target=sc.target, current=env.plant.current[0])
+            obs, reward, terminated, truncated, _ = env.step(tau)
+            assert not terminated and truncated == (k == sc.steps - 1)
+        assert np.array_equal(env.plant.state[0], run.state[-1])
+        e = np.array(sc.target[:2]) - run.state[-1, :2]
+        assert np.array_equal(obs[:2], e)
+
+
+def test_the_vector_env_resets_each_env_on_the_step_after_its_end():
+    envs = StationKeepingVector(hauv.Scenario(duration=1.0), num_envs=5, watch_radius=0.05,
+                                observation=("position_error", "current"))
+    assert envs.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
+    obs, _ = envs.reset(seed=3)
+    assert obs.shape == (5, 4) and envs.single_observation_space.shape == (4,)
+    push = np.zeros((5, 3))
+    push[2, 0] = push[4, 1] = envs.single_action_space.high[0]  # envs 2 and 4 are driven out
+    ended_at = None
+    for k in range(60):
+        obs, rewards, term, trunc, _ = envs.step(push)
+        if term[2] and ended_at is None:
+            ended_at = k
+            assert not term[[0, 1, 3]].any()
+        elif ended_at is not None and k == ended_at + 1:
+            # Env 2 starts episode 1: its vehicle is the run of run_seed(3, 2 + 1 * 5).
+            run = hauv.simulate(hauv.Scenario(duration=1.0), hauv.PD(), seed=hauv.run_seed(3, 7))
+            assert rewards[2] == 0.0 and not term[2] and not trunc[2]
+            assert np.array_equal(obs[2, 2:], run.current[0])
+            assert np.array_equal(obs[2, :2], np.zeros(2) - np.array([0.0, 0.0]))
+            break
+    assert ended_at is not None
+
+
+def test_vector_envs_with_one_seed_agree_and_do_not_depend_on_threads():
+    def trace(threads):
+        envs = StationKeepingVector(num_envs=9, threads=threads)
+        envs.reset(seed=1)
+        envs.action_space.seed(0)
+        return np.stack([envs.step(envs.action_space.sample())[0] for _ in range(30)])
+    assert np.array_equal(trace(1), trace(2))
+
+
+def test_a_users_reward_replaces_the_default_and_is_checked():
+    env = StationKeepingVector(num_envs=3, reward=lambda e, h, v, u: np.ones(len(e)))
+    env.reset(seed=0)
+    assert env.step(np.zeros((3, 3)))[1].tolist() == [1.0, 1.0, 1.0]
+    bad = StationKeepingVector(num_envs=3, reward=lambda e, h, v, u: 1.0)
+    bad.reset(seed=0)
+    with pytest.raises(hauv.ParameterError, match="shape"):
+        bad.step(np.zeros((3, 3)))
+    # The default is minus the squared errors plus effort: 0 on station at no thrust.
+    assert station_keeping_reward(np.zeros((1, 2)), np.zeros(1), np.zeros((1, 3)), np.zeros((1, 4)))[0] == 0.0
+
+
+@pytest.mark.parametrize("kw, err", [
+    ({"action": "torque"}, hauv.ChoiceError), ({"observation": "velocity"}, hauv.HauvTypeError),
+    ({"observation": ("velocity", "velocity")}, hauv.ParameterError), ({"watch_radius": 0.0}, hauv.ParameterError),
+    ({"max_time": float("inf")}, hauv.ParameterError), ({"reward": 3}, hauv.HauvTypeError),
+])
+def test_bad_envs_are_refused(kw, err):
+    with pytest.raises(err):
+        StationKeeping(**kw)
