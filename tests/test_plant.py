@@ -170,3 +170,28 @@ def test_the_built_in_laws_force_takes_a_batch():
         hauv.SlidingMode().force(states.astype(bool))
     with pytest.raises(hauv.ParameterError):
         hauv.SlidingMode().force(np.full((2, 6), np.nan))
+
+
+class NanForFirst(hauv.Controller):
+    """PD, but vehicle 0 gets NaN from t = 0.05 s on."""
+
+    def __init__(self):
+        self.pd = reference.PythonPD()
+
+    def force(self, t, state, target, current):
+        tau = self.pd.force(t, state, target, current)
+        if t >= 0.05:
+            tau[0] = np.nan
+        return tau
+
+
+def test_a_vehicle_its_law_fails_in_a_rollout_is_reported_frozen_and_flagged():
+    plant = hauv.Plant(SC, vehicles=3, seed=0)
+    with pytest.warns(hauv.DivergedWarning, match="vehicles \\[0\\] at control steps \\[5\\]"):
+        out = plant.rollout(10, NanForFirst())
+    assert list(out.failures) == [0] and out.failures[0][0] == 5
+    assert plant.diverged.tolist() == [True, False, False] and plant.diverged_at[0] == 5
+    assert plant.time.tolist() == [0.05, 0.1, 0.1]
+    # The rollout's clock is the vehicles' common one, whatever vehicle 0's.
+    out = plant.rollout(2, hauv.PD())
+    assert np.array_equal(out.t, np.arange(10, 13) * SC.dt)

@@ -23,6 +23,7 @@ __all__ = [
     "SYMMETRIC_LAYOUT",
     "ParameterError",
     "Plant",
+    "PlantCore",
     "ShapeError",
     "allocate",
     "check_current",

@@ -181,7 +181,8 @@ class _Task:
         """(observations, rewards, terminated, truncated) after a step."""
         e_p, e_psi = self.errors()
         u = self.plant.thrust
-        fraction = u * np.where(u >= 0, self.inv_hi, self.inv_lo)
+        # Within [-1, 1]: a pseudo-inverse command beyond its limit is clamped by the thruster.
+        fraction = np.clip(u * np.where(u >= 0, self.inv_hi, self.inv_lo), -1.0, 1.0)
         rewards = np.asarray(self.reward(e_p, e_psi, self.plant.state[:, 3:], fraction), dtype=np.float64)
         if rewards.shape != (self.plant.vehicles,):
             raise ParameterError(f"reward must return shape ({self.plant.vehicles},), got {rewards.shape}")
@@ -262,6 +263,9 @@ class StationKeeping(gym.Env):
         return self._task.observe()[0].copy(), {"run_seed": run}
 
     def step(self, action):
+        """One control step under `action` (a body force or thruster commands, see the
+        module's documentation). Returns (observation, reward, terminated, truncated,
+        info)."""
         self._task.act(action)
         obs, rewards, terminated, truncated = self._task.outcome()
         return obs[0].copy(), float(rewards[0]), bool(terminated[0]), bool(truncated[0]), {}
@@ -328,6 +332,9 @@ class StationKeepingVector(VectorEnv):
         return self._task.observe(), {}
 
     def step(self, actions):
+        """One control step of every environment under `actions` (num_envs, ...), with
+        next-step autoreset. Returns (observations, rewards, terminations, truncations,
+        infos)."""
         self._task.act(actions)
         obs, rewards, terminated, truncated = self._task.outcome()
         ended = self._ended

@@ -88,7 +88,7 @@ pub struct PlantBuffers {
     /// The command each thruster got in the last step, after allocation and limits (n x N).
     pub thrust: SharedBuf<f64>,
     /// Whether a vehicle's state left its bounds (or its drawn model could not be
-    /// simulated): it is frozen where it was last within them.
+    /// simulated, or a rollout's law failed it): it is frozen where it was last within them.
     pub diverged: SharedBuf<bool>,
     /// The step it diverged at; -1 while it has not.
     pub diverged_at: SharedBuf<i64>,
@@ -126,6 +126,8 @@ impl PlantBuffers {
 #[derive(Debug, Clone, Default)]
 pub struct Rollout {
     pub rows: Range<usize>,
+    /// The control step the rollout started from (every vehicle's, since they are in step).
+    pub start_step: usize,
     /// (steps + 1) x rows x 6, the first the state the rollout started from.
     pub state: Vec<f64>,
     /// steps x rows x 3: the law's force.
@@ -263,7 +265,9 @@ impl PlantRunner {
 
     /// Every vehicle at its start again, vehicle i the run of `seeds[i]`.
     pub fn reset(&mut self, seeds: &[u64]) -> Result<()> {
-        assert_eq!(seeds.len(), self.buffers.vehicles);
+        if seeds.len() != self.buffers.vehicles {
+            return Err(HauvError::Parameter { name: "seeds", value: format!("{} seeds", seeds.len()), allowed: "one run seed per vehicle" });
+        }
         let commands: Vec<Command> = self.workers.iter().map(|w| Command::Reset(seeds[w.rows.clone()].to_vec())).collect();
         self.in_step = true;
         self.serve(commands).map(drop)
@@ -271,7 +275,9 @@ impl PlantRunner {
 
     /// The vehicles `rows` at their start again as the runs of `seeds`, the others going on.
     pub fn restart(&mut self, rows: &[usize], seeds: &[u64]) -> Result<()> {
-        assert_eq!(rows.len(), seeds.len());
+        if rows.len() != seeds.len() {
+            return Err(HauvError::Parameter { name: "run_seeds", value: format!("{} seeds for {} vehicles", seeds.len(), rows.len()), allowed: "one run seed per vehicle restarted" });
+        }
         let n = self.buffers.vehicles;
         if let Some(&r) = rows.iter().find(|&&r| r >= n) {
             return Err(HauvError::Parameter { name: "vehicles", value: r.to_string(), allowed: "indices below the plant's vehicle count" });
@@ -309,8 +315,10 @@ impl PlantRunner {
         let parts = self.serve(commands)?;
         let n = self.buffers.vehicles;
         let w = self.buffers.thrusters;
+        let start_step = parts.iter().flatten().map(|p| p.start_step).next().unwrap_or(0);
         let mut out = Rollout {
             rows: 0..n,
+            start_step,
             state: vec![0.0; (steps + 1) * n * 6],
             tau: vec![0.0; steps * n * 3],
             thrust: vec![0.0; steps * n * w],
@@ -342,15 +350,30 @@ impl PlantRunner {
             value: "a worker thread that stopped".into(),
             allowed: "a plant whose workers are running (make a new one)",
         };
+        let mut sent = Vec::with_capacity(self.workers.len());
         for (w, c) in self.workers.iter().zip(commands) {
-            w.commands.as_ref().ok_or_else(lost)?.send(c).map_err(|_| lost())?;
+            sent.push(w.commands.as_ref().is_some_and(|tx| tx.send(c).is_ok()));
         }
+        // Every worker that got its command is waited for, even after one failed: until it
+        // answers it may be writing the shared buffers, and an unread answer would be taken
+        // for the next command's.
         let mut out = Vec::with_capacity(self.workers.len());
-        for w in &self.workers {
-            out.push(match w.replies.recv().map_err(|_| lost())? {
-                Reply::Done => None,
-                Reply::Rollout(r) => Some(r),
-            });
+        let mut ok = sent.iter().all(|&s| s);
+        for (w, &s) in self.workers.iter().zip(&sent) {
+            if !s {
+                continue;
+            }
+            match w.replies.recv() {
+                Ok(Reply::Done) => out.push(None),
+                Ok(Reply::Rollout(r)) => out.push(Some(r)),
+                Err(_) => ok = false,
+            }
+        }
+        if !ok {
+            for w in &mut self.workers {
+                w.commands = None; // the plant is unusable from here on: each later call says so
+            }
+            return Err(lost());
         }
         Ok(out)
     }
@@ -616,6 +639,7 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
     let before = |v: &RowViews<'_>, r: usize| Vector6::from_column_slice(&v.state[6 * r..6 * r + 6]);
     // Every pack is at the same step (a rollout needs the vehicles in step).
     let k0 = slots.first().map_or(0, |s| s.run.k);
+    out.start_step = k0;
     let mut states: Vec<Vector6<f64>> = Vec::new();
     for k in 0..steps {
         let t = (k0 + k) as f64 * dt;
@@ -651,6 +675,9 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
                 if let Some(message) = message {
                     failed[r] = Some(LawFailure { step: k, message });
                     stop_row(slots, rows.start + r);
+                    // Frozen from here on, as a diverged vehicle is (reported with it).
+                    v.diverged[r] = true;
+                    v.diverged_at[r] = (k0 + k) as i64;
                 }
             }
             out.current.extend_from_slice(v.current);

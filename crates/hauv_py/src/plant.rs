@@ -12,8 +12,9 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::Mutex;
 
-/// The runner behind a mutex: a pyclass must be shareable between threads, and two Python
-/// threads stepping one plant then take turns instead of racing.
+/// The runner behind a mutex: a pyclass must be shareable between threads. (The Python
+/// `Plant` holds its own lock over filling the force buffer and the step, so that two
+/// threads stepping one plant take turns.)
 #[pyclass(module = "hauv._hauv", frozen)]
 pub struct PlantCore {
     runner: Mutex<PlantRunner>,
@@ -99,6 +100,7 @@ impl PlantCore {
         let failures: Vec<(usize, usize, String)> =
             r.failures.into_iter().map(|(row, f)| (row, f.step, f.message.to_string())).collect();
         out.set_item("failures", failures)?;
+        out.set_item("start_step", r.start_step)?;
         Ok(out)
     }
 

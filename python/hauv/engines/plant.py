@@ -6,6 +6,7 @@ steps at once (`rollout`)."""
 from __future__ import annotations
 
 import os
+import threading
 import warnings
 from dataclasses import dataclass, field
 from typing import Optional
@@ -15,9 +16,9 @@ import numpy as np
 from .. import _hauv
 from .._validate import HauvTypeError, ShapeError, ParameterError, count, instance
 from .._validate import seed as check_seed
-from ..errors import ControllerError
 from ..model.control import LAW_NAMES, LAW_TYPES, PD, Law
 from ..model.faults import RandomFault
+from ..model.own_law import NativeController
 from ..model.scenario import Scenario
 from ..model.vehicle import PARAM_NAMES
 from .montecarlo import MAX_THREADS
@@ -31,8 +32,8 @@ MAX_ROLLOUT_VALUES = 1 << 30
 
 
 class DivergedWarning(RuntimeWarning):
-    """Some of a plant's vehicles left the state bounds in a step: they are frozen where
-    they last were within them (see `Plant.diverged`)."""
+    """Some of a plant's vehicles left the state bounds in a step (or a rollout's law failed
+    them): they are frozen where they last were within them (see `Plant.diverged`)."""
 
 
 @dataclass(frozen=True)
@@ -85,13 +86,15 @@ class Plant:
 
     Vehicle i has its own uncertainty draw, current and drawn failure, exactly those of the
     run `simulate(scenario, seed=run_seed(seed, i))` and of run i of `monte_carlo(scenario,
-    runs=vehicles, seed=seed)`: stepped with the force a law gives, it follows that run to
-    the bit, whatever `threads`. Each `step` advances every vehicle by one control step
+    runs=vehicles, seed=seed)`: stepped with the force a memoryless law gives (the paper's
+    sliding mode, PD, your own law's batch), it follows that run to the bit, whatever
+    `threads`; a law with memory (an integral) does so through `rollout`. Each `step` advances every vehicle by one control step
     (`scenario.dt`) in the Rust core, the vehicles split over `threads` worker threads.
 
     `state`, `time`, `current`, `thrust`, `diverged` and `diverged_at` are read-only numpy
     views of the core's own buffers, updated in place by every step (no copy per step):
-    keep a reference, or copy them to keep a value.
+    keep a reference, or copy them to keep a value. One plant may be stepped from several
+    threads (the calls take turns); do not read its views while another thread steps it.
 
     Parameters
     ----------
@@ -123,7 +126,7 @@ class Plant:
     >>> for _ in range(100):
     ...     tau = law.force(plant.state, target=(0, 0, 90), current=plant.current)
     ...     _ = plant.step(tau)
-    >>> plant.time[0]
+    >>> float(plant.time[0])
     1.0
     >>> run = hauv.simulate(hauv.Scenario(duration=1.0), law, seed=hauv.run_seed(0, 2))
     >>> bool((run.state[-1] == plant.state[2]).all())
@@ -141,6 +144,9 @@ class Plant:
         self._n = count("vehicles", vehicles, 1, MAX_VEHICLES)
         self._threads = (os.cpu_count() or 1) if threads is None else count("threads", threads, 1, MAX_THREADS)
         self._seed = check_seed(seed)
+        # Held over filling the force buffer and the step it is read by, so that two threads
+        # stepping one plant take turns (the core's own lock covers only the step).
+        self._lock = threading.Lock()
         self._core = _hauv.PlantCore(self._spec, self._run_seeds(self._seed), self._threads)
         views = self._core.views()
         self._tau_in, self._thrust_in = views["tau"], views["thrust_command"]
@@ -156,7 +162,8 @@ class Plant:
     def _reset_bookkeeping(self) -> None:
         self._params = self._core.params(self._run_seeds(self._seed))
         self._params.flags.writeable = False
-        self._seen_diverged = int(np.count_nonzero(self._diverged))
+        self._seen_diverged = 0
+        self._check_diverged()  # a drawn model that cannot be simulated is diverged from the start
         self._vehicle_seeds = np.array(self._run_seeds(self._seed), dtype=np.uint64)
 
     # -- what the plant holds --------------------------------------------------------------
@@ -201,14 +208,16 @@ class Plant:
 
     @property
     def thrust(self) -> np.ndarray:
-        """(n, N) the command each thruster got in the last step (after allocation and the
-        limits), N, a read-only view."""
+        """(n, N) each thruster's command in the last step, N, a read-only view: the
+        allocator's (as `Run.thrust`; with ``"pinv"`` it may exceed the limits, which the
+        thrusters then clamp) or, after `step(thrust=...)`, yours clamped to the limits."""
         return self._thrust
 
     @property
     def diverged(self) -> np.ndarray:
         """(n,) bool: the vehicle's state left the bounds (or its drawn model could not be
-        simulated); it is frozen where it last was within them. A read-only view."""
+        simulated, or a rollout's law failed it); it is frozen where it last was within
+        them, its time stopped. A read-only view."""
         return self._diverged
 
     @property
@@ -232,8 +241,9 @@ class Plant:
         the plant's seed, so the same vehicles again). Returns the (n, 6) state view."""
         if seed is not None:
             self._seed = check_seed(seed)
-        self._core.reset(self._run_seeds(self._seed))
-        self._reset_bookkeeping()
+        with self._lock:
+            self._core.reset(self._run_seeds(self._seed))
+            self._reset_bookkeeping()
         return self._state
 
     def restart(self, vehicles, run_seeds) -> np.ndarray:
@@ -251,7 +261,8 @@ class Plant:
         if seeds.size and (seeds.min() < 0):
             raise ParameterError("run_seeds must be in [0, 2**64)")
         if rows.size:
-            self._core.restart(rows.tolist(), [int(s) for s in seeds])
+            with self._lock:
+                self._core.restart(rows.tolist(), [int(s) for s in seeds])
             self._vehicle_seeds[rows] = seeds.astype(np.uint64)
             params = self._params.copy()
             params[rows] = self._core.params([int(s) for s in seeds])
@@ -286,12 +297,13 @@ class Plant:
         if (tau is None) == (thrust is None):
             raise HauvTypeError("step takes a force tau (n, 3) or thrust=(n, N) commands: exactly one of them")
         if tau is not None:
-            np.copyto(self._tau_in, _rows("tau", tau, 3, self._n))
-            self._core.step(False)
+            given, buffer = _rows("tau", tau, 3, self._n), self._tau_in
         else:
-            np.copyto(self._thrust_in, _rows("thrust", thrust, self._thrust_in.shape[1], self._n))
-            self._core.step(True)
-        self._check_diverged()
+            given, buffer = _rows("thrust", thrust, self._thrust_in.shape[1], self._n), self._thrust_in
+        with self._lock:
+            np.copyto(buffer, given)
+            self._core.step(thrust is not None)
+            self._check_diverged()
         return self._state
 
     def _check_diverged(self) -> None:
@@ -300,7 +312,8 @@ class Plant:
             self._seen_diverged = now
             which = np.flatnonzero(self._diverged)
             warnings.warn(DivergedWarning(
-                f"{now} of {self._n} vehicles have diverged (left the state bounds) and are frozen: "
+                f"{now} of {self._n} vehicles have diverged (left the state bounds, or their law failed in a "
+                f"rollout: see PlantRollout.failures) and are frozen: "
                 f"vehicles {which[:10].tolist()}{' ...' if which.size > 10 else ''} at control steps "
                 f"{self._diverged_at[which[:10]].tolist()}"), stacklevel=3)
 
@@ -327,16 +340,15 @@ class Plant:
                                  f"{MAX_ROLLOUT_VALUES // (self._n * width) - 1} steps (8 GiB)")
         if not self._core.in_step():
             raise ParameterError("rollout needs every vehicle at the same time; some were restarted: reset first")
-        spec = controller._spec()
-        k0 = int(round(float(self._time[0]) / self._scenario.dt))
-        out = self._core.rollout(steps, spec)
-        self._check_diverged()
+        memory = getattr(controller, "memory", 0) if isinstance(controller, NativeController) else 0
+        if memory * self._n > MAX_ROLLOUT_VALUES:
+            raise ParameterError(f"a rollout of {self._n} vehicles cannot keep a NativeController's memory of "
+                                 f"{memory} doubles each (at most {MAX_ROLLOUT_VALUES} doubles in all)")
+        with self._lock:
+            out = self._core.rollout(steps, controller._spec())
+            self._check_diverged()
+        k0 = int(out["start_step"])
         failures = {int(row): (int(step), msg) for row, step, msg in out["failures"]}
-        if failures:
-            warnings.warn(ControllerError(
-                f"controller {controller!r} failed {len(failures)} of {self._n} vehicles (frozen from then on): "
-                + "; ".join(f"vehicle {r} at step {k}: {m}" for r, (k, m) in sorted(failures.items())[:3])),
-                stacklevel=2)
         return PlantRollout(t=np.arange(k0, k0 + steps + 1) * self._scenario.dt, state=out["state"], tau=out["tau"],
                             thrust=out["thrust"], current=out["current"], failures=failures)
 

@@ -90,7 +90,11 @@ class _Law(Described):
         integral: the law's integral state (the offset-free sliding mode's z, the
         super-twisting law's w; see `integrate`; default zeros, the state it starts from).
         Fastest with float64 numpy arrays on the nominal vehicle: those are read in place
-        and checked in Rust; anything else goes through the checks below."""
+        and checked in Rust; anything else goes through the checks below.
+
+        A batch: `state` (n, 6), `target` (3,) or (n, 3), `current` (2,) or (n, 2) give the
+        (n, 3) forces, each row the single-vehicle force to the bit (what a `hauv.Plant`
+        loop calls every step); a batch's law memory starts at zero (no `integral`)."""
         if vehicle is None:
             tau = self._nominal.force_fast(state, None if target is _ORIGIN else target,
                                            None if current is _STILL_WATER else current, integral)
@@ -112,8 +116,7 @@ class _Law(Described):
                                  "(hauv.Plant.rollout steps a law with memory)")
         x = _batch("state", state, 6, None)
         n = x.shape[0]
-        law = self._nominal if vehicle is None else self.bind(vehicle)
-        return law.force_rows(x, _batch("target", target, 3, n), _batch("current", current, 2, n))
+        return self.bind(vehicle).force_rows(x, _batch("target", target, 3, n), _batch("current", current, 2, n))
 
     def integrate(self, integral, state, target=(0.0, 0.0, 0.0), dt: float = 0.01, saturated: bool = False) -> np.ndarray:
         """The law's integral state after one control step of dt s at `state`, as the kernel
