@@ -131,7 +131,8 @@ def test_bad_steps_are_refused(kw, err):
 
 
 @pytest.mark.parametrize("kw, err", [
-    ({"vehicles": 0}, hauv.ParameterError), ({"vehicles": True}, hauv.HauvTypeError),
+    ({"vehicles": 0}, hauv.ParameterError), ({"vehicles": 1_000_001}, hauv.ParameterError),
+    ({"vehicles": True}, hauv.HauvTypeError),
     ({"vehicles": 2.0}, hauv.HauvTypeError), ({"seed": -1}, hauv.ParameterError),
     ({"threads": 0}, hauv.ParameterError), ({"allocation": "magic"}, hauv.ChoiceError),
     ({"scenario": "paper"}, hauv.HauvTypeError),

@@ -24,11 +24,14 @@ from ..model.vehicle import PARAM_NAMES
 from .montecarlo import MAX_THREADS
 from .simulation import run_spec
 
-#: The most vehicles one plant holds (about 1 GiB of buffers at 8 thrusters).
-MAX_VEHICLES = 10_000_000
+#: The most vehicles one plant holds: a vehicle costs about 3.5 kB (its lane of a pack,
+#: mostly its current's buffered normals, and its rows of the shared arrays; measured: 730 MB
+#: for 200 000), so a million take about 3.5 GB.
+MAX_VEHICLES = 1_000_000
 
-#: The most numbers a rollout returns (8 GiB of float64); refused beyond.
-MAX_ROLLOUT_VALUES = 1 << 30
+#: The most numbers a rollout returns (4 GiB of float64; twice that at its peak, while the
+#: workers' parts are assembled); refused beyond.
+MAX_ROLLOUT_VALUES = 1 << 29
 
 
 class DivergedWarning(RuntimeWarning):
@@ -102,7 +105,7 @@ class Plant:
         The vehicle, thrusters, current, start, target and uncertainty (default
         `hauv.Scenario()`). Its duration is not a limit: a plant steps as long as you do.
     vehicles : int
-        How many vehicles, 1 to 10 000 000.
+        How many vehicles, 1 to 1 000 000 (about 3.5 kB each).
     seed : int
         The sweep seed; vehicle i is the run of `run_seed(seed, i)`.
     allocation : str
@@ -337,7 +340,7 @@ class Plant:
         width = 6 + 3 + 2 + self._thrust.shape[1]
         if (steps + 1) * self._n * width > MAX_ROLLOUT_VALUES:
             raise ParameterError(f"steps = {steps} is invalid: a rollout of {self._n} vehicles keeps at most "
-                                 f"{MAX_ROLLOUT_VALUES // (self._n * width) - 1} steps (8 GiB)")
+                                 f"{MAX_ROLLOUT_VALUES // (self._n * width) - 1} steps (4 GiB)")
         if not self._core.in_step():
             raise ParameterError("rollout needs every vehicle at the same time; some were restarted: reset first")
         memory = getattr(controller, "memory", 0) if isinstance(controller, NativeController) else 0
