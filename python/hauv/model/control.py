@@ -40,10 +40,22 @@ def _state_and_target(state, target) -> tuple[list, list]:
     return [*x[:2], angle_rad("state heading psi", x[2]), *x[3:]], [t[0], t[1], angle_rad("target heading", math.radians(t[2]))]
 
 
+def _is_batch(state) -> bool:
+    """Whether `force` was given a batch of states: a 2-D array, or a list or tuple of rows
+    (told apart without converting it, since a ragged list does not convert)."""
+    if isinstance(state, np.ndarray):
+        return state.ndim == 2
+    return isinstance(state, (list, tuple)) and len(state) > 0 and isinstance(state[0], (list, tuple, np.ndarray))
+
+
 def _batch(name: str, value, width: int, n: Optional[int]) -> np.ndarray:
     """`value` as a C-contiguous float64 (n, width) array of real numbers (a bool, complex or
-    string array is refused, not converted); a (width,) row is repeated for each of n."""
-    a = np.asarray(value)
+    string array is refused, not converted; so is an empty batch); a (width,) row is
+    repeated for each of n."""
+    try:
+        a = np.asarray(value)
+    except ValueError as exc:  # a ragged list
+        raise ShapeError(f"{name} must be an array of shape (n, {width}), got rows of different lengths") from exc
     if a.dtype.kind not in "fiu":
         raise HauvTypeError(f"{name} must be an array of real numbers, got dtype {a.dtype}")
     if n is not None and a.shape == (width,):
@@ -51,6 +63,8 @@ def _batch(name: str, value, width: int, n: Optional[int]) -> np.ndarray:
     if a.ndim != 2 or a.shape[1] != width or (n is not None and a.shape[0] != n):
         want = f"(n, {width})" if n is None else f"({n}, {width}) or ({width},)"
         raise ShapeError(f"{name} must have shape {want}, got {a.shape}")
+    if a.shape[0] == 0:
+        raise ShapeError(f"{name} must have at least one row, got shape {a.shape}")
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
@@ -100,7 +114,7 @@ class _Law(Described):
                                            None if current is _STILL_WATER else current, integral)
             if tau is not None:
                 return tau
-        if np.ndim(state) == 2:
+        if _is_batch(state):
             return self._force_rows(state, target, current, vehicle, integral)
         law = self.bind(vehicle)
         x, t = _state_and_target(state, target)
