@@ -160,6 +160,61 @@ def test_only_the_runs_whose_force_is_not_finite_fail_and_where():
                                atol=1e-9)
 
 
+class RaiseBeyond(NanBeyond):
+    """NanBeyond, but raising for its whole batch as soon as one vehicle is beyond the edge."""
+
+    def force(self, t, state, target, current):
+        tau = super().force(t, state, target, current)
+        if np.isnan(tau).any():
+            raise RuntimeError("beyond the edge")
+        return tau
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_raise_fails_only_the_runs_that_raise_alone(threads):
+    """A raise fails its whole batch; the batch is run again in halves until only the runs
+    that raise on their own fail: the same runs, at the same steps, as NaN for their rows,
+    and every other run is PD's, to the bit, on any thread count."""
+    sc = hauv.Scenario(duration=8.0)
+    ref = hauv.monte_carlo(sc, runs=16, controller=hauv.PD(), keep_every=1, progress=False, threads=1)
+    edge = float(np.median(ref.states[:, :-1, 0].max(axis=1)))
+    nan = hauv.monte_carlo(sc, runs=16, controller=NanBeyond(edge), progress=False, threads=1)
+    res = hauv.monte_carlo(sc, runs=16, controller=RaiseBeyond(edge), progress=False, threads=threads)
+    np.testing.assert_array_equal(res.metrics["failed"], nan.metrics["failed"])
+    assert 0 < res.metrics["failed"].sum() < 16
+    for i, message in res.failures.items():
+        step = nan.failures[i].split(" (")[0]
+        assert message.startswith(step) and message.endswith("RuntimeError: beyond the edge")
+    ok = ~res.metrics["failed"]
+    py_pd = hauv.monte_carlo(sc, runs=16, controller=reference.PythonPD(), progress=False, threads=1)
+    for name in hauv.METRIC_NAMES:
+        np.testing.assert_array_equal(res.metrics[name][ok], py_pd.metrics[name][ok], err_msg=name)
+
+
+class Interrupting(hauv.Controller):
+    """PD that raises `kind` (KeyboardInterrupt, SystemExit) at t = 0.5 s."""
+
+    def __init__(self, kind):
+        self.kind, self.pd = kind, reference.PythonPD()
+
+    def force(self, t, state, target, current):
+        if self.kind is not None and t >= 0.5:
+            raise self.kind()
+        return self.pd.force(t, state, target, current)
+
+
+@pytest.mark.parametrize("kind", [KeyboardInterrupt, SystemExit])
+def test_ctrl_c_inside_a_law_stops_the_run_and_is_raised_again(kind):
+    law = Interrupting(kind)
+    with pytest.raises(kind):
+        hauv.simulate(SHORT, controller=law, seed=1)
+    with pytest.raises(kind):
+        hauv.monte_carlo(SHORT, runs=20, controller=law, progress=False, threads=2)
+    law.kind = None  # the same law, no longer interrupting, runs as PD
+    assert hauv.simulate(SHORT, controller=law, seed=1).metrics["max_position_error_m"] >= 0
+
+
+
 def test_compare_runs_an_own_law_on_the_builtins_draws():
     cmp = hauv.compare(SHORT, {"mine": reference.PythonPD(), "pd": hauv.PD(), "smc": hauv.SlidingMode()},
                        runs=16, progress=False)

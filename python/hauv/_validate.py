@@ -130,6 +130,35 @@ def vector(name: str, value: Any, n: int) -> np.ndarray:
     return arr
 
 
+def rows(name: str, value: Any, width: int, n: Optional[int] = None, *, repeat: bool = False,
+         finite: bool = True) -> np.ndarray:
+    """`value` as a C-contiguous float64 (n, width) array, one row per vehicle: the batched
+    entry points' one check.
+
+    A bool, complex or string array is refused, not converted; so are an empty batch and a
+    ragged list. `n` None takes any number of rows; with `repeat`, a (width,) row stands for
+    each of n. With `finite`, a row that is not finite is refused and named. A float64 array
+    that is already C-contiguous is returned as it is (no copy: a plant's step reads it)."""
+    if isinstance(value, np.ndarray) and value.dtype.kind in "fiu":
+        a = value
+    else:
+        a = _real_array(name, value)
+    if repeat and n is not None and a.shape == (width,):
+        a = np.broadcast_to(a, (n, width))
+    if a.ndim != 2 or a.shape[1] != width or (n is not None and a.shape[0] != n):
+        rows_wanted = "n" if n is None else str(n)
+        want = f"({rows_wanted}, {width})" + (f" or ({width},)" if repeat else "")
+        raise ShapeError(f"{name} must have shape {want}, got {a.shape}")
+    if a.shape[0] == 0:
+        raise ShapeError(f"{name} must have at least one row, got shape {a.shape}")
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if finite and not np.isfinite(a).all():
+        bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
+        raise ParameterError(f"{name} is invalid: rows {bad[:10].tolist()}{' ...' if bad.size > 10 else ''} "
+                             "are not finite")
+    return a
+
+
 def triple(name: str, value: Any) -> tuple[float, float, float]:
     """A per-axis gain: a scalar applies to every axis."""
     arr = _real_array(name, value)

@@ -65,6 +65,8 @@ impl Decimated {
 
 impl Observer for Decimated {
     fn start(&mut self, state: &Vector6<f64>) {
+        self.step = 0;
+        self.states.clear();
         self.states.extend_from_slice(state.as_slice());
     }
 

@@ -594,7 +594,8 @@ enum RolloutLaw<'f> {
     /// A built-in law evaluated row by row on f64, with its memory (the three numbers a
     /// caller's loop keeps) stepped as the kernel steps it: the same operations as in lanes,
     /// so the same bits.
-    Rows { spec: ControllerSpec, memory: Vec<Vector3<f64>> },
+    /// `states` holds each row's state at the step's start, for the memory's update after it.
+    Rows { spec: ControllerSpec, memory: Vec<Vector3<f64>>, states: Vec<Vector6<f64>> },
     Batched(Box<dyn BatchLaw + 'f>),
     /// The batched law could not be made: every row fails at the first step.
     Refused(String),
@@ -626,33 +627,33 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
     }
     let mut law = match law {
         None => RolloutLaw::Caller,
-        Some(Law::Builtin(spec)) => RolloutLaw::Rows { spec: *spec, memory: vec![Vector3::zeros(); m] },
+        Some(Law::Builtin(spec)) => {
+            RolloutLaw::Rows { spec: *spec, memory: vec![Vector3::zeros(); m], states: vec![Vector6::zeros(); m] }
+        }
         Some(Law::Batched(f)) => match f.make(m, dt) {
             Ok(l) => RolloutLaw::Batched(l),
             Err(message) => RolloutLaw::Refused(message),
         },
     };
+    // A caller's step (no law) allocates nothing here: these are empty without records.
     let target: Vec<f64> = if records { cl.scenario.target.as_slice().repeat(m) } else { Vec::new() };
-    let t_mat: SMatrix<f64, 3, N> = *cl.allocation.for_n::<N>().matrix();
-    let nominal = cl.nominal.plant();
     let mut failed: Vec<Option<LawFailure>> = vec![None; if records { m } else { 0 }];
-    let before = |v: &RowViews<'_>, r: usize| Vector6::from_column_slice(&v.state[6 * r..6 * r + 6]);
     // Every pack is at the same step (a rollout needs the vehicles in step).
     let k0 = slots.first().map_or(0, |s| s.run.k);
     out.start_step = k0;
-    let mut states: Vec<Vector6<f64>> = Vec::new();
     for k in 0..steps {
         let t = (k0 + k) as f64 * dt;
         let mut answer: std::result::Result<(), String> = Ok(());
         match &mut law {
             RolloutLaw::Caller => {}
-            RolloutLaw::Rows { spec, memory } => {
+            RolloutLaw::Rows { spec, memory, states } => {
+                let nominal = cl.nominal.plant();
                 for r in 0..m {
+                    states[r] = Vector6::from_column_slice(&v.state[6 * r..6 * r + 6]);
                     let vc = Vector2::new(v.current[2 * r], v.current[2 * r + 1]);
-                    let tau = spec.force_with(nominal, &memory[r], &before(v, r), &cl.scenario.target, &vc);
+                    let tau = spec.force_with(nominal, &memory[r], &states[r], &cl.scenario.target, &vc);
                     v.tau[3 * r..3 * r + 3].copy_from_slice(tau.as_slice());
                 }
-                states = (0..m).map(|r| before(v, r)).collect();
             }
             RolloutLaw::Batched(l) => answer = l.force(t, v.state, &target, v.current, v.tau),
             RolloutLaw::Refused(message) => answer = Err(message.clone()),
@@ -673,7 +674,7 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
                     }
                 };
                 if let Some(message) = message {
-                    failed[r] = Some(LawFailure { step: k, message });
+                    failed[r] = Some(LawFailure { step: k, message, whole_batch: answer.is_err() });
                     stop_row(slots, rows.start + r);
                     // Frozen from here on, as a diverged vehicle is (reported with it).
                     v.diverged[r] = true;
@@ -691,7 +692,8 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
             let applied = s.run.step_input(&mut s.x, &s.vc, &input);
             after_step(s, &applied, v);
         }
-        if let RolloutLaw::Rows { spec, memory } = &mut law {
+        if let RolloutLaw::Rows { spec, memory, states } = &mut law {
+            let t_mat: SMatrix<f64, 3, N> = *cl.allocation.for_n::<N>().matrix();
             for r in 0..m {
                 let tau = Vector3::from_column_slice(&v.tau[3 * r..3 * r + 3]);
                 let u = SVector::<f64, N>::from_column_slice(&v.thrust[N * r..N * r + N]);

@@ -90,6 +90,8 @@ pub trait Observer {
     /// Whether `step` wants to be called; an observer that keeps nothing spares the
     /// kernel the per-lane extraction of every step.
     const RECORDS: bool = true;
+    /// A run starts at `state`. It may start again (a batch whose law raised is run again in
+    /// halves, see [`ClosedLoop::run_lanes_on`]): an observer then drops what it kept of it.
     fn start(&mut self, _state: &Vector6<f64>) {}
     fn step(&mut self, _rec: &StepRecord<'_>) {}
     /// Asked every [`POLL_STEPS`] steps; `false` ends the runs there, marked `interrupted`
@@ -258,15 +260,42 @@ impl ClosedLoop {
     pub fn run_lanes_on<O: Observer>(&self, simd: Simd, seeds: &[u64], obs: &mut [O]) -> Vec<RunSummary> {
         assert_eq!(obs.len(), seeds.len());
         let simd = simd.resolved();
-        let size = match self.controller {
-            Law::Builtin(_) => simd.lanes(),
-            Law::Batched(_) => seeds.len().max(1),
-        };
-        seeds
-            .chunks(size)
-            .zip(obs.chunks_mut(size))
-            .flat_map(|(s, o)| self.run_pack(simd, s, &mut Pack(o)))
-            .collect()
+        match &self.controller {
+            Law::Builtin(_) => {
+                let size = simd.lanes();
+                seeds.chunks(size).zip(obs.chunks_mut(size)).flat_map(|(s, o)| self.run_pack(simd, s, &mut Pack(o))).collect()
+            }
+            Law::Batched(factory) => self.run_batched(simd, factory.as_ref(), seeds, obs),
+        }
+    }
+
+    /// One batch under a batched law. A law that raises fails every run of its batch still
+    /// going, though one run's state may be all it could not handle; so such a batch runs
+    /// again in two halves, and so on down to single runs, until only the runs whose law
+    /// raises on their own are reported failed. Rows are independent, so a run's numbers do
+    /// not depend on its batch: a run retried is the run it would have been. The halves cost
+    /// about twice the batch for one bad run, at most log2(batch) times it.
+    fn run_batched<O: Observer>(
+        &self,
+        simd: Simd,
+        factory: &dyn BatchLawFactory,
+        seeds: &[u64],
+        obs: &mut [O],
+    ) -> Vec<RunSummary> {
+        if seeds.is_empty() {
+            return Vec::new();
+        }
+        let out = self.run_pack(simd, seeds, &mut Pack(obs));
+        let raised = out.iter().any(|r| r.law_failure.as_ref().is_some_and(|f| f.whole_batch));
+        // Not after an interruption, or once the law asked to stop (Ctrl-C inside it).
+        if seeds.len() == 1 || !raised || out.iter().any(|r| r.interrupted) || factory.cancelled() {
+            return out;
+        }
+        let half = seeds.len() / 2;
+        let ((s1, s2), (o1, o2)) = (seeds.split_at(half), obs.split_at_mut(half));
+        let mut out = self.run_batched(simd, factory, s1, o1);
+        out.extend(self.run_batched(simd, factory, s2, o2));
+        out
     }
 
     /// How many of `runs` runs a sweep on `threads` threads hands one task: a pack for a
@@ -375,7 +404,7 @@ impl ClosedLoop {
                 let x = &mut xs[p];
                 match &answer {
                     Err(message) => {
-                        let failure = LawFailure { step: k, message: message.as_str().into() };
+                        let failure = LawFailure { step: k, message: message.as_str().into(), whole_batch: true };
                         for i in (0..pack.runs).filter(|&i| pack.fail(x, i)) {
                             failures[p * L + i] = Some(failure.clone());
                         }
@@ -385,7 +414,7 @@ impl ClosedLoop {
                             let row = &io.tau[3 * (p * L + i)..3 * (p * L + i) + 3];
                             let message = format!("the law's force for this run is not finite: {row:?}");
                             if pack.fail(x, i) {
-                                failures[p * L + i] = Some(LawFailure { step: k, message: message.into() });
+                                failures[p * L + i] = Some(LawFailure { step: k, message: message.into(), whole_batch: false });
                             }
                         }
                     }
@@ -418,6 +447,9 @@ impl ClosedLoop {
 pub struct LawFailure {
     pub step: usize,
     pub message: std::sync::Arc<str>,
+    /// The law raised for its whole batch (rather than answering this run's row with a
+    /// non-finite force).
+    pub whole_batch: bool,
 }
 
 /// A control law evaluated for a whole batch of vehicles at once, once per control step:
@@ -448,6 +480,12 @@ pub trait BatchLawFactory: Send + Sync {
     /// whole packs of `lanes` (large batches amortise the call).
     fn batch_size(&self, runs: usize, threads: usize, lanes: usize) -> usize {
         runs.div_ceil(threads.max(1)).div_ceil(lanes).max(1) * lanes
+    }
+
+    /// The law asked that no more runs be tried (it saw Ctrl-C): a batch it failed is not
+    /// run again in halves.
+    fn cancelled(&self) -> bool {
+        false
     }
 }
 
@@ -945,6 +983,9 @@ impl Trajectory {
 
 impl Observer for Trajectory {
     fn start(&mut self, state: &Vector6<f64>) {
+        for v in [&mut self.t, &mut self.state, &mut self.tau, &mut self.thrust, &mut self.thrust_actual, &mut self.current] {
+            v.clear();
+        }
         self.t.push(0.0);
         self.state.extend_from_slice(state.as_slice());
     }
@@ -1181,12 +1222,23 @@ mod tests {
         println!("bit-identical on {ran:?}; this CPU's best is {:?}", Simd::best());
     }
 
+    /// How [`RowPd`] fails, at control step `.0`.
+    #[derive(Clone, Copy)]
+    enum Fail {
+        /// It raises, whatever its batch.
+        Raise(usize),
+        /// It answers NaN for row `.1` of its batch.
+        NanRow(usize, usize),
+        /// It raises when a row of its batch is the state `.1` (one run's, to the bit).
+        RaiseOn(usize, [f64; 6]),
+    }
+
     /// PD written as a batch law over flat rows, as a law from outside the crate would be;
-    /// `fail` makes it raise at a step (`None` row) or answer NaN for one row there.
+    /// `fail` makes it fail at a step.
     struct RowPd {
         pd: Pd,
         model: Plant<f64>,
-        fail: Option<(usize, Option<usize>)>,
+        fail: Option<Fail>,
         dt: f64,
     }
 
@@ -1204,17 +1256,20 @@ mod tests {
                 tau[3 * r..3 * r + 3].copy_from_slice(f.as_slice());
             }
             match self.fail {
-                Some((at, None)) if at == step => Err("boom".into()),
-                Some((at, Some(row))) if at == step && row < x.len() / 6 => {
+                Some(Fail::Raise(at)) if at == step => Err("boom".into()),
+                Some(Fail::NanRow(at, row)) if at == step && row < x.len() / 6 => {
                     tau[3 * row + 1] = f64::NAN;
                     Ok(())
+                }
+                Some(Fail::RaiseOn(at, bad)) if at == step && x.chunks(6).any(|row| row == bad) => {
+                    Err("that state".into())
                 }
                 _ => Ok(()),
             }
         }
     }
 
-    struct RowPdLaw(Option<(usize, Option<usize>)>);
+    struct RowPdLaw(Option<Fail>);
 
     impl BatchLawFactory for RowPdLaw {
         fn make(&self, _n: usize, dt: f64) -> std::result::Result<Box<dyn BatchLaw + '_>, String> {
@@ -1279,7 +1334,7 @@ mod tests {
             cl.run_lanes(&seeds, &mut vec![(); seeds.len()])
         };
         // NaN for run 9 at step 7: that run fails there; every other run is unchanged.
-        let out = with((7, Some(9)));
+        let out = with(Fail::NanRow(7, 9));
         for (i, r) in out.iter().enumerate() {
             if i == 9 {
                 let f = r.law_failure.as_ref().unwrap();
@@ -1290,10 +1345,31 @@ mod tests {
                 assert!(r.law_failure.is_none());
             }
         }
-        // Raising at step 12 fails the whole batch there.
-        for r in with((12, None)) {
+        // Raising at step 12 for every batch fails every run there (each was tried alone).
+        for r in with(Fail::Raise(12)) {
             let f = r.law_failure.unwrap();
-            assert_eq!((f.step, r.steps, &*f.message), (12, 12, "boom"));
+            assert_eq!((f.step, r.steps, &*f.message, f.whole_batch), (12, 12, "boom", true));
+        }
+        // Raising at step 12 only for a batch that holds run 4's state: the batch is run
+        // again in halves, so run 4 alone fails and every other run is its own run, bits and
+        // trajectory (the observers kept only the last try).
+        let mut traj = Trajectory::default();
+        builtin.run(seeds[4], &mut traj);
+        let bad: [f64; 6] = traj.state[6 * 12..6 * 13].try_into().unwrap();
+        let mut cl = builtin.clone();
+        cl.controller = Law::Batched(std::sync::Arc::new(RowPdLaw(Some(Fail::RaiseOn(12, bad)))));
+        let mut trajs: Vec<Trajectory> = seeds.iter().map(|_| Trajectory::default()).collect();
+        let out = cl.run_lanes(&seeds, &mut trajs);
+        for (i, r) in out.iter().enumerate() {
+            if i == 4 {
+                let f = r.law_failure.as_ref().unwrap();
+                assert_eq!((f.step, r.steps, &*f.message), (12, 12, "that state"));
+            } else {
+                assert_eq!(bits(r), bits(&reference[i]), "run {i}");
+                let mut alone = Trajectory::default();
+                builtin.run(seeds[i], &mut alone);
+                assert_eq!((&trajs[i].t, &trajs[i].state), (&alone.t, &alone.state), "run {i}");
+            }
         }
     }
 

@@ -16,6 +16,22 @@ pub fn fixed<const N: usize>(name: &'static str, v: &[f64]) -> PyResult<[f64; N]
     Ok(arr)
 }
 
+/// The rows of an (n, width) float64 array, row-major in one vector, or the `ShapeError` that
+/// names `name` and what was `expected` (the batched entry points' one shape check).
+pub fn rows_of(
+    name: &'static str,
+    a: &numpy::PyReadonlyArray2<'_, f64>,
+    n: usize,
+    width: usize,
+    expected: &'static str,
+) -> PyResult<Vec<f64>> {
+    let a = a.as_array();
+    if a.shape() != [n, width] {
+        return Err(to_py(HauvError::Shape { name, expected, got: format!("{:?}", a.shape()) }));
+    }
+    Ok(a.iter().copied().collect())
+}
+
 /// One row of finite values (its length is checked by the caller).
 pub fn finite_row(name: &'static str, row: Vec<f64>) -> PyResult<Vec<f64>> {
     finite(name, &row)?;

@@ -7,7 +7,7 @@ use hauv_core::{BatchLaw, BatchLawFactory, Law};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 /// A law from outside the core, for the `controller` entry of a run spec: built in Python by
 /// `hauv.Controller._spec()` or `hauv.NativeController._spec()`.
@@ -15,6 +15,8 @@ use std::sync::Arc;
 #[derive(Clone)]
 pub struct BatchedLaw {
     factory: Arc<dyn BatchLawFactory>,
+    /// The same factory when it is a Python law, for the interruption it may hold.
+    python: Option<Arc<PythonLaw>>,
     /// How to rebuild it elsewhere (a Dask worker): `("python", make)`; a native law's
     /// address means nothing in another process, so it has none.
     reduce: Option<Arc<Py<PyAny>>>,
@@ -23,6 +25,13 @@ pub struct BatchedLaw {
 impl BatchedLaw {
     pub fn law(&self) -> Law {
         Law::Batched(self.factory.clone())
+    }
+
+    /// The `KeyboardInterrupt` (or other exception that is not an `Exception`, as
+    /// `SystemExit`) that the Python law raised during the last run, to be raised again by the
+    /// caller once the run is over, as Python would have. It is taken: the next run starts clear.
+    pub fn take_interrupt(&self) -> Option<PyErr> {
+        self.python.as_ref().and_then(|p| p.interrupt.lock().unwrap_or_else(|e| e.into_inner()).take())
     }
 }
 
@@ -33,7 +42,8 @@ impl BatchedLaw {
     #[staticmethod]
     fn python(make: Bound<'_, PyAny>) -> Self {
         let reduce = Some(Arc::new(make.clone().unbind()));
-        Self { factory: Arc::new(PythonLaw { make: make.unbind() }), reduce }
+        let law = Arc::new(PythonLaw { make: make.unbind(), interrupt: Mutex::new(None) });
+        Self { factory: law.clone(), python: Some(law), reduce }
     }
 
     /// A compiled law at `address` with the signature `hauv.NATIVE_CONTROLLER_SIGNATURE`,
@@ -43,7 +53,7 @@ impl BatchedLaw {
     #[staticmethod]
     fn native(address: usize, memory: usize, user: usize) -> PyResult<Self> {
         let f = native::function(address)?;
-        Ok(Self { factory: Arc::new(NativeLaw { f, memory, user }), reduce: None })
+        Ok(Self { factory: Arc::new(NativeLaw { f, memory, user }), python: None, reduce: None })
     }
 
     /// One call of the law on a fresh batch of the rows given, its memory at its start:
@@ -58,15 +68,9 @@ impl BatchedLaw {
         dt: f64,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let n = state.shape()[0];
-        let rows = |a: &PyReadonlyArray2<'py, f64>, name: &'static str, cols: usize| -> PyResult<Vec<f64>> {
-            if a.shape() != [n, cols] {
-                return Err(crate::errors::to_py(hauv_core::HauvError::Shape {
-                    name,
-                    expected: "(n, 6), (n, 3) and (n, 2) float64 for state, target and current, the same n",
-                    got: format!("{:?}", a.shape()),
-                }));
-            }
-            Ok(a.as_array().iter().copied().collect())
+        const EXPECTED: &str = "(n, 6), (n, 3) and (n, 2) float64 for state, target and current, the same n";
+        let rows = |a: &PyReadonlyArray2<'py, f64>, name: &'static str, cols: usize| {
+            crate::convert::rows_of(name, a, n, cols, EXPECTED)
         };
         let (s, g, c) = (rows(&state, "state", 6)?, rows(&target, "target", 3)?, rows(&current, "current", 2)?);
         let factory = self.factory.clone();
@@ -77,7 +81,7 @@ impl BatchedLaw {
                 law.force(t, &s, &g, &c, &mut tau)?;
                 Ok(tau)
             })
-            .map_err(crate::errors::controller_error)?;
+            .map_err(|message| self.take_interrupt().unwrap_or_else(|| crate::errors::controller_error(message)))?;
         numpy::ndarray::Array2::from_shape_vec((n, 3), tau)
             .map(|a| numpy::IntoPyArray::into_pyarray(a, py))
             .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))
@@ -98,32 +102,51 @@ impl BatchedLaw {
 }
 
 /// A Python law's factory.
-struct PythonLaw {
+pub struct PythonLaw {
     make: Py<PyAny>,
+    /// A `KeyboardInterrupt` (Ctrl-C reaches a law called on Python's main thread, as in
+    /// `simulate`) or `SystemExit` raised inside the law: not a failure of the law but the
+    /// user stopping the run, so it is kept to be raised again, and no more runs are tried.
+    interrupt: Mutex<Option<PyErr>>,
 }
 
 /// A Python law for one batch: its bound `force`.
-struct PythonBatch {
+struct PythonBatch<'a> {
+    law: &'a PythonLaw,
     force: Py<PyAny>,
     n: usize,
 }
 
-/// A Python exception as the message of a failed run: its type and text.
-fn message(py: Python<'_>, e: &PyErr) -> String {
-    let kind = e.get_type(py).name().map_or_else(|_| "exception".to_string(), |n| n.to_string());
-    format!("{kind}: {}", e.value(py))
+impl PythonLaw {
+    /// A Python exception as the message of a failed run (its type and text); one that is not
+    /// an `Exception` is kept as the interruption.
+    fn failed(&self, py: Python<'_>, e: PyErr) -> String {
+        let kind = e.get_type(py).name().map_or_else(|_| "exception".to_string(), |n| n.to_string());
+        let text = format!("{kind}: {}", e.value(py));
+        if !e.is_instance_of::<pyo3::exceptions::PyException>(py) {
+            self.interrupt.lock().unwrap_or_else(|e| e.into_inner()).get_or_insert(e);
+        }
+        text
+    }
 }
 
 impl BatchLawFactory for PythonLaw {
     fn make(&self, n: usize, dt: f64) -> Result<Box<dyn BatchLaw + '_>, String> {
+        if self.cancelled() {
+            return Err("interrupted".into());
+        }
         Python::attach(|py| {
-            let force = self.make.bind(py).call1((n, dt)).map_err(|e| message(py, &e))?;
-            Ok(Box::new(PythonBatch { force: force.unbind(), n }) as Box<dyn BatchLaw>)
+            let force = self.make.bind(py).call1((n, dt)).map_err(|e| self.failed(py, e))?;
+            Ok(Box::new(PythonBatch { law: self, force: force.unbind(), n }) as Box<dyn BatchLaw>)
         })
+    }
+
+    fn cancelled(&self) -> bool {
+        self.interrupt.lock().unwrap_or_else(|e| e.into_inner()).is_some()
     }
 }
 
-impl BatchLaw for PythonBatch {
+impl BatchLaw for PythonBatch<'_> {
     fn force(&mut self, t: f64, state: &[f64], target: &[f64], current: &[f64], tau: &mut [f64]) -> Result<(), String> {
         Python::attach(|py| {
             let n = self.n;
@@ -131,7 +154,7 @@ impl BatchLaw for PythonBatch {
             let call = || -> PyResult<Bound<'_, PyAny>> {
                 self.force.bind(py).call1((t, rows(state, 6)?, rows(target, 3)?, rows(current, 2)?))
             };
-            let out = call().map_err(|e| message(py, &e))?;
+            let out = call().map_err(|e| self.law.failed(py, e))?;
             let wrong = |what: String| {
                 format!("the law's force must return a float64 numpy array of shape ({n}, 3), got {what}")
             };

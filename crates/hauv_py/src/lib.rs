@@ -8,7 +8,7 @@ mod laws;
 mod plant;
 mod spec;
 
-use convert::{finite_array, finite_array_or, finite_row, fixed, vector3};
+use convert::{finite_array, finite_array_or, finite_row, fixed, rows_of, vector3};
 use errors::to_py;
 use hauv_core::describe::ModelInfo;
 use hauv_core::error::MAX_ANGLE;
@@ -124,15 +124,12 @@ impl ControlLaw {
         targets: PyReadonlyArray2<'py, f64>,
         currents: PyReadonlyArray2<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (s, t, c) = (states.as_array(), targets.as_array(), currents.as_array());
-        let n = s.shape()[0];
-        for (name, a, w, expected) in [("state", &s, 6, "(n, 6)"), ("target", &t, 3, "(n, 3) or (3,)"), ("current", &c, 2, "(n, 2) or (2,)")] {
-            if a.shape() != [n, w] {
-                return Err(to_py(hauv_core::HauvError::Shape { name, expected, got: format!("{:?}", a.shape()) }));
-            }
-        }
-        let rows = |a: &numpy::ndarray::ArrayView2<'_, f64>| -> Vec<f64> { a.iter().copied().collect() };
-        let (s, mut t, c) = (rows(&s), rows(&t), rows(&c));
+        let n = states.shape()[0];
+        let (s, mut t, c) = (
+            rows_of("state", &states, n, 6, "(n, 6)")?,
+            rows_of("target", &targets, n, 3, "(n, 3) or (3,)")?,
+            rows_of("current", &currents, n, 2, "(n, 2) or (2,)")?,
+        );
         for i in 0..n {
             // As Python's math.radians, so the batch sees the kernel's heading to the bit.
             t[3 * i + 2] *= std::f64::consts::PI / 180.0;
@@ -194,21 +191,12 @@ impl ControlLaw {
             return Ok(None);
         }
         let n = states.shape()[0];
-        let rows =
-            |name: &'static str, a: &PyReadonlyArray2<'py, f64>, width: usize, expected: &'static str| {
-                let a = a.as_array();
-                if a.shape() != [n, width] {
-                    return Err(to_py(hauv_core::HauvError::Shape {
-                        name,
-                        expected,
-                        got: format!("{:?}", a.shape()),
-                    }));
-                }
-                a.rows()
-                    .into_iter()
-                    .map(|row| finite_row(name, row.to_vec()))
-                    .collect::<PyResult<Vec<Vec<f64>>>>()
-            };
+        let rows = |name: &'static str, a: &PyReadonlyArray2<'py, f64>, width: usize, expected: &'static str| {
+            rows_of(name, a, n, width, expected)?
+                .chunks(width)
+                .map(|row| finite_row(name, row.to_vec()))
+                .collect::<PyResult<Vec<Vec<f64>>>>()
+        };
         let plants: Vec<Vehicle> = rows("plants", &plants, 15, "(n, 15)")?
             .iter()
             .map(|p| convert::vehicle(p))
@@ -461,7 +449,7 @@ fn simulate<'py>(py: Python<'py>, spec: spec::RunSpec, seed: u64) -> PyResult<Bo
         let summary = cl.run(seed, &mut watched);
         (summary, watched)
     });
-    if let Some(e) = watched.error {
+    if let Some(e) = watched.error.or_else(|| spec.take_interrupt()) {
         return Err(e);
     }
     let traj = watched.traj;
@@ -531,6 +519,9 @@ fn monte_carlo<'py>(
             }
         } else {
             summaries.extend(py.detach(|| pool.install(|| sweep(&cl, chunk))));
+        }
+        if let Some(e) = spec.take_interrupt() {
+            return Err(e);
         }
         py.check_signals()?;
         if let Some(cb) = &progress {

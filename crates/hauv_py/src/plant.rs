@@ -89,6 +89,9 @@ impl PlantCore {
             let (n, k) = (r.buffers().vehicles, r.buffers().thrusters);
             r.rollout(steps, &law).map(|out| (out, n, k))
         })?;
+        if let Some(e) = controller.take_interrupt() {
+            return Err(e);
+        }
         let out = PyDict::new(py);
         let shaped = |v: Vec<f64>, t: usize, w: usize| {
             Array3::from_shape_vec((t, n, w), v).map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))

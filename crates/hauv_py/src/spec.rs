@@ -153,6 +153,16 @@ pub enum ControllerArg {
     Builtin(ModelSpec),
 }
 
+impl ControllerArg {
+    /// The Ctrl-C (or `SystemExit`) a Python law raised during the last run, if any.
+    pub fn take_interrupt(&self) -> Option<PyErr> {
+        match self {
+            Self::Batched(b) => b.take_interrupt(),
+            Self::Builtin(_) => None,
+        }
+    }
+}
+
 /// `hauv.simulation.run_spec(...)`: a whole run.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
@@ -164,6 +174,13 @@ pub struct RunSpec {
     priority: Option<[f64; 3]>,
     #[pyo3(default)]
     random_fault: Option<RandomFaultSpec>,
+}
+
+impl RunSpec {
+    /// The Ctrl-C (or `SystemExit`) its Python law raised during the last run, if any.
+    pub fn take_interrupt(&self) -> Option<PyErr> {
+        self.controller.take_interrupt()
+    }
 }
 
 pub fn method(name: &str) -> PyResult<AllocationMethod> {

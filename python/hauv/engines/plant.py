@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 
 from .. import _hauv
-from .._validate import HauvTypeError, ShapeError, ParameterError, count, instance
+from .._validate import HauvTypeError, ShapeError, ParameterError, count, instance, rows
 from .._validate import seed as check_seed
 from ..model.control import LAW_NAMES, LAW_TYPES, PD, Law
 from ..model.faults import RandomFault
@@ -66,22 +66,6 @@ class PlantRollout:
     thrust: np.ndarray
     current: np.ndarray
     failures: dict = field(default_factory=dict)
-
-
-def _rows(name: str, value, width: int, n: int) -> np.ndarray:
-    """`value` as a C-contiguous float64 (n, width) array: real numbers only (a bool, complex
-    or string array is refused, not converted), every entry finite."""
-    a = np.asarray(value)
-    if a.dtype.kind not in "fiu":
-        raise HauvTypeError(f"{name} must be an array of real numbers, got dtype {a.dtype}")
-    if a.shape != (n, width):
-        raise ShapeError(f"{name} must have shape ({n}, {width}), got {a.shape}")
-    a = np.ascontiguousarray(a, dtype=np.float64)
-    if not np.isfinite(a).all():
-        rows = np.flatnonzero(~np.isfinite(a).all(axis=1))
-        raise ParameterError(f"{name} is invalid: rows {rows[:10].tolist()}{' ...' if rows.size > 10 else ''} "
-                             "are not finite")
-    return a
 
 
 class Plant:
@@ -253,22 +237,22 @@ class Plant:
         """Only `vehicles` (indices) at the start again, as the runs of `run_seeds` (one run
         seed each, e.g. `hauv.run_seed(seed, index)`), the others going on: what an
         environment that resets its episodes one by one needs. Returns the state view."""
-        rows = np.asarray(vehicles)
+        picked = np.asarray(vehicles)
         seeds = np.asarray(run_seeds)
-        if rows.dtype.kind not in "iu" or seeds.dtype.kind not in "iu":
+        if picked.dtype.kind not in "iu" or seeds.dtype.kind not in "iu":
             raise HauvTypeError("vehicles and run_seeds must be integer arrays")
-        if rows.ndim != 1 or seeds.shape != rows.shape:
-            raise ShapeError(f"vehicles and run_seeds must be 1-D of one length, got {rows.shape} and {seeds.shape}")
-        if rows.size and (rows.min() < 0 or rows.max() >= self._n or np.unique(rows).size != rows.size):
-            raise ParameterError(f"vehicles must be distinct indices in [0, {self._n}), got {rows.tolist()[:10]}")
+        if picked.ndim != 1 or seeds.shape != picked.shape:
+            raise ShapeError(f"vehicles and run_seeds must be 1-D of one length, got {picked.shape} and {seeds.shape}")
+        if picked.size and (picked.min() < 0 or picked.max() >= self._n or np.unique(picked).size != picked.size):
+            raise ParameterError(f"vehicles must be distinct indices in [0, {self._n}), got {picked.tolist()[:10]}")
         if seeds.size and (seeds.min() < 0):
             raise ParameterError("run_seeds must be in [0, 2**64)")
-        if rows.size:
+        if picked.size:
             with self._lock:
-                self._core.restart(rows.tolist(), [int(s) for s in seeds])
-            self._vehicle_seeds[rows] = seeds.astype(np.uint64)
+                self._core.restart(picked.tolist(), [int(s) for s in seeds])
+            self._vehicle_seeds[picked] = seeds.astype(np.uint64)
             params = self._params.copy()
-            params[rows] = self._core.params([int(s) for s in seeds])
+            params[picked] = self._core.params([int(s) for s in seeds])
             params.flags.writeable = False
             self._params = params
             self._seen_diverged = int(np.count_nonzero(self._diverged))
@@ -300,9 +284,9 @@ class Plant:
         if (tau is None) == (thrust is None):
             raise HauvTypeError("step takes a force tau (n, 3) or thrust=(n, N) commands: exactly one of them")
         if tau is not None:
-            given, buffer = _rows("tau", tau, 3, self._n), self._tau_in
+            given, buffer = rows("tau", tau, 3, self._n), self._tau_in
         else:
-            given, buffer = _rows("thrust", thrust, self._thrust_in.shape[1], self._n), self._thrust_in
+            given, buffer = rows("thrust", thrust, self._thrust_in.shape[1], self._n), self._thrust_in
         with self._lock:
             np.copyto(buffer, given)
             self._core.step(thrust is not None)

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Optional, Tuple, Union
 import numpy as np
 
 from .. import _hauv
-from .._validate import HauvTypeError, ParameterError, ShapeError, angle_rad, finite_result, flag, instance, real, vector
+from .._validate import HauvTypeError, ParameterError, angle_rad, finite_result, flag, instance, real, rows, vector
 from ._described import Described, dataclass_transform, described
 from .own_law import Controller, NativeController
 from .vehicle import VehicleParams
@@ -46,26 +46,6 @@ def _is_batch(state) -> bool:
     if isinstance(state, np.ndarray):
         return state.ndim == 2
     return isinstance(state, (list, tuple)) and len(state) > 0 and isinstance(state[0], (list, tuple, np.ndarray))
-
-
-def _batch(name: str, value, width: int, n: Optional[int]) -> np.ndarray:
-    """`value` as a C-contiguous float64 (n, width) array of real numbers (a bool, complex or
-    string array is refused, not converted; so is an empty batch); a (width,) row is
-    repeated for each of n."""
-    try:
-        a = np.asarray(value)
-    except ValueError as exc:  # a ragged list
-        raise ShapeError(f"{name} must be an array of shape (n, {width}), got rows of different lengths") from exc
-    if a.dtype.kind not in "fiu":
-        raise HauvTypeError(f"{name} must be an array of real numbers, got dtype {a.dtype}")
-    if n is not None and a.shape == (width,):
-        a = np.broadcast_to(a, (n, width))
-    if a.ndim != 2 or a.shape[1] != width or (n is not None and a.shape[0] != n):
-        want = f"(n, {width})" if n is None else f"({n}, {width}) or ({width},)"
-        raise ShapeError(f"{name} must have shape {want}, got {a.shape}")
-    if a.shape[0] == 0:
-        raise ShapeError(f"{name} must have at least one row, got shape {a.shape}")
-    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 # force()'s defaults, as objects its fast path recognises by identity (no check needed).
@@ -128,9 +108,10 @@ class _Law(Described):
         if integral is not None:
             raise ParameterError("integral is for one vehicle's force; a batch's laws start from zero memory "
                                  "(hauv.Plant.rollout steps a law with memory)")
-        x = _batch("state", state, 6, None)
+        x = rows("state", state, 6, finite=False)
         n = x.shape[0]
-        return self.bind(vehicle).force_rows(x, _batch("target", target, 3, n), _batch("current", current, 2, n))
+        return self.bind(vehicle).force_rows(x, rows("target", target, 3, n, repeat=True, finite=False),
+                                              rows("current", current, 2, n, repeat=True, finite=False))
 
     def integrate(self, integral, state, target=(0.0, 0.0, 0.0), dt: float = 0.01, saturated: bool = False) -> np.ndarray:
         """The law's integral state after one control step of dt s at `state`, as the kernel

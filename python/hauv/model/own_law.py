@@ -17,8 +17,12 @@ per vehicle, SI units, angles in radians:
 Rows are independent runs: a law must compute row i from row i (and its own memory for
 vehicle i) only, so that a run's numbers do not depend on which batch it was in, and results
 stay bit-identical for any number of threads or chunking. A non-finite row fails its run
-alone; a raise fails every run of the call's batch (whose make-up depends on the threads),
-so a law that must give up on one vehicle answers NaN for its row.
+alone. A raise fails the call's whole batch; hauv then runs that batch again in halves, down
+to single runs, so that only the runs whose law raises on their own are reported failed, as
+for any thread count (a batch retried costs at most log2 of its size times its runs). Answering
+NaN for the rows a law gives up on is cheaper: nothing is run twice. A ``KeyboardInterrupt``
+(Ctrl-C) or ``SystemExit`` inside the law is not a failure of it: it stops the run and is raised
+again once the run is over.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from typing import Any, Optional
 import numpy as np
 
 from .. import _hauv
-from .._validate import HauvTypeError, ParameterError, ShapeError, _real_array, count, flag, real
+from .._validate import HauvTypeError, ParameterError, count, flag, real, rows
 from ..errors import ControllerError
 
 #: The C signature of a `NativeController`'s function.
@@ -289,26 +293,16 @@ def evaluate(law, t: float, state, target, current, dt: float = 0.01) -> np.ndar
     a force that is not finite (which fails a run in the kernel)."""
     if not isinstance(law, (Controller, NativeController)):
         raise HauvTypeError(f"law must be a hauv.Controller or a hauv.NativeController, got {type(law).__name__}")
-    rows = [_rows(name, v, cols) for name, v, cols in (("state", state, 6), ("target", target, 3),
+    batch = [rows(name, v, cols) for name, v, cols in (("state", state, 6), ("target", target, 3),
                                                       ("current", current, 2))]
     t, dt = real("t", t), real("dt", dt)
     if not (math.isfinite(t) and math.isfinite(dt) and dt > 0):
         raise ParameterError(f"t = {t!r}, dt = {dt!r} is invalid: t must be finite and dt finite and > 0")
-    tau = law._spec().evaluate(t, *rows, dt)
+    tau = law._spec().evaluate(t, *batch, dt)
     bad = np.flatnonzero(~np.isfinite(tau).all(axis=1))
     if bad.size:
         raise ControllerError(f"the law's force is not finite for row {int(bad[0])}: {tau[bad[0]].tolist()}")
     return tau
-
-
-def _rows(name: str, value, cols: int) -> np.ndarray:
-    """`value` as a C-contiguous float64 (n, cols) array of finite numbers."""
-    arr = np.ascontiguousarray(_real_array(name, value), dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != cols:
-        raise ShapeError(f"{name} must have shape (n, {cols}), got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ParameterError(f"{name} is invalid: every component must be finite")
-    return arr
 
 
 def is_own_law(law) -> bool:
