@@ -13,6 +13,7 @@ from .errors import (ChoiceError, ConfigError, ControllerError, HauvError, HauvT
 from .model.control import PD, SlidingMode, SuperTwisting
 from .model.own_law import NATIVE_CONTROLLER_SIGNATURE, Controller, NativeController
 from .model.current import Current
+from .model.measured_current import MeasuredCurrent
 from .model.faults import RandomFault, ThrusterFault
 from .model.metrics import METRIC_NAMES
 from .model.scenario import Scenario
@@ -42,6 +43,7 @@ __all__ = [
     "HauvError",
     "HauvTypeError",
     "METRIC_NAMES",
+    "MeasuredCurrent",
     "ModelError",
     "NATIVE_CONTROLLER_SIGNATURE",
     "NativeController",

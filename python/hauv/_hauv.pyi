@@ -27,6 +27,7 @@ __all__ = [
     "ShapeError",
     "allocate",
     "check_current",
+    "check_measured_current",
     "check_fault",
     "check_random_fault",
     "check_scenario",
@@ -157,6 +158,7 @@ def allocate(
 def simulate(spec: dict[str, Any], seed: int) -> dict[str, Any]: ...
 def check_scenario(spec: dict[str, Any]) -> None: ...
 def check_current(spec: _ModelSpec) -> tuple[tuple[float, float], tuple[float, float]]: ...
+def check_measured_current(times: list[float], vx: list[float], vy: list[float]) -> None: ...
 def monte_carlo(
     spec: dict[str, Any],
     seed: int,

@@ -10,6 +10,7 @@ use crate::error::Result;
 use crate::faults::{RandomFault, ThrusterFault, MAX_FAULTS};
 use crate::integrator::{rk4_step, Rhs, Stage};
 use crate::lanes::Mask;
+use crate::measured::MeasuredCurrent;
 use crate::lanes::{clamp_each, mat_vec, sin_cos, splat_matrix, vector_of, LaneKernel, Real, Simd, Wide};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::normals::LaneNormals;
@@ -71,6 +72,8 @@ pub struct ClosedLoop {
     /// A failure drawn per run from its seed (Monte Carlo over failures), besides the
     /// scenario's own.
     pub random_fault: Option<RandomFault>,
+    /// A measured current in place of the scenario's Gauss-Markov one, the same for every run.
+    pub measured_current: Option<std::sync::Arc<MeasuredCurrent>>,
 }
 
 /// What one step hands to an observer.
@@ -217,7 +220,16 @@ impl ClosedLoop {
             controller: controller.into(),
             allocation,
             random_fault: None,
+            measured_current: None,
         })
+    }
+
+    /// The same loop under a measured current instead of the scenario's model; an error if
+    /// the record does not last the run.
+    pub fn with_measured_current(mut self, current: &MeasuredCurrent) -> Result<Self> {
+        current.check_lasts(self.scenario.dt, self.scenario.steps())?;
+        self.measured_current = Some(std::sync::Arc::new(current.clone()));
+        Ok(self)
     }
 
     /// A loop allocating by `method` with unit weights and priorities.
@@ -597,6 +609,8 @@ pub(crate) struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
     bank: ThrusterBank<T, N>,
     acc: MetricsAccumulator<T>,
     current: CurrentState<T>,
+    /// The measured current, when the loop has one.
+    measured: Option<&'a MeasuredCurrent>,
     draws: bool,
     rest: Vector6<f64>,
     pub(crate) target: Vector3<T>,
@@ -642,7 +656,9 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         });
         let mut acc = MetricsAccumulator::<T>::new(sc.target, 0.5 * n as f64 * dt, dt);
         let current = sc.current.start::<T>(dt);
-        let draws = current.draws();
+        // A measured current is not drawn: no normals to make.
+        let measured = cl.measured_current.as_deref();
+        let draws = current.draws() && measured.is_none();
         let x0 = Vector6::new(sc.start.x, sc.start.y, sc.start.z, 0.0, 0.0, 0.0);
         let rest = Vector6::new(sc.target.x, sc.target.y, sc.target.z, 0.0, 0.0, 0.0);
         let mut x: Vector6<T> = splat_matrix(&x0);
@@ -670,6 +686,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             bank,
             acc,
             current,
+            measured,
             draws,
             rest,
             target: splat_matrix(&sc.target),
@@ -688,6 +705,11 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     #[inline(always)]
     pub(crate) fn begin(&mut self) -> Vector2<T> {
         self.bank.begin_step(self.k);
+        if let Some(record) = self.measured {
+            // At the step's start, as the model's current (its time as every step's, k dt).
+            let [vx, vy] = record.at(self.k as f64 * self.cl.scenario.dt);
+            return Vector2::new(T::splat(vx), T::splat(vy));
+        }
         let (s, c) = sin_cos(self.current.direction);
         Vector2::new(self.current.speed * c, self.current.speed * s)
     }
@@ -1382,6 +1404,55 @@ mod tests {
         assert!("avx".parse::<Simd>().is_err());
         assert_eq!(Simd::Sse2.resolved(), Simd::Sse2);
         assert!(Simd::current().available());
+    }
+
+    #[test]
+    fn a_measured_record_of_the_constant_currents_samples_is_that_run_to_the_bit() {
+        let sc = Scenario { current: CurrentModel::constant(0.5, 1.0), duration: 3.0, ..Scenario::paper_simulation() };
+        let cl = closed_loop(sc, ControllerSpec::SlidingMode(crate::SlidingMode::paper()), AllocationMethod::Exact);
+        let mut reference = Trajectory::default();
+        let r = cl.run(4, &mut reference);
+        // The record: the current each step was given, at the step's start.
+        let times: Vec<f64> = (0..sc.steps()).map(|k| k as f64 * sc.dt).collect();
+        let v: Vec<[f64; 2]> = reference.current.chunks(2).map(|c| [c[0], c[1]]).collect();
+        let measured = cl.clone().with_measured_current(&MeasuredCurrent::new(times, v).unwrap()).unwrap();
+        let mut again = Trajectory::default();
+        assert_eq!(measured.run(4, &mut again), r);
+        assert_eq!((again.state, again.current), (reference.state, reference.current));
+        // A record one step too short is refused.
+        let short: Vec<f64> = (0..sc.steps() - 1).map(|k| k as f64 * sc.dt).collect();
+        let m = MeasuredCurrent::new(short.clone(), vec![[0.1, 0.2]; short.len()]).unwrap();
+        assert!(cl.clone().with_measured_current(&m).is_err());
+    }
+
+    #[test]
+    fn a_measured_current_is_interpolated_and_the_same_for_every_run_and_width() {
+        let sc = Scenario { duration: 4.0, ..Scenario::paper_simulation() };
+        let cl = closed_loop(sc, ControllerSpec::Pd(Pd::default()), AllocationMethod::Exact);
+        // A slow rotation sampled every 0.37 s, from t = 100 s (an absolute clock).
+        let times: Vec<f64> = (0..12).map(|i| 100.0 + 0.37 * i as f64).collect();
+        let v: Vec<[f64; 2]> = times.iter().map(|t| [0.4 * (0.3 * t).cos(), 0.4 * (0.3 * t).sin()]).collect();
+        let record = MeasuredCurrent::new(times.clone(), v.clone()).unwrap();
+        let cl = cl.with_measured_current(&record).unwrap();
+        let seeds = [3, 9, 11];
+        let mut trajs: Vec<Trajectory> = seeds.iter().map(|_| Trajectory::default()).collect();
+        let out = cl.run_lanes_on(Simd::Sse2, &seeds, &mut trajs);
+        for k in 0..sc.steps() {
+            // Linear interpolation written out: between samples j and j + 1.
+            let t = 100.0 + k as f64 * sc.dt;
+            let j = times.iter().rposition(|&s| s <= t).unwrap();
+            let w = (t - times[j]) / (times[j + 1] - times[j]);
+            for c in 0..2 {
+                let expect = v[j][c] + w * (v[j + 1][c] - v[j][c]);
+                for tr in &trajs {
+                    assert!((tr.current[2 * k + c] - expect).abs() <= 1e-15, "step {k}");
+                }
+            }
+        }
+        // Every width gives the same bits.
+        for simd in Simd::ALL.into_iter().filter(|s| s.available()) {
+            assert_eq!(cl.run_lanes_on(simd, &seeds, &mut [(), (), ()]), out, "{simd:?}");
+        }
     }
 
     #[test]

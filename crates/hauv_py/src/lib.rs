@@ -571,7 +571,21 @@ fn run_seed(seed: u64, index: u64) -> u64 {
 /// Validates a scenario spec (raises the error a run would raise).
 #[pyfunction]
 fn check_scenario(spec: spec::ScenarioSpec) -> PyResult<()> {
-    spec::scenario(&spec).map(|_| ())
+    let scenario = spec::scenario(&spec)?;
+    if let Some(m) = spec::measured(&spec)? {
+        m.check_lasts(scenario.dt, scenario.steps()).map_err(to_py)?;
+    }
+    Ok(())
+}
+
+/// Validates a measured current's samples (times s, V_x and V_y m/s), naming what is wrong.
+#[pyfunction]
+fn check_measured_current(times: Vec<f64>, vx: Vec<f64>, vy: Vec<f64>) -> PyResult<()> {
+    if vx.len() != vy.len() {
+        return Err(to_py(hauv_core::HauvError::Shape { name: "velocities", expected: "(k, 2)", got: format!("{} and {}", vx.len(), vy.len()) }));
+    }
+    let v = vx.into_iter().zip(vy).map(|(x, y)| [x, y]).collect();
+    hauv_core::MeasuredCurrent::new(times, v).map(|_| ()).map_err(to_py)
 }
 
 /// Validates a current; its speed bounds (m/s) and direction bounds (deg), given or
@@ -674,6 +688,7 @@ fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(monte_carlo, m)?)?;
     m.add_function(wrap_pyfunction!(run_seed, m)?)?;
     m.add_function(wrap_pyfunction!(check_current, m)?)?;
+    m.add_function(wrap_pyfunction!(check_measured_current, m)?)?;
     m.add_function(wrap_pyfunction!(steps, m)?)?;
     m.add_function(wrap_pyfunction!(symmetric_layout, m)?)?;
     m.add_function(wrap_pyfunction!(check_fault, m)?)?;

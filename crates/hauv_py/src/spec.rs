@@ -5,7 +5,7 @@
 use crate::convert::fixed;
 use crate::errors::to_py;
 use hauv_core::describe::{Described, ModelInfo, Value, Values};
-use hauv_core::{
+use hauv_core::{MeasuredCurrent, 
     AllocationMethod, AllocationSpec, ClosedLoop, ControllerSpec, CurrentModel, Faults, HauvError,
     RandomFault, Scenario, Thruster, ThrusterFault, ThrusterLayout, VehicleParams,
 };
@@ -118,6 +118,24 @@ pub struct ScenarioSpec {
     vehicle: Vec<f64>,
     thrusters: Vec<ModelSpec>,
     faults: Vec<FaultSpec>,
+    /// A measured current (`hauv.MeasuredCurrent`): times (s), V_x and V_y (m/s), in place
+    /// of `current`'s model.
+    #[pyo3(default)]
+    current_series: Option<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+}
+
+/// The scenario's measured current, checked (that it lasts the run is checked with the loop).
+pub fn measured(s: &ScenarioSpec) -> PyResult<Option<MeasuredCurrent>> {
+    let Some((t, vx, vy)) = &s.current_series else { return Ok(None) };
+    if vx.len() != vy.len() {
+        return Err(to_py(hauv_core::HauvError::Shape {
+            name: "velocities",
+            expected: "(k, 2)",
+            got: format!("{} x and {} y velocities", vx.len(), vy.len()),
+        }));
+    }
+    let v: Vec<[f64; 2]> = vx.iter().zip(vy).map(|(&x, &y)| [x, y]).collect();
+    MeasuredCurrent::new(t.clone(), v).map(Some).map_err(to_py)
 }
 
 /// The scenario, validated.
@@ -197,7 +215,10 @@ pub fn closed_loop(r: &RunSpec) -> PyResult<ClosedLoop> {
         ControllerArg::Builtin(spec) => controller(spec)?.into(),
         ControllerArg::Batched(b) => b.law(),
     };
-    let cl = ClosedLoop::new(scenario, law, allocation).map_err(to_py)?;
+    let mut cl = ClosedLoop::new(scenario, law, allocation).map_err(to_py)?;
+    if let Some(m) = measured(&r.scenario)? {
+        cl = cl.with_measured_current(&m).map_err(to_py)?;
+    }
     match &r.random_fault {
         None => Ok(cl),
         Some(f) => cl.with_random_fault(f.to_core()).map_err(to_py),

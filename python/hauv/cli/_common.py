@@ -92,6 +92,9 @@ def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: b
                    help="mean direction the current flows towards, deg from north")
     g.add_argument("--constant-current", action="store_true",
                    help="hold the current at its mean (no Gauss-Markov variation)")
+    g.add_argument("--current-file", metavar="PATH",
+                   help="a measured current (CSV or Parquet with columns t, vx, vy: s and m/s, earth frame), "
+                        "linearly interpolated, in place of the Gauss-Markov model (hauv.Current.from_file)")
 
     g = parser.add_argument_group("controller", "How the vehicle is controlled. Gains are per axis (surge, sway, yaw).")
     controller_help = ("the control law: " + ", ".join(f"'{i['short']}' = hauv.{i['name']}" for i in LAWS.values())
@@ -144,7 +147,22 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             ThrusterFault(thruster=_thruster_index(i, "--fault"), at=_seconds(at, "--fault"), remaining=_remaining(args),
                           known_after=_known_after(args))
             for i, at in args.fault)
-    return config.apply(base, cfg, source, current, **top)
+    if getattr(args, "current_file", None) is None:
+        return config.apply(base, cfg, source, current, **top)
+    if current:
+        raise UsageError("--current-file takes no --current-speed, --current-direction-deg or --constant-current")
+    measured = _build_measured(args.current_file)
+    return config.apply(base, cfg, source, **top).replace(current=measured)
+
+
+def _build_measured(path: str):
+    """--current-file's record, or a UsageError saying what is wrong with it."""
+    from ..model.measured_current import MeasuredCurrent
+
+    try:
+        return MeasuredCurrent.from_file(path)
+    except FileNotFoundError as exc:
+        raise UsageError(f"--current-file {path!r}: no such file") from exc
 
 
 def _check_fault_options(args: argparse.Namespace, given: bool) -> None:

@@ -23,6 +23,7 @@ from .._optional import require
 from .._validate import HauvTypeError, ParameterError, angle_rad, choice, count, flag, instance, real
 from ..model.control import LAW_NAMES, LAW_TYPES, Law, SlidingMode
 from ..model.current import Current
+from ..model.measured_current import MeasuredCurrent
 from ..model.faults import ThrusterFault
 from ..model.scenario import Scenario
 from ..model.thrusters import ThrusterLayout, allocate
@@ -199,7 +200,8 @@ def capability(
     method "simulate": per direction, the largest mean current speed (to `tolerance`,
     default 0.01 m/s) at which a Monte Carlo of `runs` closed-loop runs (the `controller`,
     default the sliding mode; `allocation`; +-`uncertainty`; a Gauss-Markov current with
-    `current`'s statistics, default the paper's, around that mean; the vehicle holding
+    `current`'s statistics, default the paper's, around that mean, or a measured
+    `hauv.MeasuredCurrent` rotated and scaled to that mean; the vehicle holding
     heading 0 at the origin for `duration` s) keeps the 95th percentile of the maximum
     position error within `radius` m. A diverged run counts as not holding. Every probe
     uses the same `seed`, so the same seed gives the same envelope.
@@ -242,7 +244,7 @@ def capability(
                          uncertainty=uncertainty, current=current, seed=seed, threads=threads)
     # Kinds first, whatever the method: a wrong kind is a TypeError, not an unused option.
     for name, kind, what in (("controller", LAW_TYPES, LAW_NAMES),
-                             ("current", Current, "a hauv.Current")):
+                             ("current", (Current, MeasuredCurrent), "a hauv.Current or a hauv.MeasuredCurrent")):
         if simulate_only[name] is not None:
             instance(name, simulate_only[name], kind, what)
     for name in ("runs", "seed", "threads"):
@@ -315,7 +317,8 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
     radius = real("radius", radius)
     if not (radius > 0.0 and math.isfinite(radius)):
         raise ParameterError(f"radius = {radius!r} is invalid: must be finite and > 0 m")
-    template = Current.gauss_markov() if current is None else instance("current", current, Current, "a hauv.Current")
+    template = Current.gauss_markov() if current is None else instance(
+        "current", current, (Current, MeasuredCurrent), "a hauv.Current or a hauv.MeasuredCurrent")
     if margin:
         # The margin derates every thruster in the time domain too.
         keep = 1.0 - margin
@@ -325,8 +328,12 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
                     current=template, uncertainty=uncertainty, vehicle=vehicle, thrusters=thrusters)
 
     def holds_at(v: float, d: float, fail: Optional[int]) -> bool:
-        # Bounds None follow the mean: the template's statistics around this probe's mean.
-        cur = replace(template, speed=v, direction_deg=d, speed_bounds=None, direction_bounds_deg=None)
+        if isinstance(template, MeasuredCurrent):
+            # The record's fluctuations, rotated and scaled to this probe's mean.
+            cur = template.scaled(v, d)
+        else:
+            # Bounds None follow the mean: the template's statistics around this probe's mean.
+            cur = replace(template, speed=v, direction_deg=d, speed_bounds=None, direction_bounds_deg=None)
         faults = () if fail is None else (ThrusterFault(fail, at=0.0, remaining=0.0, known_after=0.0),)
         res = monte_carlo(base.replace(current=cur, faults=faults), runs=runs, controller=controller,
                           allocation=allocation, seed=seed, threads=threads, progress=False, weights=weights)

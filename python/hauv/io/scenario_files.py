@@ -23,6 +23,11 @@ known_after = 0.5          # or "never"
 
 [current]                  # hauv.Current fields
 speed = 0.4
+# or a measured current (hauv.MeasuredCurrent): kind = "measured" with a file of columns
+# t, vx, vy (CSV or Parquet, relative to this file's folder), or the samples inline:
+# [current]
+# kind = "measured"
+# file = "adcp.csv"        # or: t = [0.0, 30.0, 60.0], vx = [...], vy = [...]
 
 [controller]               # a built-in law and its parameters (default: the paper's SMC)
 kind = "super_twisting"    # "sliding_mode" | "pd" | "super_twisting" (or "smc", "pd", "sta")
@@ -57,6 +62,7 @@ from .._validate import HauvError, HauvTypeError, flag, instance
 from ..errors import ConfigError
 from ..model.control import LAW_NAMES, LAW_TYPES, LAWS, law_class
 from ..model.current import Current
+from ..model.measured_current import MeasuredCurrent
 from ..model.faults import ThrusterFault
 from ..model.scenario import Scenario
 from ..model.thrusters import SYMMETRIC, Thruster, ThrusterLayout
@@ -134,7 +140,8 @@ def check(data: Any, source: str) -> dict:
     if not isinstance(data, Mapping):
         raise ConfigError(f"{source}: a scenario must be a table of keys and tables, got {type(data).__name__}")
     data = dict(data)
-    tables = {"current": _fields(Current), "vehicle": ("preset",) + _fields(VehicleParams),
+    measured = isinstance(data.get("current"), Mapping) and data["current"].get("kind") == "measured"
+    tables = {"current": _MEASURED_KEYS if measured else ("kind",) + _fields(Current), "vehicle": ("preset",) + _fields(VehicleParams),
               "thrusters": ("preset",) + _SYMMETRIC, "controller": _CONTROLLER_KEYS}
     arrays = {"thruster": _fields(Thruster), "fault": _fields(ThrusterFault)}
     _check_keys(data, TOP_KEYS + tuple(tables) + tuple(arrays) + ("controller_args",), "the top level", source)
@@ -157,6 +164,10 @@ def check(data: Any, source: str) -> dict:
             for k, v in data[name].items():
                 if name == "controller" and (k == "kind" or k in _FLAGS):
                     continue  # a string and booleans: checked when the law is built
+                if name == "current" and k in ("kind", "file"):
+                    if not isinstance(v, str):
+                        raise ConfigError(f"{source}: [current] {k} must be a string, got {v!r}")
+                    continue
                 if k != "preset" and v is not None:
                     _check_numbers(v, f"[{name}] {k}", source)
     for name, allowed in arrays.items():
@@ -171,6 +182,34 @@ def check(data: Any, source: str) -> dict:
     if "thruster" in data and "thrusters" in data:
         raise ConfigError(f"{source}: give either [[thruster]] tables or a [thrusters] table, not both")
     return data
+
+
+# A measured current's [current] table: its kind, and a file or the samples inline.
+_MEASURED_KEYS = ("kind", "file", "t", "vx", "vy")
+
+
+def _measured(table: Mapping, source: str) -> MeasuredCurrent:
+    """The measured current a [current] table with kind = "measured" describes: `file`
+    (relative to the scenario file's folder) or inline t, vx, vy; never both."""
+    inline = [k for k in ("t", "vx", "vy") if k in table]
+    if "file" in table:
+        if inline:
+            raise ConfigError(f"{source}: [current] takes a file or t, vx, vy, not both")
+        path = Path(table["file"])
+        if not path.is_absolute() and os.path.exists(source):
+            path = Path(source).parent / path
+        try:
+            return MeasuredCurrent.from_file(path)
+        except (OSError, HauvError) as exc:
+            raise ConfigError(f"{source}: [current] file = {table['file']!r}: {exc}") from exc
+    if len(inline) != 3:
+        raise ConfigError(f"{source}: a measured [current] needs file = \"...\" or all of t, vx and vy")
+    t, vx, vy = (table[k] if isinstance(table[k], list) else [table[k]] for k in ("t", "vx", "vy"))
+    if not len(t) == len(vx) == len(vy):
+        raise ConfigError(f"{source}: a measured [current] needs as many vx and vy as t, got {len(t)}, {len(vx)} "
+                          f"and {len(vy)}")
+    return _build(MeasuredCurrent, {"times": t, "velocities": [[a, b] for a, b in zip(vx, vy)]},
+                  f"the measured current ({source})")
 
 
 # Every key a [controller] table may hold: its kind and the parameters of any built-in law
@@ -244,7 +283,11 @@ def scenario_table(scenario: Scenario) -> dict:
     if scenario.faults:
         table["fault"] = [{**drop_none(dataclasses.asdict(f)), **({"known_after": "never"} if f.known_after is None else {})}
                           for f in scenario.faults]
-    table["current"] = drop_none(dataclasses.asdict(scenario.current))
+    if isinstance(scenario.current, MeasuredCurrent):
+        t, vx, vy = scenario.current._series()
+        table["current"] = {"kind": "measured", "t": t, "vx": vx, "vy": vy}
+    else:
+        table["current"] = drop_none(dataclasses.asdict(scenario.current))
     return table
 
 
@@ -325,10 +368,22 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
             _build(ThrusterFault, {**f, **(never if f.get("known_after") == "never" else {})},
                    f"[[fault]] number {i + 1} of {source}")
             for i, f in enumerate(config["fault"]))
-    fields = {k: v for k, v in dataclasses.asdict(base.current).items() if k not in _DERIVED_CURRENT_FIELDS}
-    fields.update(config.get("current", {}))
-    fields.update(current)
-    changes["current"] = _build(Current, fields, f"the current ({source})")
+    table = dict(config.get("current", {}))
+    if table.get("kind") == "measured":
+        if current:
+            raise ConfigError(f"{source}: a measured [current] takes no current options ({', '.join(current)})")
+        changes["current"] = _measured(table, source)
+    elif table.pop("kind", "gauss_markov") != "gauss_markov":
+        raise ConfigError(f"{source}: [current] kind = {config['current']['kind']!r} is unknown; allowed: "
+                          "'gauss_markov' (the default) or 'measured'")
+    elif isinstance(base.current, MeasuredCurrent) and not table and not current:
+        changes["current"] = base.current
+    else:
+        start = {} if isinstance(base.current, MeasuredCurrent) else dataclasses.asdict(base.current)
+        fields = {k: v for k, v in start.items() if k not in _DERIVED_CURRENT_FIELDS}
+        fields.update(table)
+        fields.update(current)
+        changes["current"] = _build(Current, fields, f"the current ({source})")
     extra_faults = overrides.pop("extra_faults", ())
     if not isinstance(extra_faults, (list, tuple)):
         raise HauvTypeError(f"extra_faults must be a tuple of hauv.ThrusterFault, got {type(extra_faults).__name__}")

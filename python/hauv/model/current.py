@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import _hauv
 from ._described import Described, described
+from .measured_current import MeasuredCurrent
 
 
 @described(_hauv.CURRENT)
@@ -70,6 +71,40 @@ class Current(Described):
         Current
         """
         return cls(speed=speed, direction_deg=direction_deg, **kwargs)
+
+    @staticmethod
+    def series(times, velocities) -> "MeasuredCurrent":
+        """A measured current: earth-frame (V_x, V_y) samples in m/s at increasing times in
+        s, linearly interpolated; the first sample is the run's time 0.
+
+        Parameters
+        ----------
+        times : array_like, shape (k,)
+            Sample times, s, strictly increasing.
+        velocities : array_like, shape (k, 2)
+            (V_x, V_y) at each time, m/s.
+
+        Returns
+        -------
+        hauv.MeasuredCurrent
+        """
+        return MeasuredCurrent(times, velocities)
+
+    @staticmethod
+    def from_file(path) -> "MeasuredCurrent":
+        """A measured current from a CSV or Parquet file with columns t (s), vx and vy (m/s),
+        for example an ADCP record (see `hauv.MeasuredCurrent.from_file`).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            A ``.csv`` or ``.parquet`` file.
+
+        Returns
+        -------
+        hauv.MeasuredCurrent
+        """
+        return MeasuredCurrent.from_file(path)
 
     @property
     def speed_range(self) -> Tuple[float, float]:

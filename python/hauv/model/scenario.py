@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from .. import _hauv
 from .._validate import HauvTypeError, ParameterError, angle_deg, instance, real, vector, keywords_checked
 from .current import Current
+from .measured_current import MeasuredCurrent
 from .faults import ThrusterFault
 from .thrusters import ThrusterLayout
 from .vehicle import VehicleParams
@@ -17,7 +18,8 @@ from .vehicle import VehicleParams
 @dataclass(frozen=True)
 class Scenario:
     """What a run is: duration and step (s), start and target as (x m, y m, heading deg),
-    the current, the model uncertainty u (plant parameters scaled by factors uniform on
+    the current (a Gauss-Markov `hauv.Current`, or a measured `hauv.MeasuredCurrent`
+    that lasts the run), the model uncertainty u (plant parameters scaled by factors uniform on
     [1 - u, 1 + u]), the nominal vehicle, the thrusters and their failures (a tuple of
     hauv.ThrusterFault). The vehicle starts at rest.
 
@@ -46,7 +48,8 @@ class Scenario:
         object.__setattr__(self, "target", tuple(vector("target", self.target, 3).tolist()))
         angle_deg("start heading", self.start[2])
         angle_deg("target heading", self.target[2])
-        for name, kind in (("current", Current), ("vehicle", VehicleParams), ("thrusters", ThrusterLayout)):
+        instance("current", self.current, (Current, MeasuredCurrent), "a hauv.Current or a hauv.MeasuredCurrent")
+        for name, kind in (("vehicle", VehicleParams), ("thrusters", ThrusterLayout)):
             instance(name, getattr(self, name), kind, f"a hauv.{kind.__name__}")
         if isinstance(self.faults, (str, bytes, ThrusterFault, dict)) or not hasattr(self.faults, "__iter__"):
             raise HauvTypeError(f"faults must be a sequence of hauv.ThrusterFault, got {type(self.faults).__name__}")
@@ -86,14 +89,19 @@ class Scenario:
         """The scenario in one line, in the units it was given in (headings in degrees), so
         that a heading typed in radians shows: what the command line echoes before a run."""
         c = self.current
-        varies = "constant" if c.speed_sigma == 0 and c.direction_sigma_deg == 0 else "Gauss-Markov"
+        if isinstance(c, MeasuredCurrent):
+            current = (f"current measured ({c.times.size} samples over {c.duration:g} s, mean {c.speed:.3g} m/s "
+                       f"toward {c.direction_deg:.3g} deg)")
+        else:
+            varies = "constant" if c.is_constant else "Gauss-Markov"
+            current = f"current {c.speed:g} m/s toward {c.direction_deg:g} deg ({varies})"
 
         def pose(p) -> str:
             return f"({p[0]:g} m, {p[1]:g} m, {p[2]:g} deg)"
 
         faults = ", ".join(f"thruster {f.thruster} at {f.at:g} s" for f in self.faults) or "no failures"
         return (f"{self.duration:g} s at dt = {self.dt:g} s, start {pose(self.start)}, target {pose(self.target)}, "
-                f"current {c.speed:g} m/s toward {c.direction_deg:g} deg ({varies}), uncertainty +-{100 * self.uncertainty:g} %, "
+                f"{current}, uncertainty +-{100 * self.uncertainty:g} %, "
                 f"vehicle m = {self.vehicle.m:g} kg, {len(self.thrusters)} thrusters, {faults}")
 
     @property
@@ -120,4 +128,5 @@ class Scenario:
             "vehicle": self.vehicle.to_list(),
             "thrusters": self.thrusters._spec(),
             "faults": [f._spec() for f in self.faults],
+            "current_series": self.current._series() if isinstance(self.current, MeasuredCurrent) else None,
         }
