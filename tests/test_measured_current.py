@@ -172,3 +172,51 @@ def test_capability_simulates_the_record_scaled_to_each_probe():
     static = hauv.capability(directions_deg=[0.0, 90.0], method="static", failed=None)
     assert np.all(cap.speed > 0.1) and np.all(cap.speed <= static.speed + 0.05)
     assert cap.current == c
+
+
+def test_scaling_checks_its_inputs_and_uses_the_runs_window():
+    c = record()
+    with pytest.raises(hauv.HauvTypeError):
+        c.scaled(True, 0.0)
+    for speed, direction in ((-1.0, 0.0), (math.inf, 0.0), (1.0, math.nan)):
+        with pytest.raises(hauv.ParameterError):
+            c.scaled(speed, direction)
+    # A long calm tail must not dilute the probe: the mean over the run's window is scaled.
+    tail = hauv.Current.series([0.0, 100.0, 101.0, 1e4], [[0.1, 0.0], [0.1, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    probe = tail.scaled(0.5, 0.0, over=60.0)
+    np.testing.assert_allclose(probe.mean_velocity(over=60.0), [0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(probe.at(30.0), [0.5, 0.0], atol=1e-12)
+    # A record whose mean is nothing beside its speeds cannot be scaled, and says so.
+    still = hauv.Current.series([0.0, 1.0, 2.0], [[0.5, 0.0], [-0.5, 0.0], [0.5, 0.0]])
+    np.testing.assert_allclose(still.mean_velocity(), [0.0, 0.0], atol=1e-15)
+    with pytest.raises(hauv.ParameterError, match="too small"):
+        still.scaled(0.3, 0.0)
+    with pytest.raises(hauv.ParameterError, match="too small"):
+        hauv.capability(directions_deg=[0.0], method="simulate", runs=2, duration=2.0, failed=None,
+                        current=still, progress=False)
+    with pytest.raises(hauv.ParameterError):
+        c.at(math.nan)
+
+
+def test_files_that_are_not_tables_are_refused_with_the_file_named(tmp_path):
+    (tmp_path / "short_row.csv").write_text("t,vx,vy\n0,1,0\n1,1\n")
+    with pytest.raises(hauv.ParameterError, match="short_row.csv"):
+        hauv.Current.from_file(tmp_path / "short_row.csv")
+    (tmp_path / "header.csv").write_text("t,vx,vy\n")
+    with pytest.raises(hauv.ParameterError, match="at least 2"):
+        hauv.Current.from_file(tmp_path / "header.csv")
+    (tmp_path / "dir.csv").mkdir()
+    with pytest.raises(hauv.ParameterError, match="not a file"):
+        hauv.Current.from_file(tmp_path / "dir.csv")
+    for bad in (3, None, 1.5):
+        with pytest.raises(hauv.HauvTypeError):
+            hauv.Current.from_file(bad)
+    (tmp_path / "ok.csv").write_text("t,vx,vy\n0,0.1,0\n70,0.2,0\n")
+    assert hauv.Current.from_file(bytes(tmp_path / "ok.csv")) == hauv.Current.from_file(str(tmp_path / "ok.csv"))
+
+
+def test_equal_records_hash_alike():
+    a = hauv.Current.series([0.0, 70.0], [[0.0, 0.1], [0.0, 0.1]])
+    b = hauv.Current.series([0.0, 70.0], [[-0.0, 0.1], [0.0, 0.1]])
+    assert a == b and hash(a) == hash(b)
+    assert len({hauv.Scenario(current=a), hauv.Scenario(current=b)}) == 1

@@ -413,3 +413,38 @@ def test_the_cli_runs_a_files_own_law_only_with_allow_import(law_file, tmp_path,
     assert main(["montecarlo", "--config", str(law_file), "--allow-import", "--runs", "4",
                  "--out", str(mc), "--no-progress"]) == 0
     assert "PythonPD" in capsys.readouterr().out
+
+
+class Counting(hauv.Controller):
+    """PD that counts its calls, raising `kind` from time `at` on (for every vehicle)."""
+
+    calls = 0
+
+    def __init__(self, at, kind=RuntimeError):
+        self.at, self.kind, self.pd = at, kind, reference.PythonPD()
+
+    def force(self, t, state, target, current):
+        Counting.calls += 1
+        if t >= self.at:
+            raise self.kind("no")
+        return self.pd.force(t, state, target, current)
+
+
+def test_a_raise_at_the_first_step_is_not_retried_and_a_late_one_at_most_once_per_run():
+    """At the first step every row is the same, so a raise there fails every run at once; a
+    raise for every run at step k costs at most 2 runs - 1 batches of k + 1 calls."""
+    Counting.calls = 0
+    res = hauv.monte_carlo(SHORT, runs=16, controller=Counting(0.0), progress=False, threads=1)
+    assert res.metrics["failed"].all() and Counting.calls == 1
+    Counting.calls = 0
+    res = hauv.monte_carlo(SHORT, runs=16, controller=Counting(0.05), progress=False, threads=1)
+    assert res.metrics["failed"].all() and set(res.failures.values()) == {"control step 5 (t = 0.05 s): RuntimeError: no"}
+    assert 16 * 6 <= Counting.calls <= (2 * 16 - 1) * 6
+
+
+def test_ctrl_c_inside_a_rollouts_law_stops_calling_it():
+    plant = hauv.Plant(SHORT, vehicles=6, seed=0, threads=1)
+    Counting.calls = 0
+    with pytest.raises(KeyboardInterrupt):
+        plant.rollout(300, Counting(1.0, KeyboardInterrupt))
+    assert Counting.calls == 101  # steps 0 to 100, then no more

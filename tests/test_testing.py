@@ -76,10 +76,7 @@ def _outside_layer(g):
     lam, phi = np.array(g.lam), np.array(g.phi)
 
     def inside(x, target):
-        c, s = math.cos(x[2]), math.sin(x[2])
-        e = np.array([target[0] - x[0], target[1] - x[1], math.remainder(target[2] - x[2], 2 * math.pi)])
-        sv = lam * e - np.array([c * x[3] - s * x[4], s * x[3] + c * x[4], x[5]])
-        return bool(np.any(np.abs(sv) < phi))
+        return bool(np.any(np.abs(testing.sliding_surface(x, target, lam)) < phi))
 
     return inside
 
@@ -95,3 +92,16 @@ def test_bad_arguments_are_refused_by_kind_and_value():
         testing.currents(max_speed="fast")
     with pytest.raises(hauv.HauvTypeError, match="seed"):
         testing.assert_lyapunov_decrease(hauv.PD(), seed=[1])
+
+
+def test_the_sliding_lyapunov_function_is_the_cores():
+    """testing.sliding_lyapunov (numpy, through testing.sliding_surface) against the core's
+    V = 1/2 s^T M_E s of SlidingMode.lyapunov, on random states, targets and vehicles."""
+    rng = np.random.default_rng(7)
+    law = hauv.SlidingMode(lam=[0.3, 0.4, 0.7])
+    for _ in range(50):
+        state = rng.uniform(-1, 1, 6) * [2, 2, 3, 0.5, 0.5, 0.3]
+        target = rng.uniform(-1, 1, 3) * [2, 2, 3]
+        vehicle = hauv.VehicleParams().scaled(rng.uniform(0.7, 1.3, 13))
+        core = law.lyapunov(state, (target[0], target[1], math.degrees(target[2])), vehicle=vehicle)
+        assert testing.sliding_lyapunov(state, target, vehicle, lam=law.lam) == pytest.approx(core, rel=1e-12)

@@ -77,7 +77,9 @@ impl MeasuredCurrent {
     /// sample to the start of the run's last step (which holds its current over the step).
     pub fn check_lasts(&self, dt: f64, steps: usize) -> Result<()> {
         let needed = steps.saturating_sub(1) as f64 * dt;
-        if self.span() < needed {
+        // On the record's clock, as `at` looks the time up (a record on an absolute clock
+        // would otherwise be refused or accepted by an ulp against `at`).
+        if self.times[0] + needed > self.times[self.times.len() - 1] {
             return Err(HauvError::Parameter {
                 name: "current",
                 value: format!("a record of {} s for a run whose last step starts at {} s", self.span(), needed),

@@ -625,6 +625,10 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
         out.current.reserve(steps * m * 2);
         out.state.extend_from_slice(v.state);
     }
+    let factory = match law {
+        Some(Law::Batched(f)) => Some(f.as_ref()),
+        _ => None,
+    };
     let mut law = match law {
         None => RolloutLaw::Caller,
         Some(Law::Builtin(spec)) => {
@@ -655,7 +659,15 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
                     v.tau[3 * r..3 * r + 3].copy_from_slice(tau.as_slice());
                 }
             }
-            RolloutLaw::Batched(l) => answer = l.force(t, v.state, &target, v.current, v.tau),
+            RolloutLaw::Batched(l) => {
+                // No more calls once every row has failed, or once the law saw Ctrl-C (the
+                // rows still going fail here and stay frozen; the caller raises it again).
+                if factory.is_some_and(|f| f.cancelled()) {
+                    answer = Err("interrupted".into());
+                } else if !failed.iter().all(|f| f.is_some()) {
+                    answer = l.force(t, v.state, &target, v.current, v.tau);
+                }
+            }
             RolloutLaw::Refused(message) => answer = Err(message.clone()),
         }
         if records {

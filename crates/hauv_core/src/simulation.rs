@@ -285,8 +285,11 @@ impl ClosedLoop {
     /// going, though one run's state may be all it could not handle; so such a batch runs
     /// again in two halves, and so on down to single runs, until only the runs whose law
     /// raises on their own are reported failed. Rows are independent, so a run's numbers do
-    /// not depend on its batch: a run retried is the run it would have been. The halves cost
-    /// about twice the batch for one bad run, at most log2(batch) times it.
+    /// not depend on its batch: a run retried is the run it would have been. One bad run
+    /// costs about three times the batch's law calls; a law that raises for every run at a
+    /// later step, about twice as many calls as runs (each ends up alone). A raise at the
+    /// first step is not retried: there every row is the same (the start, the target, the
+    /// current at time 0), so the law raises for every run alike.
     fn run_batched<O: Observer>(
         &self,
         simd: Simd,
@@ -298,7 +301,7 @@ impl ClosedLoop {
             return Vec::new();
         }
         let out = self.run_pack(simd, seeds, &mut Pack(obs));
-        let raised = out.iter().any(|r| r.law_failure.as_ref().is_some_and(|f| f.whole_batch));
+        let raised = out.iter().any(|r| r.law_failure.as_ref().is_some_and(|f| f.whole_batch && f.step > 0));
         // Not after an interruption, or once the law asked to stop (Ctrl-C inside it).
         if seeds.len() == 1 || !raised || out.iter().any(|r| r.interrupted) || factory.cancelled() {
             return out;

@@ -148,6 +148,10 @@ impl BatchLawFactory for PythonLaw {
 
 impl BatchLaw for PythonBatch<'_> {
     fn force(&mut self, t: f64, state: &[f64], target: &[f64], current: &[f64], tau: &mut [f64]) -> Result<(), String> {
+        // Another batch's law saw Ctrl-C: this one stops too (its runs are not reported).
+        if self.law.cancelled() {
+            return Err("interrupted".into());
+        }
         Python::attach(|py| {
             let n = self.n;
             let rows = |v: &[f64], cols: usize| PyArray1::from_slice(py, v).reshape([n, cols]);

@@ -578,14 +578,15 @@ fn check_scenario(spec: spec::ScenarioSpec) -> PyResult<()> {
     Ok(())
 }
 
-/// Validates a measured current's samples (times s, V_x and V_y m/s), naming what is wrong.
+/// Validates a measured current's samples (float64 arrays: times s, V_x and V_y m/s),
+/// naming what is wrong.
 #[pyfunction]
-fn check_measured_current(times: Vec<f64>, vx: Vec<f64>, vy: Vec<f64>) -> PyResult<()> {
-    if vx.len() != vy.len() {
-        return Err(to_py(hauv_core::HauvError::Shape { name: "velocities", expected: "(k, 2)", got: format!("{} and {}", vx.len(), vy.len()) }));
-    }
-    let v = vx.into_iter().zip(vy).map(|(x, y)| [x, y]).collect();
-    hauv_core::MeasuredCurrent::new(times, v).map(|_| ()).map_err(to_py)
+fn check_measured_current(
+    times: numpy::PyReadonlyArray1<'_, f64>,
+    vx: numpy::PyReadonlyArray1<'_, f64>,
+    vy: numpy::PyReadonlyArray1<'_, f64>,
+) -> PyResult<()> {
+    spec::measured_current(times.as_slice()?, vx.as_slice()?, vy.as_slice()?).map(|_| ())
 }
 
 /// Validates a current; its speed bounds (m/s) and direction bounds (deg), given or

@@ -5,10 +5,11 @@
 use crate::convert::fixed;
 use crate::errors::to_py;
 use hauv_core::describe::{Described, ModelInfo, Value, Values};
-use hauv_core::{MeasuredCurrent, 
+use hauv_core::{
     AllocationMethod, AllocationSpec, ClosedLoop, ControllerSpec, CurrentModel, Faults, HauvError,
-    RandomFault, Scenario, Thruster, ThrusterFault, ThrusterLayout, VehicleParams,
+    MeasuredCurrent, RandomFault, Scenario, Thruster, ThrusterFault, ThrusterLayout, VehicleParams,
 };
+use numpy::PyReadonlyArray1;
 use pyo3::prelude::*;
 
 /// A value as Python gives it for a parameter the core declares (`hauv_core::describe`):
@@ -118,15 +119,25 @@ pub struct ScenarioSpec {
     vehicle: Vec<f64>,
     thrusters: Vec<ModelSpec>,
     faults: Vec<FaultSpec>,
-    /// A measured current (`hauv.MeasuredCurrent`): times (s), V_x and V_y (m/s), in place
-    /// of `current`'s model.
+    /// A measured current (`hauv.MeasuredCurrent`): times (s), V_x and V_y (m/s) as float64
+    /// numpy arrays (read in place: a long record is not turned into Python floats), in
+    /// place of `current`'s model.
     #[pyo3(default)]
-    current_series: Option<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    current_series: Option<Py<PyAny>>,
 }
 
 /// The scenario's measured current, checked (that it lasts the run is checked with the loop).
 pub fn measured(s: &ScenarioSpec) -> PyResult<Option<MeasuredCurrent>> {
-    let Some((t, vx, vy)) = &s.current_series else { return Ok(None) };
+    let Some(series) = &s.current_series else { return Ok(None) };
+    Python::attach(|py| {
+        let (t, vx, vy): (PyReadonlyArray1<'_, f64>, PyReadonlyArray1<'_, f64>, PyReadonlyArray1<'_, f64>) =
+            series.bind(py).extract()?;
+        measured_current(t.as_slice()?, vx.as_slice()?, vy.as_slice()?).map(Some)
+    })
+}
+
+/// A measured current from its columns, checked (`hauv.MeasuredCurrent`'s one check).
+pub fn measured_current(t: &[f64], vx: &[f64], vy: &[f64]) -> PyResult<MeasuredCurrent> {
     if vx.len() != vy.len() {
         return Err(to_py(hauv_core::HauvError::Shape {
             name: "velocities",
@@ -135,7 +146,7 @@ pub fn measured(s: &ScenarioSpec) -> PyResult<Option<MeasuredCurrent>> {
         }));
     }
     let v: Vec<[f64; 2]> = vx.iter().zip(vy).map(|(&x, &y)| [x, y]).collect();
-    MeasuredCurrent::new(t.clone(), v).map(Some).map_err(to_py)
+    MeasuredCurrent::new(t.to_vec(), v).map_err(to_py)
 }
 
 /// The scenario, validated.

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Optional
+from typing import Optional, Union
 
 import numpy as np
 
@@ -184,7 +184,7 @@ def capability(
     duration: Optional[float] = None,
     dt: Optional[float] = None,
     uncertainty: Optional[float] = None,
-    current: Optional[Current] = None,
+    current: Optional[Union[Current, MeasuredCurrent]] = None,
     seed: Optional[int] = None,
     threads: Optional[int] = None,
     progress: bool = False,
@@ -326,11 +326,14 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
             [replace(t, forward_max=keep * t.forward_max, reverse_max=keep * t.reverse_max) for t in thrusters.thrusters])
     base = Scenario(duration=duration, dt=dt, start=(0.0, 0.0, 0.0), target=(0.0, 0.0, 0.0),
                     current=template, uncertainty=uncertainty, vehicle=vehicle, thrusters=thrusters)
+    if isinstance(template, MeasuredCurrent):
+        template.scaled(1.0, 0.0, over=base.duration)  # refused here, before any probe, if it cannot be scaled
 
     def holds_at(v: float, d: float, fail: Optional[int]) -> bool:
         if isinstance(template, MeasuredCurrent):
-            # The record's fluctuations, rotated and scaled to this probe's mean.
-            cur = template.scaled(v, d)
+            # The record's fluctuations, rotated and scaled so that its mean over the run is
+            # this probe's.
+            cur = template.scaled(v, d, over=base.duration)
         else:
             # Bounds None follow the mean: the template's statistics around this probe's mean.
             cur = replace(template, speed=v, direction_deg=d, speed_bounds=None, direction_bounds_deg=None)

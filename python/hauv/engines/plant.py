@@ -308,8 +308,14 @@ class Plant:
         """Run `controller` (default `hauv.SlidingMode()`; a built-in law, a
         `hauv.Controller` or a `hauv.NativeController`) for `steps` control steps in the
         Rust core and return the trajectories. Right after a reset this is `monte_carlo`'s
-        runs (and `simulate`'s), to the bit. A law's memory (an integral) starts afresh at
-        each rollout. The plant is left where the rollout ends.
+        runs (and `simulate`'s), to the bit, as long as the law does not fail. A law's memory
+        (an integral) starts afresh at each rollout. The plant is left where the rollout ends.
+
+        A vehicle whose force is not finite is frozen and listed in `PlantRollout.failures`.
+        A law that raises fails every vehicle of the call (one call per worker thread and
+        step, so which vehicles depends on `threads`): a rollout steps the vehicles in place
+        and cannot run them again in halves as `monte_carlo` does. Ctrl-C (or `SystemExit`)
+        inside the law stops calling it, leaves the vehicles frozen and is raised again.
 
         Raises
         ------

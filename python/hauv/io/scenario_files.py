@@ -284,7 +284,7 @@ def scenario_table(scenario: Scenario) -> dict:
         table["fault"] = [{**drop_none(dataclasses.asdict(f)), **({"known_after": "never"} if f.known_after is None else {})}
                           for f in scenario.faults]
     if isinstance(scenario.current, MeasuredCurrent):
-        t, vx, vy = scenario.current._series()
+        t, vx, vy = (a.tolist() for a in scenario.current._series())
         table["current"] = {"kind": "measured", "t": t, "vx": vx, "vy": vy}
     else:
         table["current"] = drop_none(dataclasses.asdict(scenario.current))

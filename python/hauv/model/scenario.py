@@ -90,8 +90,9 @@ class Scenario:
         that a heading typed in radians shows: what the command line echoes before a run."""
         c = self.current
         if isinstance(c, MeasuredCurrent):
-            current = (f"current measured ({c.times.size} samples over {c.duration:g} s, mean {c.speed:.3g} m/s "
-                       f"toward {c.direction_deg:.3g} deg)")
+            vx, vy = c.mean_velocity(over=self.duration)
+            current = (f"current measured ({c.times.size} samples over {c.duration:g} s; over the run, mean "
+                       f"{math.hypot(vx, vy):.3g} m/s toward {math.degrees(math.atan2(vy, vx)):.3g} deg)")
         else:
             varies = "constant" if c.is_constant else "Gauss-Markov"
             current = f"current {c.speed:g} m/s toward {c.direction_deg:g} deg ({varies})"

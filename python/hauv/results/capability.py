@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Union
 
 import numpy as np
 
@@ -15,6 +15,7 @@ from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Law
 from ..model.current import Current
+from ..model.measured_current import MeasuredCurrent
 from ..model.scenario import Scenario
 from ..model.thrusters import ThrusterLayout
 from ..model.vehicle import VehicleParams
@@ -56,7 +57,7 @@ class Capability:
     options: dict = field(default_factory=dict)
     weights: Optional[np.ndarray] = None
     controller: Optional[Law] = None
-    current: Optional[Current] = None
+    current: Optional[Union[Current, MeasuredCurrent]] = None
 
     @property
     def worst_failure(self) -> np.ndarray:

@@ -28,7 +28,7 @@ from typing import Callable, Optional
 import numpy as np
 
 from .._optional import require
-from .._validate import HauvTypeError, ParameterError, count, instance, real
+from .._validate import HauvTypeError, ParameterError, count, instance, real, vector
 from .._validate import seed as check_seed
 from ..errors import HauvError
 from ..engines.design import Envelope
@@ -139,16 +139,43 @@ def faults(thrusters: int = 4, duration: float = 60.0, max_faults: int = 2):
     return st.lists(fault, max_size=k, unique_by=lambda f: f.thruster)
 
 
-def sliding_lyapunov(state, target, vehicle: Optional[VehicleParams] = None, lam=PAPER_LAMBDA) -> float:
-    """V = 1/2 s^T M_E s = 1/2 sigma^T M sigma of the sliding surface s = e_dot + Lambda e
-    (sigma = R^T s), on `vehicle`'s M (default the paper's vehicle); target in rad."""
-    x = np.asarray(state, dtype=float)
-    g = np.asarray(target, dtype=float)
+def sliding_surface(state, target, lam=PAPER_LAMBDA) -> np.ndarray:
+    """The sliding surface s = e_dot + Lambda e (earth frame, paper Eq. 29) of the law.
+
+    Parameters
+    ----------
+    state : array_like, shape (6,)
+        ``[x, y, psi, u, v, r]``, psi in rad.
+    target : array_like, shape (3,)
+        ``[x_d, y_d, psi_d]``, psi_d in rad.
+    lam : array_like, shape (3,), default PAPER_LAMBDA
+        Lambda's diagonal.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        s, with e = target - pose (the heading error wrapped to [-pi, pi]) and e_dot = -R(psi) nu.
+
+    Examples
+    --------
+    >>> from hauv import testing
+    >>> testing.sliding_surface([1.0, 0, 0, 0, 0, 0], [0.0, 0, 0], lam=[0.5, 0.5, 0.5]).tolist()
+    [-0.5, 0.0, 0.0]
+    """
+    x, g, lam = vector("state", state, 6), vector("target", target, 3), vector("lam", lam, 3)
     c, s_ = math.cos(x[2]), math.sin(x[2])
     e = np.array([g[0] - x[0], g[1] - x[1], math.remainder(g[2] - x[2], 2 * math.pi)])
     nu = x[3:]
     e_dot = -np.array([c * nu[0] - s_ * nu[1], s_ * nu[0] + c * nu[1], nu[2]])
-    s = e_dot + np.asarray(lam, dtype=float) * e
+    return e_dot + lam * e
+
+
+def sliding_lyapunov(state, target, vehicle: Optional[VehicleParams] = None, lam=PAPER_LAMBDA) -> float:
+    """V = 1/2 s^T M_E s = 1/2 sigma^T M sigma of the sliding surface s (`sliding_surface`;
+    sigma = R^T s), on `vehicle`'s M (default the paper's vehicle); target in rad."""
+    s = sliding_surface(state, target, lam)
+    psi = float(np.asarray(state, dtype=float)[2])
+    c, s_ = math.cos(psi), math.sin(psi)
     sigma = np.array([c * s[0] + s_ * s[1], -s_ * s[0] + c * s[1], s[2]])
     m = Vehicle(VehicleParams() if vehicle is None else vehicle).mass_matrix()
     return 0.5 * float(sigma @ m @ sigma)
@@ -214,11 +241,7 @@ def assert_lyapunov_decrease(controller, V: Optional[Callable] = None, *, envelo
     phi = np.asarray(getattr(controller, "phi", PAPER_PHI), dtype=float)
 
     def in_layer(state, target) -> bool:
-        c, s_ = math.cos(state[2]), math.sin(state[2])
-        e = np.array([target[0] - state[0], target[1] - state[1], math.remainder(target[2] - state[2], 2 * math.pi)])
-        nu = state[3:]
-        s = lam * e - np.array([c * nu[0] - s_ * nu[1], s_ * nu[0] + c * nu[1], nu[2]])
-        return bool(np.any(np.abs(s) < phi))
+        return bool(np.any(np.abs(sliding_surface(state, target, lam)) < phi))
 
     skip = in_layer if exclude is None else exclude
     base = vehicles(uncertainty, nominal)
@@ -250,5 +273,5 @@ def assert_lyapunov_decrease(controller, V: Optional[Callable] = None, *, envelo
     check()
 
 
-__all__ = ["states", "targets", "vehicles", "currents", "layouts", "faults", "sliding_lyapunov",
+__all__ = ["states", "targets", "vehicles", "currents", "layouts", "faults", "sliding_surface", "sliding_lyapunov",
            "assert_lyapunov_decrease", "PAPER_LAMBDA", "PAPER_PHI"]
