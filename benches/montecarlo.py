@@ -1059,8 +1059,9 @@ def peak_memory(runs: int, steps: int) -> list:
         t0 = time.perf_counter()
         res = subprocess.run([sys.executable, "-c", launcher, code], check=True, capture_output=True, text=True)
         peak_mb = int(res.stdout.split()[-1]) / 1024
-        out.append({"what": label, "peak_mb": peak_mb})
-        print(f"  {label:<50} {peak_mb:8.1f} MB   ({time.perf_counter() - t0:.1f} s)")
+        seconds = time.perf_counter() - t0
+        out.append({"what": label, "peak_mb": peak_mb, "seconds": seconds})
+        print(f"  {label:<50} {peak_mb:8.1f} MB   ({seconds:.1f} s)")
     return out
 
 
@@ -1149,6 +1150,10 @@ def markdown(report: dict, machine: str) -> str:
     for label in dict.fromkeys(k for t in tables for k in t["ratios"]):
         out.append(f"| {label} | " + " | ".join(f"{t['ratios'][label]:.2f}x" if label in t["ratios"] else ""
                                                for t in tables) + " |")
+    if report.get("memory"):
+        out += ["", "| peak resident memory of a child process (exact allocation) | MB | wall s, start included |",
+                "|---|---:|---:|"]
+        out += [f"| {m['what']} | {m['peak_mb']:.0f} | {m['seconds']:.1f} |" for m in report["memory"]]
     return "\n".join(out) + "\n"
 
 

@@ -49,6 +49,32 @@ def _reproduce(app):
         reproduce(out, seed=0, progress=False)
 
 
+# The guides' figures: each made by the CLI command that the guide quotes, into
+# docs/_generated/<name>, unless present.
+GUIDE_FIGURES = {
+    "montecarlo": ["montecarlo", "--runs", "2000", "--controller", "smc", "--controller", "pd", "--no-progress"],
+    "failures": ["montecarlo", "--runs", "1000", "--random-fault", "5", "50", "--allocation", "exact", "--no-progress"],
+    "capability": ["capability"],
+}
+
+
+def _guide_figures(app):
+    """Run each of GUIDE_FIGURES' commands (quietly) unless its folder is there."""
+    import contextlib
+    import io
+
+    from hauv.cli import main
+
+    for name, argv in GUIDE_FIGURES.items():
+        out = GENERATED / name
+        if not out.exists():
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                code = main([*argv, "--out", str(out)])
+            if code != 0:
+                raise RuntimeError(f"hauv {' '.join(argv)} failed with exit code {code}")
+
+
 def setup(app):
     app.connect("autodoc-process-docstring", _literal_bars)
     app.connect("builder-inited", _reproduce)
+    app.connect("builder-inited", _guide_figures)

@@ -6,12 +6,19 @@
 # no ymm arithmetic, the AVX-512 copy no zmm arithmetic, or any copy a fused multiply-add
 # (which would round differently from the other copies and break bit-identity).
 #
-# Usage: scripts/disasm_hot_loop.sh [BINARY]
+# Usage: scripts/disasm_hot_loop.sh [--markdown OUT] [BINARY]
 #   BINARY: an unstripped binary or library holding hauv_core (default: the profile_run
 #   example in $CARGO_TARGET_DIR or target/, built in release if missing; the Python
 #   extension works if not stripped).
+#   --markdown OUT: also write the table as Markdown to OUT (the performance page includes
+#   docs/performance/disasm.md, written so).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+markdown=
+if [[ ${1:-} == --markdown ]]; then
+    markdown=${2:?--markdown needs a file}
+    shift 2
+fi
 bin=${1:-${CARGO_TARGET_DIR:-target}/release/examples/profile_run}
 if [[ ! -e $bin ]]; then
     cargo build --release -p hauv_core --example profile_run >&2
@@ -33,6 +40,7 @@ fused() {
 }
 
 status=0
+rows=
 printf '%-44s %8s %8s %8s %8s %6s\n' kernel instrs xmm ymm zmm fma
 for name in 'hauv_core::lanes::dispatch::on_avx512' 'hauv_core::lanes::dispatch::on_avx2' 'hauv_core::lanes::Simd::run'; do
     text=$(body "$name")
@@ -42,6 +50,7 @@ for name in 'hauv_core::lanes::dispatch::on_avx512' 'hauv_core::lanes::dispatch:
     z=$(printf '%s\n' "$text" | packed zmm)
     f=$(printf '%s\n' "$text" | fused)
     printf '%-44s %8d %8d %8d %8d %6d\n' "$name" "$n" "$x" "$y" "$z" "$f"
+    rows+=$(printf '| `%s` | %d | %d | %d | %d | %d |' "${name#hauv_core::lanes::}" "$n" "$x" "$y" "$z" "$f")$'\n'
     if ((n == 0)); then
         echo "FAIL: no code found for $name (inlined away, renamed, or a stripped binary)" >&2
         status=1
@@ -75,4 +84,14 @@ for name in 'hauv_core::lanes::dispatch::on_avx512' 'hauv_core::lanes::dispatch:
         status=1
     fi
 done
+if [[ -n $markdown ]]; then
+    {
+        printf 'Written by `scripts/disasm_hot_loop.sh --markdown %s` on %s (built %s): each kernel copy'"'"'s\n' \
+            "$markdown" "$(date +%Y-%m-%d)" "$(date -r "$bin" '+%Y-%m-%d %H:%M')"
+        printf 'instructions and packed f64 arithmetic by register width (`%s`), summed over the functions of\n' "${bin##*/}"
+        printf 'that name (one per driver that enters it: the built-in laws'"'"' runs, a batched law'"'"'s, the plant'"'"'s).\n\n'
+        printf '| kernel copy | instructions | packed xmm | packed ymm | packed zmm | FMA |\n|---|---:|---:|---:|---:|---:|\n'
+        printf '%s' "$rows"
+    } >"$markdown"
+fi
 exit $status
