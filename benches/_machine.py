@@ -3,7 +3,21 @@ lane type (shared by the scripts in this folder)."""
 
 from __future__ import annotations
 
+import argparse
 import os
+
+
+def parser(doc: str, quick: str, json: bool = False) -> argparse.ArgumentParser:
+    """The options every timing script shares: --repeat (interleaved rounds, the best counts),
+    --quick (a smoke test, described by `quick`), --markdown (the performance page's table)
+    and, with `json`, --json."""
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=5, help="interleaved rounds (best counts)")
+    ap.add_argument("--quick", action="store_true", help=quick)
+    if json:
+        ap.add_argument("--json", metavar="OUT", help="also write the figures to OUT as JSON")
+    ap.add_argument("--markdown", metavar="OUT", help="also write the table to OUT as Markdown")
+    return ap
 
 
 def describe() -> str:

@@ -19,7 +19,6 @@ spell of the shared machine hits them all; the best round counts.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -28,6 +27,9 @@ import time
 import numpy as np
 
 import hauv
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
+from _machine import describe, parser  # noqa: E402
 from hauv.testing import reference
 
 
@@ -41,11 +43,7 @@ def sweep_time(scenario, law, runs, threads) -> float:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeat", type=int, default=5, help="interleaved rounds (best counts)")
-    ap.add_argument("--quick", action="store_true", help="small sweeps, one round: a smoke test")
-    ap.add_argument("--json", metavar="OUT", help="also write the figures to OUT as JSON")
-    ap.add_argument("--markdown", metavar="OUT", help="also write the tables to OUT as Markdown")
+    ap = parser(__doc__, quick="small sweeps, one round: a smoke test", json=True)
     args = ap.parse_args()
     duration, runs, sizes = (1.0, 50, (1, 8, 64)) if args.quick else (10.0, 1000, (1, 64, 4096))
     if args.quick:
@@ -89,9 +87,6 @@ def main() -> int:
         with open(args.json, "w") as f:
             json.dump({"duration": duration, "runs": runs, "repeat": args.repeat, "rows": rows}, f, indent=2)
     if args.markdown:
-        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
-        from _machine import describe
-
         with open(args.markdown, "w") as f:
             f.write(f"Written by `python benches/own_law.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
                     f"({describe()}; hauv {hauv.__version__}): Scenario(duration={duration:g}), exact allocation, "

@@ -20,7 +20,6 @@ shared machine hits them all; the best round counts.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
@@ -28,6 +27,9 @@ import time
 import numpy as np
 
 import hauv
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
+from _machine import describe, parser  # noqa: E402
 
 
 def kernel(sc, n, threads) -> float:
@@ -61,12 +63,9 @@ def gym_steps(sc, n, threads, action="force") -> float:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = parser(__doc__, quick="a short scenario, one round: a smoke test")
     ap.add_argument("--vehicles", type=int, default=4096)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--repeat", type=int, default=5, help="interleaved rounds (best counts)")
-    ap.add_argument("--quick", action="store_true", help="a short scenario, one round: a smoke test")
-    ap.add_argument("--markdown", metavar="OUT", help="also write the table to OUT as Markdown")
     args = ap.parse_args()
     duration = 0.5 if args.quick else 10.0
     if args.quick:
@@ -90,9 +89,6 @@ def main() -> int:
           f"best of {args.repeat}")
     print("\n".join(lines))
     if args.markdown:
-        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-        from _machine import describe
-
         with open(args.markdown, "w") as f:
             f.write(f"Written by `python benches/plant.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
                     f"({describe()}; hauv {hauv.__version__}): Scenario(duration={duration:g}), exact allocation, "

@@ -1,7 +1,8 @@
 """The benchmarks still run against today's API (they are no test, so nothing else would
-notice them breaking): the per-call script end to end in its quick mode, and the Monte Carlo
-script's problem set-up, whose current must be the core's to the bit (its correctness check
-against hauv.simulate needs numba and runs with the benchmark itself)."""
+notice them breaking): the per-call, per-feature and command-line scripts end to end in their
+quick modes, and the Monte Carlo script's problem set-up, whose current must be the core's to
+the bit (its correctness check against hauv.simulate needs numba and runs with the benchmark
+itself)."""
 
 import importlib.util
 import math
@@ -45,6 +46,8 @@ def test_the_monte_carlo_benchmark_sets_up_the_cores_current():
 @pytest.mark.parametrize("script, marks", [
     ("own_law.py", ("overhead per vehicle-step", "| SMC | 2 |")),
     ("plant.py", ("| Plant.step |", "| StationKeepingVector |")),
+    ("cli.py", ("| `hauv reproduce --out d` |", "| `hauv simulate --out d` |",
+                "| `hauv montecarlo --runs 1000 --out d` |")),
 ])
 def test_the_per_feature_benchmarks_run(tmp_path, script, marks):
     md = tmp_path / "out.md"

@@ -1730,11 +1730,18 @@ def fast_figures():
     import hauv.plotting as plotting
 
     names = tuple(n for n in ("plot_run", "plot_montecarlo", "plot_watch_circle", "plot_error_vs_factors",
-                              "plot_error_vs_fault", "plot_capability") if hasattr(plotting, n)) + ("save",)
-    saved = {n: getattr(plotting, n) for n in names}
-    for n in names[:-1]:
+                              "plot_error_vs_fault", "plot_capability") if hasattr(plotting, n))
+    saved = {n: getattr(plotting, n) for n in names + ("save", "save_all")}
+    for n in names:
         setattr(plotting, n, lambda *a, **k: None)
     plotting.save = lambda fig, path, *a, **k: Path(path).write_bytes(b"")
+
+    def save_all(figures, alongside=None, done=None, processes=2):
+        for path, make in figures.items():
+            plotting.save(make(), path)
+        return alongside() if alongside is not None else None
+
+    plotting.save_all = save_all
     try:
         yield
     finally:

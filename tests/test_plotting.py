@@ -21,6 +21,7 @@ from matplotlib.text import Annotation  # noqa: E402
 import hauv  # noqa: E402
 from hauv import plotting  # noqa: E402
 from hauv.paper import reproduce  # noqa: E402
+from hauv.plotting import PANEL_GROUPS  # noqa: E402
 
 SEED = 3  # not the default 0, so a title cannot name the seed by accident
 
@@ -33,12 +34,20 @@ def close_figures():
 
 @pytest.fixture(scope="module")
 def paper_figures(tmp_path_factory):
-    """The figures `reproduce` makes, drawn: file name -> Figure (caught at plotting.save)."""
+    """The figures `reproduce` makes, drawn: file name -> Figure (caught at plotting.save and
+    plotting.save_all, which then draws them here, in order)."""
     figures = {}
+
+    def save_all(makers, alongside=None, done=None, processes=2):
+        for path, make in makers.items():
+            figures[Path(path).name] = make()
+        return alongside() if alongside is not None else None
+
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(plotting, "save", lambda fig, path: figures.__setitem__(Path(path).name, fig))
+        mp.setattr(plotting, "save_all", save_all)
         reproduce.reproduce(tmp_path_factory.mktemp("reproduce"), seed=SEED, progress=False)
-    assert list(figures) == list(reproduce.FIGURES)
+    assert sorted(figures) == sorted(reproduce.FIGURES)  # each once (drawn costliest first)
     for fig in figures.values():
         fig.canvas.draw()
     yield figures
@@ -407,3 +416,41 @@ def test_a_figure_that_is_no_canvas_or_already_drawn_on_is_refused(small_results
         cap.plot(ax=busy.axes[0])
     with pytest.raises(hauv.HauvTypeError, match="either ax= or fig="):
         cap.plot(ax=busy.axes[0], fig=plt.figure())
+
+
+# --- saving ---------------------------------------------------------------------------------
+
+
+def _drawn_by_save(tmp_path, name, make) -> bytes:
+    path = tmp_path / f"one_{name}"
+    plotting.save(make(), path)
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("processes", [1, 2])
+def test_save_all_writes_what_save_writes(tmp_path, small_results, processes):
+    """Drawn in forked workers (or here, with one process), each file holds the bytes
+    `save` writes, `done` hears of each, and what `alongside` returns comes back."""
+    run, sweep, _, _ = small_results
+    makers = {"run.png": lambda: plotting.plot_run(run), "ecdf.png": lambda: plotting.plot_montecarlo(sweep),
+              "watch.png": lambda: plotting.plot_watch_circle(sweep)}
+    done = []
+    out = plotting.save_all({tmp_path / name: make for name, make in makers.items()},
+                            alongside=lambda: "tables written", done=done.append, processes=processes)
+    assert out == "tables written"
+    assert sorted(map(str, done)) == sorted(str(tmp_path / name) for name in makers)
+    for name, make in makers.items():
+        assert (tmp_path / name).read_bytes() == _drawn_by_save(tmp_path, name, make), name
+
+
+@pytest.mark.parametrize("panels", [PANEL_GROUPS, ("current", "forces"), ("states",)],
+                         ids=["four subfigures", "two", "one"])
+def test_one_figure_drawn_in_parts_is_the_figure_drawn_whole(tmp_path, panels):
+    """One figure of several subfigures is drawn by two workers, each showing half of them
+    on the whole figure's layout: the PNG put together from their pixels is, byte for byte,
+    the one `save` writes (hiding subfigures moves none of the others). A figure of one
+    subfigure is drawn whole."""
+    run = hauv.simulate(hauv.Scenario.paper_simulation().replace(duration=5.0), seed=SEED)
+    make = lambda: plotting.plot_run(run, panels=panels)  # noqa: E731
+    plotting.save_all({tmp_path / "run.png": make}, alongside=lambda: None, processes=2)
+    assert (tmp_path / "run.png").read_bytes() == _drawn_by_save(tmp_path, "run.png", make)

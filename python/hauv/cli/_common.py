@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import re
 import tempfile
+import threading
 from pathlib import Path
 from typing import Optional
 
@@ -18,6 +20,21 @@ from ..model.faults import ThrusterFault
 from ..model.metrics import METRIC_NAMES
 from ..model.scenario import Scenario
 from ..model.thrusters import ALLOCATION_METHODS
+
+
+def preload(module: str) -> None:
+    """Import `module` in a thread of its own, to have it loaded by the time it is needed:
+    for the figures' modules (matplotlib takes a second), started before a sweep, which lets
+    go of the GIL while it runs. A failure is left to the import that needs the module, which
+    tries again and says what is missing."""
+
+    def load() -> None:
+        try:
+            importlib.import_module(module)
+        except Exception:  # noqa: BLE001
+            pass
+
+    threading.Thread(target=load, name=f"preload {module}", daemon=True).start()
 
 
 class UsageError(Exception):

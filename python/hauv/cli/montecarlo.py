@@ -13,7 +13,7 @@ from ..model.faults import RandomFault
 from ..model.metrics import METRIC_NAMES
 from ._common import (UsageError, _known_after, _remaining, add_scenario_options, add_seed_option, is_builtin,
                       check_controller_options, controller_from_args, controller_names, controller_spec, output_dir,
-                      scenario_from_args)
+                      preload, scenario_from_args)
 
 WATCH_CIRCLE_SAMPLES = 200
 WATCH_CIRCLE_BUDGET = 2_000_000
@@ -83,6 +83,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         random_fault = RandomFault(at=tuple(args.random_fault), remaining=_remaining(args),
                                    known_after=_known_after(args))
     out = output_dir(args.out)
+    preload("hauv.plotting")
 
     start = time.perf_counter()
     client = _connect(args.scheduler) if args.scheduler else None
@@ -100,30 +101,34 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     print(f"scenario: {scenario.describe()}\n")
     print(format_sweep_summary(results), flush=True)
 
-    from ..plotting import plot_error_vs_factors, plot_error_vs_fault, plot_montecarlo, plot_watch_circle, save
+    from ..plotting import plot_error_vs_factors, plot_error_vs_fault, plot_montecarlo, plot_watch_circle, save_all
 
-    df = results.to_pandas().reset_index()  # columns controller and run, then run_seed, metrics, factors
-    df.to_parquet(out / "runs.parquet", index=False)
-    df.to_csv(out / "runs.csv", index=False)
     saved = all(is_builtin(res.controller) for res in results.values())  # files record built-in laws only
-    if saved:
-        results.save(out / "result.parquet")  # hauv.load reads it back; --config runs its scenario again
-    options = {
-        "runs": runs, "seed": args.seed, "allocation": args.allocation, "keep_every": keep_every,
-        "threads": threads, "scheduler": args.scheduler, "base_scenario": args.scenario,
-        "random_fault": None if random_fault is None else dataclasses.asdict(random_fault),
-        "config": None if args.config is None else str(args.config),
-    }
-    write_json(out / "summary.json", {
-        "controllers": {
-            name: {"controller": controller_spec(res.controller), **res.summary(),
-                   "elapsed_s": res.elapsed_s, "runs_per_s": res.runs / res.elapsed_s}
-            for name, res in results.items()
-        },
-        "scenario": dataclasses.asdict(scenario),
-        "options": options,
-        "hauv_version": __version__,
-    })
+
+    def write_files() -> None:
+        """The tables, the result file and summary.json, written while the figures are drawn."""
+        df = results.to_pandas().reset_index()  # columns controller and run, then run_seed, metrics, factors
+        df.to_parquet(out / "runs.parquet", index=False)
+        df.to_csv(out / "runs.csv", index=False)
+        if saved:
+            results.save(out / "result.parquet")  # hauv.load reads it back; --config runs its scenario again
+        options = {
+            "runs": runs, "seed": args.seed, "allocation": args.allocation, "keep_every": keep_every,
+            "threads": threads, "scheduler": args.scheduler, "base_scenario": args.scenario,
+            "random_fault": None if random_fault is None else dataclasses.asdict(random_fault),
+            "config": None if args.config is None else str(args.config),
+        }
+        write_json(out / "summary.json", {
+            "controllers": {
+                name: {"controller": controller_spec(res.controller), **res.summary(),
+                       "elapsed_s": res.elapsed_s, "runs_per_s": res.runs / res.elapsed_s}
+                for name, res in results.items()
+            },
+            "scenario": dataclasses.asdict(scenario),
+            "options": options,
+            "hauv_version": __version__,
+        })
+
     figures = {"ecdf.png": functools.partial(plot_montecarlo, results),
                "watch_circle.png": functools.partial(plot_watch_circle, results)}
     figures.update({f"error_vs_factors_{name}.png": functools.partial(plot_error_vs_factors, res)
@@ -131,8 +136,9 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     if random_fault is not None:
         figures.update({f"error_vs_fault_{name}.png": functools.partial(plot_error_vs_fault, res)
                         for name, res in results.items()})
-    for file, make in figures.items():
-        save(make(), out / file)
+    # Drawn the costliest first (13 panels each), so that the workers finish together.
+    order = sorted(figures, key=lambda file: not file.startswith("error_vs_"))
+    save_all({out / file: figures[file] for file in order}, alongside=write_files)
     print(f"\nwrote to {out.resolve()}/ (sweeps {swept - start:.1f} s, then files and figures "
           f"{time.perf_counter() - swept:.1f} s):")
     for file in ("runs.parquet", "runs.csv", *(["result.parquet"] if saved else []), "summary.json", *figures):

@@ -5,13 +5,15 @@ from __future__ import annotations
 import argparse
 import time
 
-from ._common import add_seed_option, output_dir
+from ._common import add_seed_option, output_dir, preload
+
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    start = time.perf_counter()
+    preload("hauv.plotting")  # while the runs and the failure study run: reproduce imports it after them
     from ..paper.claims import format_table
     from ..paper.reproduce import FIGURES, reproduce
 
-    start = time.perf_counter()
     out = output_dir(args.out)
     metrics = reproduce(out, seed=args.seed, progress=not args.no_progress)
     print(f"Paper (Section IV) vs hauv, seed {args.seed}:\n")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 
 from ..engines.simulation import simulate
 from ..io import write_json
@@ -24,23 +25,29 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print(format_metrics(run.metrics))
     if out is None:
         return 0
-    from ..plotting import plot_run, save
+    from ..plotting import plot_run, save_all
 
     fmt = args.format or "csv"
     table = out / f"run.{fmt}"
-    df = run.to_pandas()
-    if fmt == "csv":
-        df.to_csv(table)
-    else:
-        df.to_parquet(table)
-    # The result file: hauv.load reads it back, --config runs what made it again. It records
-    # built-in laws only.
-    result = run.save(out / "result.parquet") if is_builtin(controller) else "(no result.parquet: a law of your own)"
-    write_json(out / "metrics.json", {
-        "metrics": run.metrics, "diverged": run.diverged, "seed": run.seed, "allocation": run.allocation,
-        "controller": controller_spec(controller), "scenario": dataclasses.asdict(scenario),
-    })
-    save(plot_run(run), out / "run.png")
+
+    def write_files() -> str:
+        """The table, the result file and metrics.json, written while the figure is drawn."""
+        df = run.to_pandas()
+        if fmt == "csv":
+            df.to_csv(table)
+        else:
+            df.to_parquet(table)
+        # The result file: hauv.load reads it back, --config runs what made it again. It
+        # records built-in laws only.
+        result = (run.save(out / "result.parquet") if is_builtin(controller)
+                  else "(no result.parquet: a law of your own)")
+        write_json(out / "metrics.json", {
+            "metrics": run.metrics, "diverged": run.diverged, "seed": run.seed, "allocation": run.allocation,
+            "controller": controller_spec(controller), "scenario": dataclasses.asdict(scenario),
+        })
+        return result
+
+    result = save_all({out / "run.png": functools.partial(plot_run, run)}, alongside=write_files)
     print(f"wrote {table}, {result}, {out / 'metrics.json'}, {out / 'run.png'}")
     return 0
 

@@ -11,7 +11,6 @@ from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
-from .. import plotting
 from .._optional import require
 from ..io import json_safe, write_json
 from . import claims as paper
@@ -155,6 +154,8 @@ def design_metrics() -> dict:
 
 def _figure_makers(runs: dict[tuple[str, str], Run], failure_run: int) -> list[tuple[str, Callable]]:
     """(file name, function drawing it) for every figure, in FIGURES order."""
+    from .. import plotting
+
     sim, smc = runs["simulation", "smc"], runs["experiment", "smc"]
     title = f"Simulation, SMC (seed {sim.seed})"
     makers = [(name, functools.partial(plotting.plot_run, sim, panels=(group,), title=title))
@@ -210,10 +211,26 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
         runs.update({("failure", a): run for a, run in failure_runs.items()})
         bar.update()
         simulated = time.perf_counter()
-        for name, make in _figure_makers(runs, failure_about["figure_run"]):
-            bar.set_postfix_str(name)
-            plotting.save(make(), out / name)
+        # Imported here, after the runs, so that the command line can load it (matplotlib,
+        # a second) while they run.
+        from .. import plotting
+
+        def drawn(path) -> None:  # as each figure is written (from the thread that hears of it)
+            bar.set_postfix_str(Path(path).name)
             bar.update()
+
+        def alongside() -> dict:
+            """While the other figures are drawn: the envelope (computed for its figure, cached
+            for metrics.json) and the gain checks."""
+            plotting.save(envelope(), out / FIGURES[-1])
+            drawn(FIGURES[-1])
+            return design_metrics()
+
+        *makers, (_, envelope) = _figure_makers(runs, failure_about["figure_run"])
+        # The comparisons (five panels of up to three 90 s runs) first, the one-group figures
+        # after: the costliest first, so that the two workers finish together.
+        makers = makers[4:] + makers[:4]
+        design = plotting.save_all({out / name: make for name, make in makers}, alongside=alongside, done=drawn)
 
     metrics: dict = {}
     for (group, name), run in runs.items():
@@ -223,7 +240,7 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
     metrics["failure_study"] = failure_about
     metrics["seed"] = seed
     metrics["capability"] = capability_on_paper_currents()[1]
-    metrics["design"] = design_metrics()
+    metrics["design"] = design
     metrics = json_safe(metrics)
     metrics["paper_comparison"] = json_safe(paper.compare(metrics))
     write_json(out / "metrics.json", metrics)
@@ -231,7 +248,7 @@ def reproduce(out_dir, seed: int = 0, progress: bool = True) -> dict:
     if progress:
         done = time.perf_counter()
         print(f"{len(PAPER_RUNS)} runs and the failure study in {simulated - start:.2f} s, "
-              f"{len(FIGURES)} figures in {done - simulated:.1f} s",
+              f"{len(FIGURES)} figures, the capability envelope and the gain checks in {done - simulated:.1f} s",
               file=sys.stderr)
     return metrics
 

@@ -1,6 +1,7 @@
 """Figures of runs, Monte Carlo sweeps and capability envelopes (matplotlib, the `plot`
 extra). The functions take results by what they hold, not by their class (this layer sits
-below `hauv.results`), and never show a figure; `save` writes a PNG and closes it."""
+below `hauv.results`), and never show a figure; `save` writes a PNG and closes it,
+`save_all` draws and writes several in parallel."""
 
 from .figures import (
     HULL_LENGTH,
@@ -17,6 +18,7 @@ from .figures import (
     plot_run,
     plot_watch_circle,
     save,
+    save_all,
 )
 
 __all__ = [
@@ -34,4 +36,5 @@ __all__ = [
     "plot_run",
     "plot_watch_circle",
     "save",
+    "save_all",
 ]

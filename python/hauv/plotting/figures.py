@@ -10,7 +10,11 @@ horizontal one.
 
 from __future__ import annotations
 
+import math
+import os
+import signal
 import string
+import sys
 from typing import Any, Iterable, Mapping, Optional, Sequence
 
 from .._optional import require
@@ -18,8 +22,11 @@ from .._optional import require
 # The library chooses no backend: the user's (or matplotlib's own fallback to Agg without
 # a display) stands. The command line chooses Agg.
 require("matplotlib", "hauv's figures")
+import matplotlib  # noqa: E402
+import matplotlib.image  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
@@ -49,6 +56,7 @@ HULL_MIN_MOVE = HULL_LENGTH / 2  # m
 HULL_MIN_TURN_DEG = 30.0
 CURRENT_ARROW_POINTS = 40.0  # length of the current arrow, points
 PANEL_GROUPS = ("current", "trajectory", "states", "forces")
+SAVE_DPI = 120  # of the PNGs `save` writes
 _LINESTYLES = ("-", "--", ":", "-.")
 
 
@@ -102,15 +110,59 @@ def _one_axes(ax, fig, figsize: tuple[float, float], projection: Optional[str] =
     return ax
 
 
+def decimate(x: np.ndarray, y: np.ndarray, buckets: int) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of the series (x, y) worth drawing when `buckets` columns of pixels show
+    it: split into runs of ceil(n / buckets) consecutive samples (the last one shorter),
+    each run's first, lowest, highest and last sample, in their order (min/max, or "M4",
+    decimation). The line through them covers in every run the same vertical extent as the
+    line through all samples, and starts and ends where that one does, so with a run per
+    pixel column it draws the same picture. At most 4 * buckets points; a series that short
+    is returned as it is, and so is one holding a NaN or an infinity (a diverged run), whose
+    gap must show.
+
+    Why: a 60 s run has 6001 samples per line for a panel a few hundred pixels wide, a long
+    run hundreds of thousands, and matplotlib transforms, clips and searches (for the
+    legend's place) every point of every line it draws."""
+    x, y = np.asarray(x), np.asarray(y)
+    n = len(y)
+    if n <= 4 * buckets or not np.isfinite(y).all():
+        return x, y
+    size = -(-n // max(buckets, 1))  # samples per run: ceil, so that there are at most `buckets` runs
+    runs = -(-n // size)
+    # The last run is padded with its last value, which moves neither its min nor its max.
+    grid = np.pad(y, (0, runs * size - n), mode="edge").reshape(runs, size)
+    start = np.arange(runs) * size
+    keep = np.concatenate([start, start + grid.argmin(axis=1), start + grid.argmax(axis=1),
+                           np.minimum(start + size - 1, n - 1)])
+    keep = np.unique(np.minimum(keep, n - 1))  # sorted: the samples stay in their order
+    return x[keep], y[keep]
+
+
+def _pixel_columns(ax) -> int:
+    """At least as many pixel columns as the axes will span in a PNG that `save` writes: its
+    share of its (sub)figure's width by its grid cell (the layout only takes margins off
+    that), at SAVE_DPI, twice over, so that a figure saved at up to twice that resolution
+    still gets one run of samples per column (see `decimate`)."""
+    fig = ax.figure  # the axes' own (sub)figure
+    width = fig.bbox.width / fig.dpi  # inches
+    spec = ax.get_subplotspec()
+    if spec is not None:
+        ratios = spec.get_gridspec().get_width_ratios() or [1.0] * spec.get_gridspec().ncols
+        width *= sum(ratios[i] for i in spec.colspan) / sum(ratios)
+    return math.ceil(2 * width * SAVE_DPI)
+
+
 def _series(ax, t, lines: Mapping[str, np.ndarray], ylabel: str, title: str, refs=(), distinct=False) -> None:
     """Time series on one axis. t is one time axis for all lines or one per line (runs of
     different length); per-step arrays, one shorter than t, use its first n samples. refs
     are (value, label) reference lines (targets, limits); `distinct` varies the line style
-    so that overlaid runs stay visible where they coincide."""
+    so that overlaid runs stay visible where they coincide. Long series are decimated to the
+    panel's width (`decimate`)."""
     times = t if isinstance(t, Mapping) else dict.fromkeys(lines, t)
+    columns = _pixel_columns(ax)
     for i, (label, y) in enumerate(lines.items()):
         ls = _LINESTYLES[i % len(_LINESTYLES)] if distinct else "-"
-        ax.plot(times[label][: len(y)], y, label=label, lw=1.2, ls=ls)
+        ax.plot(*decimate(times[label][: len(y)], y, columns), label=label, lw=1.2, ls=ls)
     for value, label in refs:
         ax.axhline(value, color="0.35", ls="--", lw=0.9, label=label)
     ax.set(xlabel="time [s]", ylabel=ylabel, title=title)
@@ -229,20 +281,30 @@ def _hull_poses(run: Run) -> np.ndarray:
     if finite.size == 0:
         return finite
 
-    def apart(k, chosen, scale: float = 1.0) -> np.ndarray:
+    def apart(chosen, k, scale: float = 1.0) -> np.ndarray:
+        """Whether pose k is far enough from the chosen pose (either may be several)."""
         moved = np.hypot(*(pose[chosen, :2] - pose[k, :2]).T)
         turned = np.abs(np.angle(np.exp(1j * (pose[chosen, 2] - pose[k, 2]))))
         return (moved >= scale * HULL_MIN_MOVE) | (turned >= scale * np.radians(HULL_MIN_TURN_DEG))
 
     first, last = finite[0], finite[-1]
     chosen = [first]
-    for k in finite[1:-1]:
-        if apart(k, chosen).all():
-            chosen.append(k)
+    # A sample once too close to a chosen one stays rejected (later choices only add
+    # conditions), so each choice can strike off, in one array operation, the samples after
+    # it that it is too close to; the next one left is the next choice. (A loop over the
+    # samples took a quarter of a second for a 60 s run.)
+    candidates = finite[1:-1]
+    left = apart(first, candidates)
+    i = 0
+    while (ahead := np.flatnonzero(left[i:])).size:
+        i += ahead[0]
+        chosen.append(candidates[i])
+        i += 1
+        left[i:] &= apart(candidates[i - 1], candidates[i:])
     # The final pose replaces only those it nearly covers (within half a step): a turn of
     # three steps would otherwise lose its third hull to the end of the turn.
     if last != first:
-        chosen = [first] + [k for k, ok in zip(chosen[1:], apart(last, chosen[1:], 0.5)) if ok] + [last]
+        chosen = [first] + [k for k, ok in zip(chosen[1:], apart(chosen[1:], last, 0.5)) if ok] + [last]
     chosen = np.array(chosen)
     return chosen[np.linspace(0, chosen.size - 1, min(chosen.size, HULL_SNAPSHOTS)).round().astype(int)]
 
@@ -898,14 +960,154 @@ def plot_capability(caps: Mapping[str, "Capability"], failures: bool = True, tit
     return fig
 
 
+# zlib's fastest level, not PIL's default 6: PNGs a tenth larger, packed in two thirds of
+# the time (0.1 s of the largest figure's).
+PNG_OPTIONS = {"compress_level": 1}
+
+
+def _png(path) -> bool:
+    """Whether `path` names a .png file (not a file object, nor another format)."""
+    name = os.fspath(path) if isinstance(path, (str, os.PathLike)) else None
+    return isinstance(name, str) and name.lower().endswith(".png")
+
+
+def _write_png(pixels: np.ndarray, path) -> None:
+    """An RGBA image as a PNG, as the Agg canvas writes one (the same bytes)."""
+    matplotlib.image.imsave(path, pixels, format="png", origin="upper", dpi=SAVE_DPI, pil_kwargs=PNG_OPTIONS)
+
+
 def save(fig: plt.Figure, path) -> None:
     """Write the figure as a PNG (120 dpi) and close it."""
+    png = _png(path)
     try:
-        fig.savefig(path, dpi=120)
+        if png and type(fig.canvas) is FigureCanvasAgg:
+            # savefig lays a constrained figure out in a draw of its own (every artist drawn
+            # with the renderer turned off) before the draw that renders; the Agg canvas's
+            # draw lays out and renders in one, to the same pixels. Only on the plain Agg
+            # canvas (the command line's): a window's canvas keeps savefig, which minds its
+            # screen's pixel ratio.
+            fig.set_dpi(SAVE_DPI)
+            fig.canvas.print_png(path, pil_kwargs=PNG_OPTIONS)
+        else:
+            fig.savefig(path, dpi=SAVE_DPI, **({"pil_kwargs": PNG_OPTIONS} if png else {}))
     finally:
         plt.close(fig)
 
 
+# The figures save_all's workers draw: set before they are forked, so each inherits the
+# functions and the results they draw from, and none is pickled.
+_JOBS: list = []
+
+
+def _save_job(i: int):
+    path, make = _JOBS[i]
+    save(make(), path)
+    return path
+
+
+def _hide(sf) -> None:
+    """Leave a subfigure out of the drawing: hidden, and its axes too, which the layout then
+    passes over (it lays the other subfigures out as before: their margins are their own)."""
+    sf.set_visible(False)
+    for ax in sf.axes:
+        ax.set_visible(False)
+    for child in sf.subfigs:
+        _hide(child)
+
+
+def _draw_part(part: int, parts: int):
+    """One of `parts` workers' share of the one figure in _JOBS: the figure made whole, then
+    drawn with only its share of the top-level subfigures shown. Part 0 returns the whole
+    image (with the figure's own title), the others [(rows, columns, pixels)] of each of
+    their subfigures. A figure of fewer subfigures than parts is saved whole by part 0
+    ("saved"), the others return None."""
+    path, make = _JOBS[0]
+    fig = make()
+    try:
+        subfigs = list(fig.subfigs)
+        if len(subfigs) < parts or type(fig.canvas) is not FigureCanvasAgg or not _png(path):
+            if part == 0:
+                save(fig, path)
+                return "saved"
+            return None
+        share = subfigs[part * len(subfigs) // parts:(part + 1) * len(subfigs) // parts]
+        for sf in subfigs:
+            if sf not in share:
+                _hide(sf)
+        fig.set_dpi(SAVE_DPI)
+        fig.canvas.draw()
+        pixels = np.asarray(fig.canvas.buffer_rgba())
+        if part == 0:
+            return pixels.copy()
+        height, boxes = pixels.shape[0], []
+        for sf in share:
+            b = sf.bbox  # pixels from the lower left corner; image rows run from the top
+            rows, cols = slice(height - round(b.y1), height - round(b.y0)), slice(round(b.x0), round(b.x1))
+            boxes.append((rows, cols, pixels[rows, cols].copy()))
+        return boxes
+    finally:
+        plt.close(fig)
+
+
+def _fork_context():
+    """The multiprocessing context to draw figures in parallel in, or None to draw them here:
+    forked workers only, so that they inherit what they draw (results of any size, lambdas);
+    not on macOS, whose system libraries are not safe to fork, nor with a backend other than
+    Agg, whose windows a forked process must not touch; not on one core."""
+    import multiprocessing
+
+    if ((os.cpu_count() or 1) < 2 or sys.platform == "darwin" or "fork" not in multiprocessing.get_all_start_methods()
+            or matplotlib.get_backend().lower() != "agg"):
+        return None
+    return multiprocessing.get_context("fork")
+
+
+def save_all(figures: Mapping[Any, Any], alongside=None, done=None, processes: int = 2):
+    """Draw and `save` figures, path -> function returning the figure, in up to `processes`
+    worker processes forked from this one, while this process runs `alongside()`, work of
+    its own that draws nothing (writing tables, say); returns what `alongside` returns.
+    `done(path)` is called as each file is written. Where forking is unsafe or useless (see
+    `_fork_context`), the figures are drawn here, in order, and `alongside` runs after them.
+
+    Two cores draw two figures in the time of one. One figure of several subfigures (as
+    plot_run draws) is drawn in parts: each worker makes it whole, lays it out whole (the
+    same layout), and renders its share of the subfigures; the PNG takes each subfigure's
+    pixels from the worker that drew it, the same pixels as one worker's."""
+    jobs = list(figures.items())
+    context = _fork_context() if jobs and processes > 1 else None
+    if context is None:
+        for path, make in jobs:
+            save(make(), path)
+            if done is not None:
+                done(path)
+        return alongside() if alongside is not None else None
+    parts = processes if len(jobs) == 1 else 1
+    _JOBS[:] = jobs
+    try:
+        # Ctrl-C is for this process, which then ends the workers (leaving the pool).
+        with context.Pool(min(processes, len(jobs) * parts), initializer=signal.signal,
+                          initargs=(signal.SIGINT, signal.SIG_IGN)) as pool:
+            if parts == 1:
+                pending = [pool.apply_async(_save_job, (i,), callback=done) for i in range(len(jobs))]
+            else:
+                pending = [pool.apply_async(_draw_part, (part, parts)) for part in range(parts)]
+            result = alongside() if alongside is not None else None
+            drawn = [job.get() for job in pending]  # raises here what a worker raised
+    finally:
+        _JOBS.clear()
+    if parts > 1:
+        (path, _), (image, *others) = jobs[0], drawn
+        if not isinstance(image, str):  # else saved whole
+            for boxes in others:
+                for rows, cols, pixels in boxes:
+                    image[rows, cols] = pixels
+            _write_png(image, path)
+        if done is not None:
+            done(path)
+    return result
+
+
 __all__ = ["plot_run", "plot_comparison", "plot_montecarlo", "plot_watch_circle", "plot_error_vs_factors", "save",
+           "save_all", "decimate",
            "plot_capability",
            "PANEL_GROUPS", "HULL_LENGTH", "HULL_WIDTH"]
