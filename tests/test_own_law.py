@@ -160,6 +160,23 @@ def test_only_the_runs_whose_force_is_not_finite_fail_and_where():
                                atol=1e-9)
 
 
+def test_a_chunk_of_a_sweep_names_its_failed_runs_by_their_index_in_the_sweep():
+    """What a Dask worker runs (runs start .. start + count of the sweep) names a failed run
+    by its index in the whole sweep, so the chunks' failures join into the sweep's."""
+    from hauv.engines.montecarlo import _sweep_chunk
+    from hauv.engines.simulation import run_spec
+
+    sc = hauv.Scenario(duration=8.0)
+    ref = hauv.monte_carlo(sc, runs=16, controller=hauv.PD(), keep_every=1, progress=False, threads=1)
+    law = NanBeyond(float(np.median(ref.states[:, :-1, 0].max(axis=1))))
+    whole = hauv.monte_carlo(sc, runs=16, controller=law, progress=False, threads=1)
+    spec = run_spec(sc, law, "exact", None, None, None)
+    chunk = _sweep_chunk(spec, 0, 5, 9, 1, 0)
+    assert [i for i, _, _ in chunk["failures"]] == [i for i in sorted(whole.failures) if 5 <= i < 14]
+    np.testing.assert_array_equal(chunk["failed"], whole.metrics["failed"][5:14])
+    assert len(chunk["failures"]) > 0
+
+
 class RaiseBeyond(NanBeyond):
     """NanBeyond, but raising for its whole batch as soon as one vehicle is beyond the edge."""
 

@@ -405,7 +405,7 @@ impl LaneKernel for PlantKernel {
     type Output = ();
     #[inline(always)]
     fn run<const L: usize, T: Wide<L>>(self) {
-        crate::with_thruster_count!(self.cl.scenario.thrusters.len(), N => serve::<N, L, T>(&self))
+        crate::with_thruster_slots!(self.cl.scenario.thrusters.len(), N => serve::<N, L, T>(&self))
     }
 }
 
@@ -512,7 +512,7 @@ fn add_slots<'a, const N: usize, const L: usize, T: Wide<L>>(
             let dead = !slot.run.plant_ok[i];
             v.diverged[row] = dead;
             v.diverged_at[row] = if dead { 0 } else { -1 };
-            v.thrust[row * N..(row + 1) * N].fill(0.0);
+            v.thrust[row * slot.run.thrusters..(row + 1) * slot.run.thrusters].fill(0.0);
         }
         publish(&slot, v, true);
         slots.push(slot);
@@ -520,7 +520,7 @@ fn add_slots<'a, const N: usize, const L: usize, T: Wide<L>>(
 }
 
 /// The lanes of a pack from the worker's rows of a buffer of `width` columns (zero where a
-/// lane is not its row's vehicle, or is over).
+/// lane is not its row's vehicle, or is over, and in the D - width padded thruster slots).
 #[inline(always)]
 fn rows_to_lanes<const N: usize, const L: usize, T: Wide<L>, const D: usize>(
     buf: &[f64],
@@ -532,7 +532,7 @@ fn rows_to_lanes<const N: usize, const L: usize, T: Wide<L>, const D: usize>(
     for i in 0..s.run.runs {
         if s.owned[i] && s.run.alive[i] {
             let row = s.rows[i] - first;
-            for (j, c) in cols.iter_mut().enumerate() {
+            for (j, c) in cols.iter_mut().enumerate().take(width) {
                 c[i] = buf[row * width + j];
             }
         }
@@ -554,8 +554,9 @@ fn after_step<const N: usize, const L: usize, T: Wide<L>>(s: &mut Slot<'_, N, L,
         if v.diverged[row] {
             continue; // frozen
         }
-        for j in 0..N {
-            v.thrust[row * N + j] = u[j][i];
+        let n = s.run.thrusters;
+        for j in 0..n {
+            v.thrust[row * n + j] = u[j][i];
         }
         if s.run.blew_up[i] {
             v.diverged[row] = true;
@@ -616,12 +617,14 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
 ) -> Rollout {
     let m = rows.len();
     let dt = cl.scenario.dt;
+    // The layout's thrusters: the plant's buffers have this many columns, the kernel N slots.
+    let n = cl.scenario.thrusters.len();
     let records = law.is_some();
     let mut out = Rollout { rows: rows.clone(), ..Rollout::default() };
     if records {
         out.state.reserve((steps + 1) * m * 6);
         out.tau.reserve(steps * m * 3);
-        out.thrust.reserve(steps * m * N);
+        out.thrust.reserve(steps * m * n);
         out.current.reserve(steps * m * 2);
         out.state.extend_from_slice(v.state);
     }
@@ -697,7 +700,7 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
         }
         for s in slots.iter_mut() {
             let input = if thrust {
-                StepInput::Thrust(rows_to_lanes(v.thrust_command, N, v.first, s))
+                StepInput::Thrust(rows_to_lanes(v.thrust_command, n, v.first, s))
             } else {
                 StepInput::Force(rows_to_lanes(v.tau, 3, v.first, s))
             };
@@ -708,7 +711,7 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
             let t_mat: SMatrix<f64, 3, N> = *cl.allocation.for_n::<N>().matrix();
             for r in 0..m {
                 let tau = Vector3::from_column_slice(&v.tau[3 * r..3 * r + 3]);
-                let u = SVector::<f64, N>::from_column_slice(&v.thrust[N * r..N * r + N]);
+                let u = SVector::<f64, N>::from_fn(|j, _| if j < n { v.thrust[n * r + j] } else { 0.0 });
                 let step = ControlStep { state: &states[r], target: &cl.scenario.target, commanded: &tau, thrust: &u, t: &t_mat, dt };
                 memory[r] = spec.advance(&memory[r], &states[r], &cl.scenario.target, dt, step.saturated());
             }

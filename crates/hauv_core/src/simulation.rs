@@ -26,37 +26,30 @@ use rand_distr::{Distribution, StandardUniform};
 use crate::scenario::MAX_POSITION_M;
 const MAX_SPEED: f64 = 100.0;
 
-/// Runs `$body` with `$n` bound to the thruster count as a constant, so the kernel is
-/// compiled for each count it may meet (3 to 8) and no step loops over unused thrusters.
+/// The thruster slots a kernel is compiled for when the layout has `count` thrusters: 4 for
+/// 3 or 4, 8 for 5 to 8. A slot beyond the layout is a thruster that cannot push (limits 0,
+/// a zero column of T, no lag), so it adds exact zeros at the end of every sum and the run
+/// is the unpadded one to the bit. Two kernels instead of six per law and lane width cut
+/// the build by three; the common layouts (4 and 8 thrusters) lose nothing.
+pub const fn thruster_slots(count: usize) -> usize {
+    if count <= 4 {
+        4
+    } else {
+        8
+    }
+}
+
+/// Runs `$body` with `$n` bound, as a constant, to [`thruster_slots`] of the layout's
+/// thruster count, so that no step loops over a runtime count.
 #[macro_export]
-macro_rules! with_thruster_count {
+macro_rules! with_thruster_slots {
     ($count:expr, $n:ident => $body:expr) => {
-        match $count {
-            3 => {
-                const $n: usize = 3;
-                $body
-            }
-            4 => {
-                const $n: usize = 4;
-                $body
-            }
-            5 => {
-                const $n: usize = 5;
-                $body
-            }
-            6 => {
-                const $n: usize = 6;
-                $body
-            }
-            7 => {
-                const $n: usize = 7;
-                $body
-            }
-            8 => {
-                const $n: usize = 8;
-                $body
-            }
-            n => unreachable!("a ThrusterLayout has 3 to 8 thrusters, not {n}"),
+        if $crate::simulation::thruster_slots($count) == 4 {
+            const $n: usize = 4;
+            $body
+        } else {
+            const $n: usize = 8;
+            $body
         }
     };
 }
@@ -600,6 +593,8 @@ pub(crate) struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
     /// Index of lane 0 among the observers.
     offset: usize,
     records: bool,
+    /// The layout's thrusters (the first of the N slots; the rest push nothing).
+    pub(crate) thrusters: usize,
     pub(crate) factors: [[f64; N_FACTORS]; L],
     noise: LaneNormals<L>,
     drawn_fault: [Option<ThrusterFault>; L],
@@ -678,6 +673,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             runs,
             offset,
             records: obs.records(),
+            thrusters: sc.thrusters.len(),
             factors,
             noise,
             drawn_fault: std::array::from_fn(|i| faults[i].1),
@@ -797,8 +793,8 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
                 obs.step(offset + i, &StepRecord {
                     t,
                     tau: &lane(tau, i),
-                    thrust: u.as_slice(),
-                    thrust_actual: f.as_slice(),
+                    thrust: &u.as_slice()[..self.thrusters],
+                    thrust_actual: &f.as_slice()[..self.thrusters],
                     current: &lane(&vc, i),
                     next: &lane(&next, i),
                 });
@@ -874,9 +870,11 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     }
 }
 
-/// Up to L runs of one loop, for [`Simd::run`]: the law and the thruster count are
+/// Up to L runs of one loop, for [`Simd::run`]: the law and the thruster slots are
 /// dispatched here, inside the width's `#[target_feature]` copy, so that the whole step loop
-/// is compiled for it.
+/// is compiled for them. (One loop for every built-in law, the law matched at each step, was
+/// tried on 2026-12-21: it built a third faster but ran the paper's SMC about 5 % slower, and
+/// with the laws' memories as three numbers per lane the super-twisting law ran 5x slower.)
 struct Kernel<'a> {
     cl: &'a ClosedLoop,
     law: &'a ControllerSpec,
@@ -894,7 +892,7 @@ impl LaneKernel for Kernel<'_> {
             #[inline(always)]
             fn call<C: Controller>(self, law: &C) -> Vec<RunSummary> {
                 let Kernel { cl, seeds, obs, .. } = self.0;
-                with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_with::<C, N, L, T>(law, seeds, obs))
+                with_thruster_slots!(cl.scenario.thrusters.len(), N => cl.run_with::<C, N, L, T>(law, seeds, obs))
             }
         }
         self.law.with(ForLaw::<L, T>(self, std::marker::PhantomData))
@@ -918,7 +916,7 @@ impl LaneKernel for BatchKernel<'_> {
         // A law that cannot even be set up fails every run before its first step.
         let mut law: Box<dyn BatchLaw + '_> =
             factory.make(seeds.len(), cl.scenario.dt).unwrap_or_else(|message| Box::new(Refused(message)));
-        with_thruster_count!(cl.scenario.thrusters.len(), N => cl.run_batch::<N, L, T>(law.as_mut(), seeds, obs))
+        with_thruster_slots!(cl.scenario.thrusters.len(), N => cl.run_batch::<N, L, T>(law.as_mut(), seeds, obs))
     }
 }
 
@@ -1183,6 +1181,83 @@ mod tests {
         }
         let drawn: Vec<usize> = packed.iter().map(|r| r.random_fault.unwrap().thruster).collect();
         assert!(drawn.windows(2).any(|w| w[0] != w[1]), "lanes must fail differently: {drawn:?}");
+    }
+
+    /// A layout's runs under law `C` in N thruster slots (any N from its count up), at the
+    /// baseline width: every bit of their summaries and trajectories.
+    struct InSlots<'a, C, const N: usize>(&'a ClosedLoop, &'a C, &'a [u64]);
+
+    type Bits = (Vec<Vec<u64>>, Vec<[Vec<u64>; 5]>);
+
+    impl<C: Controller, const N: usize> LaneKernel for InSlots<'_, C, N> {
+        type Output = Bits;
+        fn run<const L: usize, T: Wide<L>>(self) -> Bits {
+            let InSlots(cl, law, seeds) = self;
+            let mut paths = vec![Trajectory::default(); seeds.len()];
+            let runs = cl.run_with::<C, N, L, T>(law, seeds, &mut Pack(&mut paths));
+            (runs.iter().map(bits).collect(), paths.iter().map(path_bits).collect())
+        }
+    }
+
+    /// What the kernel runs for `cl` at the baseline width, its layout in its thruster slots.
+    fn as_run(cl: &ClosedLoop, seeds: &[u64]) -> Bits {
+        let mut paths = vec![Trajectory::default(); seeds.len()];
+        let runs = cl.run_lanes_on(Simd::Sse2, seeds, &mut paths);
+        (runs.iter().map(bits).collect(), paths.iter().map(path_bits).collect())
+    }
+
+    fn path_bits(p: &Trajectory) -> [Vec<u64>; 5] {
+        [&p.state, &p.tau, &p.thrust, &p.thrust_actual, &p.current].map(|v| v.iter().map(|x| x.to_bits()).collect())
+    }
+
+    /// Weak, lagging and rate-limited thrusters, a listed failure and a random one, so that
+    /// the exact solver, the failure events and the lag all run.
+    fn demanding(n: usize, law: ControllerSpec, method: AllocationMethod) -> ClosedLoop {
+        let mut ts = crate::ThrusterLayout::ring(n, 0.35, 1.0, 25.0).unwrap().thrusters().to_vec();
+        ts[1].time_constant = 0.15;
+        ts[2].rate_limit = Some(300.0);
+        ts[0].reverse_max = 15.0;
+        let faults = crate::Faults::new(&[crate::ThrusterFault {
+            thruster: n - 1,
+            at: 1.0,
+            remaining: 0.3,
+            known_after: Some(0.4),
+        }])
+        .unwrap();
+        let sc = Scenario {
+            duration: 3.0,
+            thrusters: crate::ThrusterLayout::new(&ts).unwrap(),
+            faults,
+            ..Scenario::paper_simulation()
+        };
+        closed_loop(sc, law, method)
+            .with_random_fault(RandomFault { at: (0.5, 2.5), remaining: 0.0, known_after: Some(0.3) })
+            .unwrap()
+    }
+
+    // Three runs in a pack of four: a spare lane too.
+    const SEEDS: [u64; 3] = [3, 4, 5];
+
+    #[test]
+    fn a_layout_in_padded_thruster_slots_runs_to_its_unpadded_bits() {
+        let smc = SlidingMode::paper();
+        for n in [3, 5, 6, 7] {
+            for method in [AllocationMethod::Exact, AllocationMethod::Clip, AllocationMethod::Pinv] {
+                let cl = demanding(n, smc.into(), method);
+                let fit = match n {
+                    3 => Simd::run_baseline(InSlots::<_, 3>(&cl, &smc, &SEEDS)),
+                    5 => Simd::run_baseline(InSlots::<_, 5>(&cl, &smc, &SEEDS)),
+                    6 => Simd::run_baseline(InSlots::<_, 6>(&cl, &smc, &SEEDS)),
+                    _ => Simd::run_baseline(InSlots::<_, 7>(&cl, &smc, &SEEDS)),
+                };
+                assert!(thruster_slots(n) > n);
+                assert_eq!(fit.1[0][2].len(), n * cl.scenario.steps(), "a step records the layout's thrusters only");
+                assert!(fit == as_run(&cl, &SEEDS), "{n} thrusters, {method:?}: the padded kernel differs");
+            }
+            // The exact solver ran (saturated steps), so the padded slots went through it.
+            let cl = demanding(n, smc.into(), AllocationMethod::Exact);
+            assert!(cl.run(3, &mut ()).metrics.saturated_fraction > 0.0, "{n} thrusters never saturate");
+        }
     }
 
     /// Every bit of a summary (`==` on floats hides NaN payloads and the sign of zero).

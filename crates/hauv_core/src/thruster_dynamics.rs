@@ -4,7 +4,7 @@
 
 use crate::faults::{ThrusterFault, MAX_FAULTS};
 use crate::lanes::{clamp_each, splat_matrix, vector_of, Real, MAX_LANES};
-use crate::thrusters::ThrusterLayout;
+use crate::thrusters::{Thruster, ThrusterLayout};
 use nalgebra::SVector;
 
 /// Where a command counts as saturated: within 1e-9 of a limit (exact and clip land on it up
@@ -108,12 +108,16 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
     /// Lane i fails as `faults(i)` lists (lanes beyond `T::LANES` are ignored).
     #[inline(always)]
     pub fn new<'f>(layout: &ThrusterLayout, dt: f64, faults: impl Fn(usize) -> &'f [ThrusterFault]) -> Self {
-        let th = layout.thrusters();
+        assert!(layout.len() <= N, "{} thrusters in {N} slots", layout.len());
+        // A slot beyond the layout is a thruster that cannot push: limits 0, no lag, no rate
+        // limit (its command is always 0, so it never counts as saturated).
+        let idle = Thruster { x: 0.0, y: 0.0, angle: 0.0, forward_max: 0.0, reverse_max: 0.0, time_constant: 0.0, rate_limit: None };
+        let th = |i: usize| layout.thrusters().get(i).unwrap_or(&idle);
         let col = |f: &dyn Fn(usize) -> f64| SVector::<f64, N>::from_fn(|i, _| f(i));
-        let full_lo = col(&|i| -th[i].reverse_max);
-        let full_hi = col(&|i| th[i].forward_max);
+        let full_lo = col(&|i| -th(i).reverse_max);
+        let full_hi = col(&|i| th(i).forward_max);
         let decay =
-            |h: f64| col(&|i| if th[i].time_constant > 0.0 { (-h / th[i].time_constant).exp() } else { 0.0 });
+            |h: f64| col(&|i| if th(i).time_constant > 0.0 { (-h / th(i).time_constant).exp() } else { 0.0 });
         let lanes = T::LANES.min(MAX_LANES);
         let schedules: [Schedule; MAX_LANES] =
             std::array::from_fn(|l| Schedule::new(if l < lanes { faults(l) } else { &[] }, dt));
@@ -132,8 +136,8 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
             known_is_physical: true,
             decay_half: decay(0.5 * dt),
             decay_full: decay(dt),
-            start_weight: col(&|i| start_weight(th[i].time_constant / dt)),
-            rate_step: col(&|i| th[i].rate_limit.map_or(f64::INFINITY, |r| r * dt)),
+            start_weight: col(&|i| start_weight(th(i).time_constant / dt)),
+            rate_step: col(&|i| th(i).rate_limit.map_or(f64::INFINITY, |r| r * dt)),
             lag: layout.has_lag(),
             rate_limited: layout.has_rate_limit(),
             last_command: SVector::zeros(),
@@ -267,7 +271,6 @@ pub fn start_weight(tau: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::thrusters::Thruster;
 
     fn layout(tc: f64, rate: Option<f64>) -> ThrusterLayout {
         let p = ThrusterLayout::paper();

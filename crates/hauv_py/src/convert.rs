@@ -75,29 +75,46 @@ pub fn vehicle(params: &[f64]) -> PyResult<Vehicle> {
 /// (another dtype, a wrong length, a bool, a NaN) gets exactly the answer or error it
 /// always got.
 pub fn finite_array<const N: usize>(obj: &Bound<'_, PyAny>) -> Option<[f64; N]> {
-    let v: [f64; N] = if let Ok(arr) = obj.cast::<PyArray1<f64>>() {
-        let view = arr.try_readonly().ok()?;
-        view.as_slice().ok()?.try_into().ok()?
-    } else if let Ok(t) = obj.cast_exact::<PyTuple>() {
-        numbers(t.len(), |i| t.get_borrowed_item(i).ok().and_then(|x| number(&x)))?
-    } else if let Ok(l) = obj.cast_exact::<PyList>() {
-        numbers(l.len(), |i| l.get_item(i).ok().and_then(|x| number(&x)))?
-    } else {
-        return None;
-    };
-    v.iter().all(|x| x.is_finite()).then_some(v)
+    let mut out = [0.0; N];
+    finite_into(obj, &mut out)?;
+    Some(out)
 }
 
-/// N values from a sequence of `len` items, `None` unless every item is a number.
-fn numbers<const N: usize>(len: usize, item: impl Fn(usize) -> Option<f64>) -> Option<[f64; N]> {
-    if len != N {
+/// [`finite_array`] for a length known at run time (a layout's thruster count).
+pub fn finite_vec(obj: &Bound<'_, PyAny>, len: usize) -> Option<Vec<f64>> {
+    let mut out = vec![0.0; len];
+    finite_into(obj, &mut out)?;
+    Some(out)
+}
+
+/// `out.len()` values of `obj` into `out`, as [`finite_array`] reads them.
+fn finite_into(obj: &Bound<'_, PyAny>, out: &mut [f64]) -> Option<()> {
+    if let Ok(arr) = obj.cast::<PyArray1<f64>>() {
+        let view = arr.try_readonly().ok()?;
+        let v = view.as_slice().ok()?;
+        if v.len() != out.len() {
+            return None;
+        }
+        out.copy_from_slice(v);
+    } else if let Ok(t) = obj.cast_exact::<PyTuple>() {
+        numbers(t.len(), out, |i| t.get_borrowed_item(i).ok().and_then(|x| number(&x)))?;
+    } else if let Ok(l) = obj.cast_exact::<PyList>() {
+        numbers(l.len(), out, |i| l.get_item(i).ok().and_then(|x| number(&x)))?;
+    } else {
         return None;
     }
-    let mut out = [0.0; N];
+    out.iter().all(|x| x.is_finite()).then_some(())
+}
+
+/// `out.len()` values from a sequence of `len` items, `None` unless every item is a number.
+fn numbers(len: usize, out: &mut [f64], item: impl Fn(usize) -> Option<f64>) -> Option<()> {
+    if len != out.len() {
+        return None;
+    }
     for (i, x) in out.iter_mut().enumerate() {
         *x = item(i)?;
     }
-    Some(out)
+    Some(())
 }
 
 /// A Python float (exactly: a subclass may answer `__float__` otherwise than its value, as

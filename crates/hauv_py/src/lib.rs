@@ -8,7 +8,7 @@ mod laws;
 mod plant;
 mod spec;
 
-use convert::{finite_array, finite_array_or, finite_row, fixed, rows_of, vector3};
+use convert::{finite_array, finite_array_or, finite_vec, finite_row, fixed, rows_of, vector3};
 use errors::to_py;
 use hauv_core::describe::ModelInfo;
 use hauv_core::error::MAX_ANGLE;
@@ -344,10 +344,12 @@ fn allocate<'py>(
 
 /// U for `tau` within `[lo, hi]` (each of the spec's length, lo <= hi), by the spec's method.
 fn allocate_in(alloc: &AllocationSpec, tau: &Vector3<f64>, lo: &[f64], hi: &[f64]) -> Vec<f64> {
-    hauv_core::with_thruster_count!(alloc.len(), N => {
+    let n = alloc.len();
+    hauv_core::with_thruster_slots!(n, N => {
         let a = alloc.for_n::<N>();
-        let (l, h) = (SVector::<f64, N>::from_fn(|i, _| lo[i]), SVector::<f64, N>::from_fn(|i, _| hi[i]));
-        a.allocate(tau, &l, &h, alloc.method).iter().copied().collect()
+        // The slots beyond the layout are boxed at 0, as in the kernel.
+        let slot = |v: &[f64]| SVector::<f64, N>::from_fn(|i, _| v.get(i).copied().unwrap_or(0.0));
+        a.allocate(tau, &slot(lo), &slot(hi), alloc.method).iter().take(n).copied().collect()
     })
 }
 
@@ -390,13 +392,13 @@ impl Allocator {
         let tau: Vector3<f64> = finite_array::<3>(tau)?.into();
         let u = match (lo, hi) {
             (None, None) => allocate_in(&self.spec, &tau, &self.lo, &self.hi),
-            (Some(lo), Some(hi)) => hauv_core::with_thruster_count!(self.spec.len(), N => {
-                let (l, h) = (finite_array::<N>(lo)?, finite_array::<N>(hi)?);
-                if (0..N).any(|i| l[i] > h[i]) {
+            (Some(lo), Some(hi)) => {
+                let (l, h) = (finite_vec(lo, self.spec.len())?, finite_vec(hi, self.spec.len())?);
+                if l.iter().zip(&h).any(|(l, h)| l > h) {
                     return None;
                 }
                 allocate_in(&self.spec, &tau, &l, &h)
-            }),
+            }
             _ => return None,
         };
         Some(PyArray1::from_slice(py, &u))
@@ -479,6 +481,65 @@ fn simulate<'py>(py: Python<'py>, spec: spec::RunSpec, seed: u64) -> PyResult<Bo
     Ok(out)
 }
 
+/// A sweep's per-run results, one column each, filled as its chunks finish.
+struct SweepColumns {
+    /// Index of the first run (for the failures' run numbers).
+    start: u64,
+    metrics: Vec<f64>,
+    factors: Vec<f64>,
+    diverged: Vec<bool>,
+    failed: Vec<bool>,
+    /// (run index, control step, message) of each run whose law failed.
+    failures: Vec<(u64, usize, String)>,
+    fault_thruster: Vec<i64>,
+    fault_at: Vec<f64>,
+}
+
+impl SweepColumns {
+    fn with_capacity(count: usize, start: u64) -> Self {
+        Self {
+            start,
+            metrics: Vec::with_capacity(count * METRIC_NAMES.len()),
+            factors: Vec::with_capacity(count * hauv_core::N_FACTORS),
+            diverged: Vec::with_capacity(count),
+            failed: Vec::with_capacity(count),
+            failures: Vec::new(),
+            fault_thruster: Vec::with_capacity(count),
+            fault_at: Vec::with_capacity(count),
+        }
+    }
+
+    fn push(&mut self, s: &hauv_core::simulation::RunSummary) {
+        let index = self.start + self.diverged.len() as u64;
+        self.metrics.extend_from_slice(&s.metrics.to_array());
+        self.factors.extend_from_slice(&s.factors);
+        self.diverged.push(s.diverged);
+        self.failed.push(s.law_failure.is_some());
+        if let Some(f) = &s.law_failure {
+            self.failures.push((index, f.step, f.message.to_string()));
+        }
+        self.fault_thruster.push(s.random_fault.map_or(-1, |f| f.thruster as i64));
+        self.fault_at.push(s.random_fault.map_or(f64::NAN, |f| f.at));
+    }
+
+    /// The columns as numpy arrays (moved, not copied) in a dict.
+    fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+        let runs = self.diverged.len();
+        let shape_error = |e: numpy::ndarray::ShapeError| pyo3::exceptions::PyRuntimeError::new_err(e.to_string());
+        let out = PyDict::new(py);
+        let metrics = Array2::from_shape_vec((runs, METRIC_NAMES.len()), self.metrics).map_err(shape_error)?;
+        let factors = Array2::from_shape_vec((runs, hauv_core::N_FACTORS), self.factors).map_err(shape_error)?;
+        out.set_item("metrics", metrics.into_pyarray(py))?;
+        out.set_item("factors", factors.into_pyarray(py))?;
+        out.set_item("diverged", Array1::from_vec(self.diverged).into_pyarray(py))?;
+        out.set_item("failed", Array1::from_vec(self.failed).into_pyarray(py))?;
+        out.set_item("failures", self.failures)?;
+        out.set_item("fault_thruster", Array1::from_vec(self.fault_thruster).into_pyarray(py))?;
+        out.set_item("fault_at", Array1::from_vec(self.fault_at).into_pyarray(py))?;
+        Ok(out)
+    }
+}
+
 /// Runs `start .. start + count` of a Monte Carlo sweep of `spec` seeded with `seed` on
 /// `threads` threads (0: every core), in chunks between which Ctrl-C is checked and
 /// `progress(runs_done)` is called. `keep_every > 0` also returns every keep_every-th state
@@ -508,52 +569,32 @@ fn monte_carlo<'py>(
     // Ctrl-C and the progress bar answer quickly, yet long enough to amortise the hand-off.
     let per_chunk = (pool.current_num_threads() * (2_000_000 / steps).max(1)).min(4096);
     let samples = steps.checked_div(keep_every).map_or(0, |s| s + 1);
-    let mut summaries = Vec::with_capacity(count);
+    let mut columns = SweepColumns::with_capacity(count, start);
     let mut kept: Vec<f64> = Vec::with_capacity(count * samples * 6);
     for chunk in seeds.chunks(per_chunk) {
         if keep_every > 0 {
             let out = py.detach(|| pool.install(|| sweep_decimated(&cl, chunk, keep_every)));
             for (s, states) in out {
-                summaries.push(s);
+                columns.push(&s);
                 kept.extend_from_slice(&states);
             }
         } else {
-            summaries.extend(py.detach(|| pool.install(|| sweep(&cl, chunk))));
+            // Each chunk's summaries go into the columns and are dropped: a sweep holds its
+            // results once, about 200 bytes a run, never a second copy as summaries.
+            for s in py.detach(|| pool.install(|| sweep(&cl, chunk))) {
+                columns.push(&s);
+            }
         }
         if let Some(e) = spec.take_interrupt() {
             return Err(e);
         }
         py.check_signals()?;
         if let Some(cb) = &progress {
-            cb.call1((summaries.len(),))?;
+            cb.call1((columns.diverged.len(),))?;
         }
     }
-    let out = PyDict::new(py);
-    let metrics = Array2::from_shape_vec(
-        (count, METRIC_NAMES.len()),
-        summaries.iter().flat_map(|s| s.metrics.to_array()).collect(),
-    )
-    .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;
-    let factors = Array2::from_shape_fn((count, hauv_core::N_FACTORS), |(i, j)| summaries[i].factors[j]);
-    out.set_item("metrics", metrics.into_pyarray(py))?;
-    out.set_item("factors", factors.into_pyarray(py))?;
-    out.set_item("diverged", Array1::from_iter(summaries.iter().map(|s| s.diverged)).into_pyarray(py))?;
-    out.set_item("failed", Array1::from_iter(summaries.iter().map(|s| s.law_failure.is_some())).into_pyarray(py))?;
-    // (run index in this call, control step, message) of each run whose law failed.
-    let failures: Vec<(u64, usize, String)> = summaries
-        .iter()
-        .enumerate()
-        .filter_map(|(i, s)| s.law_failure.as_ref().map(|f| (start + i as u64, f.step, f.message.to_string())))
-        .collect();
-    out.set_item("failures", failures)?;
+    let out = columns.into_dict(py)?;
     out.set_item("run_seeds", Array1::from_vec(seeds).into_pyarray(py))?;
-    let fault = |f: fn(&hauv_core::ThrusterFault) -> f64| -> Array1<f64> {
-        summaries.iter().map(|s| s.random_fault.as_ref().map_or(f64::NAN, f)).collect()
-    };
-    let fault_thruster: Array1<i64> =
-        summaries.iter().map(|s| s.random_fault.map_or(-1, |f| f.thruster as i64)).collect();
-    out.set_item("fault_thruster", fault_thruster.into_pyarray(py))?;
-    out.set_item("fault_at", fault(|f| f.at).into_pyarray(py))?;
     if keep_every > 0 {
         let states = numpy::ndarray::Array3::from_shape_vec((count, samples, 6), kept)
             .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(e.to_string()))?;

@@ -117,7 +117,8 @@ impl AllocationSpec {
         layout.len() == self.len() && layout.columns().zip(&self.columns).all(|(c, s)| [c.x, c.y, c.z] == *s)
     }
 
-    /// The allocator for a kernel compiled for exactly N thrusters (N == `len()`).
+    /// The allocator for a kernel compiled for N thruster slots (N >= `len()`: the slots
+    /// beyond the layout have zero columns and are always allocated 0).
     pub fn for_n<const N: usize>(&self) -> Allocator<'_, N> {
         Allocator::new(self)
     }
@@ -152,11 +153,14 @@ pub struct Allocator<'a, const N: usize> {
 
 impl<'a, const N: usize> Allocator<'a, N> {
     fn new(spec: &'a AllocationSpec) -> Self {
-        debug_assert_eq!(N, spec.len());
+        assert!(spec.len() <= N && N <= MAX_THRUSTERS, "{} thrusters in {N} slots", spec.len());
+        // Both are zero beyond the layout's columns (rows of T_W^+), so a padded slot adds
+        // exact zeros at the end of every sum.
         let t = SMatrix::<f64, 3, N>::from_fn(|r, c| spec.columns[c][r]);
         let p = spec.exact.pseudo_inverse();
         let t_pinv = SMatrix::from_fn(|r, c| p[r][c]);
-        let null_line = (N == 4).then(|| {
+        // Three thrusters in four slots have no null line to shift along (T is invertible).
+        let null_line = (N == 4 && spec.len() == 4).then(|| {
             let n = null_vector(&t);
             (n, n.map(|x| 1.0 / x))
         });

@@ -487,6 +487,13 @@ impl Simd {
     pub fn run<K: LaneKernel>(self, kernel: K) -> K::Output {
         dispatch::run(self.resolved(), kernel)
     }
+
+    /// Runs `kernel` at the baseline width alone: for tests that compare kernels compiled
+    /// for other parameters, without a copy of each at every width.
+    #[cfg(test)]
+    pub(crate) fn run_baseline<K: LaneKernel>(kernel: K) -> K::Output {
+        kernel.run::<4, Sse2x4>()
+    }
 }
 
 impl std::str::FromStr for Simd {

@@ -1,0 +1,101 @@
+#!/usr/bin/env python
+"""Benchmark: a sweep of a million runs, against the goals of the issue "Fast where users
+wait":
+
+    monte_carlo of 1,000,000 runs of 30 s (paper scenario, clip, threads=2)
+        wall at most 80 s, peak resident memory at most 300 MB
+    the same sweep's runs on a Dask LocalCluster of 2 one-thread workers
+        within 10 % of threads=2 (a tenth of the runs, each sweep's own time, `elapsed_s`:
+        the cluster's start is paid once per session, not per sweep)
+
+Each sweep runs in a child interpreter, wall time from its start to its exit (start-up
+included), its peak resident memory read as resource.getrusage(RUSAGE_CHILDREN).ru_maxrss in
+a small launcher (a forked child's high-water mark starts at its parent's, so it is not read
+from this process). A child that only imports numpy and hauv gives the floor. The progress bar
+is on, as a user has it. `--quick` runs a hundredth of the runs (a smoke test: its figures are
+not the goals').
+
+    python benches/scale.py [--quick] [--markdown OUT]
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import hauv
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
+from _machine import describe, parser  # noqa: E402
+
+RUNS = 1_000_000
+WALL_GOAL_S, MEMORY_GOAL_MB, DASK_GOAL = 80.0, 300.0, 1.10
+
+LAUNCHER = ("import resource, subprocess, sys; subprocess.run([sys.executable, '-c', sys.argv[1]], check=True, "
+            "stderr=subprocess.DEVNULL); print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+SWEEP = ("import numpy, hauv{pre}; sc = hauv.Scenario.paper_simulation().replace(duration=30.0); "
+         "res = hauv.monte_carlo(sc, runs={runs}, allocation='clip', {where}); "
+         "assert res.runs == {runs} and not res.metrics['diverged'].any(); print(res.elapsed_s)")
+DASK = ("; from dask.distributed import Client, LocalCluster; "
+        "client = Client(LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None))")
+
+
+def child(code: str) -> tuple[float, float, float]:
+    """Wall seconds, peak resident MB and the sweep's own seconds (`elapsed_s`, NaN without
+    a sweep) of `code` in a fresh interpreter."""
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-c", LAUNCHER, code], check=True, capture_output=True, text=True)
+    out = res.stdout.split()
+    return time.perf_counter() - t0, int(out[-1]) / 1024, float(out[-2]) if len(out) > 1 else float("nan")
+
+
+def main() -> int:
+    ap = parser(__doc__, quick="a hundredth of the runs: a smoke test")
+    ap.set_defaults(repeat=1)
+    args = ap.parse_args()
+    runs = RUNS // 100 if args.quick else RUNS
+    best: dict[str, tuple[float, float, float]] = {}
+    contenders = {
+        "import numpy, hauv only": "import numpy, hauv",
+        f"monte_carlo, {runs:,} runs, threads=2": SWEEP.format(pre="", runs=runs, where="threads=2"),
+        f"monte_carlo, {runs // 10:,} runs, threads=2": SWEEP.format(pre="", runs=runs // 10, where="threads=2"),
+        f"monte_carlo, {runs // 10:,} runs, Dask, 2 workers": SWEEP.format(pre=DASK, runs=runs // 10,
+                                                                         where="client=client"),
+    }
+    for _ in range(args.repeat):
+        for label, code in contenders.items():
+            got = child(code)
+            if label not in best or got[0] < best[label][0]:
+                best[label] = got
+    names = list(contenders)
+    # The Dask ratio compares the sweeps themselves (monte_carlo's elapsed_s): the cluster's
+    # start, a few seconds, is paid once per session, not per sweep.
+    (wall, mb, _), (_, _, t_threads), (_, _, t_dask) = best[names[1]], best[names[2]], best[names[3]]
+    verdict = (lambda ok: "(quick)" if args.quick else ("met" if ok else "NOT met"))
+    rows = [(label, f"{w:.1f} s", "" if e != e else f"{e:.1f} s", f"{m:.0f} MB") for label, (w, m, e) in best.items()]
+    goals = [(f"{runs:,} runs: wall", f"{wall:.1f} s", f"<= {WALL_GOAL_S:g} s", verdict(wall <= WALL_GOAL_S)),
+             (f"{runs:,} runs: peak memory", f"{mb:.0f} MB", f"<= {MEMORY_GOAL_MB:g} MB",
+              verdict(mb <= MEMORY_GOAL_MB)),
+             ("Dask (2 workers) / threads=2, the sweep's time", f"{t_dask / t_threads:.2f}x", f"<= {DASK_GOAL:.2f}x",
+              verdict(t_dask <= DASK_GOAL * t_threads))]
+    print(f"hauv {hauv.__version__}, best of {args.repeat}" + (" (--quick)" if args.quick else ""))
+    for r in rows:
+        print(f"  {r[0]:<48} {r[1]:>9} {r[2]:>9} {r[3]:>8}")
+    for g in goals:
+        print(f"  {g[0]:<48} {g[1]:>9}   goal {g[2]}   {g[3]}")
+    if args.markdown:
+        table = ["| child process | wall | of which the sweep | peak memory |", "|---|---:|---:|---:|"]
+        table += [f"| {' | '.join(r)} |" for r in rows]
+        table += ["", "| goal | measured | goal | |", "|---|---:|---:|---|"] + [f"| {' | '.join(g)} |" for g in goals]
+        with open(args.markdown, "w") as f:
+            f.write(f"Written by `python benches/scale.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
+                    f"({describe()}; hauv {hauv.__version__}): paper scenario of 30 s, clip allocation, SMC, each "
+                    "sweep in a child interpreter (start-up included), peak resident memory from "
+                    f"getrusage, best of {args.repeat}.\n\n" + "\n".join(table) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
