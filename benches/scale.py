@@ -62,7 +62,7 @@ def main() -> int:
         f"monte_carlo, {runs:,} runs, threads=2": SWEEP.format(pre="", runs=runs, where="threads=2"),
         f"monte_carlo, {runs // 10:,} runs, threads=2": SWEEP.format(pre="", runs=runs // 10, where="threads=2"),
         f"monte_carlo, {runs // 10:,} runs, Dask, 2 workers": SWEEP.format(pre=DASK, runs=runs // 10,
-                                                                         where="client=client"),
+                                                                         where="client=client, threads=1"),
     }
     for _ in range(args.repeat):
         for label, code in contenders.items():

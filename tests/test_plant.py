@@ -16,52 +16,73 @@ SC = hauv.Scenario(duration=2.0)
 FAULT = hauv.RandomFault(at=(0.2, 1.5), remaining=0.0)
 
 
+def ring(n: int, rate_limit: bool = True) -> hauv.Scenario:
+    """SC with n weak thrusters on a ring, one lagging and one rate-limited: 3 and 5 run in 4
+    and 8 thruster slots in the core, so the plant's per-thruster buffers are narrower than
+    its kernel (the paper's 4 fill their slots)."""
+    ts = [hauv.Thruster(x=0.35 * np.cos(2 * np.pi * i / n), y=0.35 * np.sin(2 * np.pi * i / n),
+                        angle_deg=360.0 * i / n + 60.0, forward_max=40.0, reverse_max=30.0,
+                        time_constant=0.1 if i == 1 else 0.0, rate_limit=500.0 if i == 2 and rate_limit else None)
+          for i in range(n)]
+    return SC.replace(thrusters=hauv.ThrusterLayout.from_thrusters(ts))
+
+
+LAYOUTS = pytest.mark.parametrize("sc", [SC, ring(3), ring(5)], ids=["paper", "ring3", "ring5"])
+
+
 def bits(a):
     return np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)
 
 
+@LAYOUTS
 @pytest.mark.parametrize("threads", [1, 2])
-def test_stepping_with_the_sliding_modes_force_is_simulate(threads):
+def test_stepping_with_the_sliding_modes_force_is_simulate(threads, sc):
     law, n, seed = hauv.SlidingMode(), 11, 5
-    plant = hauv.Plant(SC, vehicles=n, seed=seed, threads=threads)
-    states = [plant.state.copy()]
-    for _ in range(SC.steps):
-        tau = law.force(plant.state, target=SC.target, current=plant.current)
+    plant = hauv.Plant(sc, vehicles=n, seed=seed, threads=threads)
+    states, thrust = [plant.state.copy()], []
+    for _ in range(sc.steps):
+        tau = law.force(plant.state, target=sc.target, current=plant.current)
         states.append(plant.step(tau).copy())
-    states = np.stack(states)
+        thrust.append(plant.thrust.copy())
+    states, thrust = np.stack(states), np.stack(thrust)
+    assert thrust.shape == (sc.steps, n, len(sc.thrusters))
     for i in range(n):
-        run = hauv.simulate(SC, law, seed=hauv.run_seed(seed, i))
+        run = hauv.simulate(sc, law, seed=hauv.run_seed(seed, i))
         assert np.array_equal(bits(states[:, i]), bits(run.state)), f"vehicle {i}"
+        assert np.array_equal(bits(thrust[:, i]), bits(run.thrust)), f"vehicle {i}"
     assert np.allclose(plant.time, 2.0)
 
 
-def test_a_rollout_is_monte_carlos_runs_on_any_threads_with_drawn_failures():
+@LAYOUTS
+def test_a_rollout_is_monte_carlos_runs_on_any_threads_with_drawn_failures(sc):
     n, seed = 9, 3
-    mc = hauv.monte_carlo(SC, runs=n, seed=seed, keep_every=1, random_fault=FAULT, progress=False)
+    mc = hauv.monte_carlo(sc, runs=n, seed=seed, keep_every=1, random_fault=FAULT, progress=False)
     outs = []
     for threads in (1, 2):
-        plant = hauv.Plant(SC, vehicles=n, seed=seed, threads=threads, random_fault=FAULT)
+        plant = hauv.Plant(sc, vehicles=n, seed=seed, threads=threads, random_fault=FAULT)
         outs.append(plant.rollout(200, hauv.SlidingMode()))
     assert np.array_equal(bits(outs[0].state), bits(outs[1].state))
     assert np.array_equal(bits(outs[0].state.transpose(1, 0, 2)), bits(mc.states))
     assert outs[0].t[-1] == 2.0 and not outs[0].failures
 
 
-def test_a_rollout_of_a_law_with_memory_is_simulate():
+@LAYOUTS
+def test_a_rollout_of_a_law_with_memory_is_simulate(sc):
     law = hauv.SlidingMode(offset_free=True)
-    plant = hauv.Plant(SC, vehicles=3, seed=1)
+    plant = hauv.Plant(sc, vehicles=3, seed=1)
     out = plant.rollout(200, law)
     for i in range(3):
-        run = hauv.simulate(SC, law, seed=hauv.run_seed(1, i))
+        run = hauv.simulate(sc, law, seed=hauv.run_seed(1, i))
         assert np.array_equal(bits(out.state[:, i]), bits(run.state))
         assert np.array_equal(bits(out.tau[:, i]), bits(run.tau))
         assert np.array_equal(bits(out.thrust[:, i]), bits(run.thrust))
 
 
-def test_a_rollout_of_a_python_law_is_its_monte_carlo():
+@LAYOUTS
+def test_a_rollout_of_a_python_law_is_its_monte_carlo(sc):
     law = reference.PythonPD()
-    mc = hauv.monte_carlo(SC, runs=6, seed=2, controller=law, keep_every=1, progress=False)
-    out = hauv.Plant(SC, vehicles=6, seed=2, threads=2).rollout(200, law)
+    mc = hauv.monte_carlo(sc, runs=6, seed=2, controller=law, keep_every=1, progress=False)
+    out = hauv.Plant(sc, vehicles=6, seed=2, threads=2).rollout(200, law)
     assert np.array_equal(bits(out.state.transpose(1, 0, 2)), bits(mc.states))
 
 
@@ -89,12 +110,17 @@ def test_the_arrays_are_read_only_views_updated_in_place():
             getattr(plant, name)[0] = 1
 
 
-def test_thrust_commands_are_clamped_to_the_limits():
-    plant = hauv.Plant(SC, vehicles=2)
-    plant.step(thrust=np.full((2, 4), 1e6))
-    assert np.array_equal(plant.thrust, np.broadcast_to(SC.thrusters.forward_max, (2, 4)))
+@pytest.mark.parametrize("sc", [SC, ring(3, rate_limit=False), ring(5, rate_limit=False)],
+                         ids=["paper", "ring3", "ring5"])
+def test_thrust_commands_are_clamped_to_the_limits(sc):
+    m = len(sc.thrusters)
+    plant = hauv.Plant(sc, vehicles=2)
+    plant.step(thrust=np.full((2, m), 1e6))
+    assert np.array_equal(plant.thrust, np.broadcast_to(sc.thrusters.forward_max, (2, m)))
+    plant.step(thrust=np.full((2, m), -1e6))
+    assert np.array_equal(plant.thrust, np.broadcast_to(-sc.thrusters.reverse_max, (2, m)))
     # Inside the limits a command is what the thrusters get.
-    u = np.array([[10.0, -5.0, 3.0, 0.0], [1.0, 2.0, 3.0, 4.0]])
+    u = np.array([[10.0, -5.0, 3.0, 0.0, 7.0][:m], [1.0, 2.0, 3.0, 4.0, -6.0][:m]])
     plant.step(thrust=u)
     assert np.array_equal(plant.thrust, u)
 

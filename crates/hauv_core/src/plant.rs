@@ -5,7 +5,7 @@
 //! `ClosedLoop::run(seeds[i])` fed the same forces.
 //!
 //! Why worker threads that live as long as the plant: a pack's state is typed by its lane
-//! width and thruster count, and its step must run inside the width's `#[target_feature]`
+//! width and thruster slots, and its step must run inside the width's `#[target_feature]`
 //! copy of the kernel (`Simd::run`). Each worker enters that copy once and serves commands
 //! from it, keeping its packs on its own stack between calls, so a caller's step costs one
 //! hand-off per worker and no re-dispatch, and the packs need no type erasure.
@@ -83,9 +83,11 @@ pub struct PlantBuffers {
     pub time: SharedBuf<f64>,
     /// The body force the next `step` applies (n x 3), the caller's to fill.
     pub tau: SharedBuf<f64>,
-    /// Per-thruster commands the next `step_thrust` applies (n x N), the caller's to fill.
+    /// Per-thruster commands the next `step_thrust` applies (rows x the layout's thrusters),
+    /// the caller's to fill.
     pub thrust_command: SharedBuf<f64>,
-    /// The command each thruster got in the last step, after allocation and limits (n x N).
+    /// The command each thruster got in the last step, after allocation and limits (rows x
+    /// the layout's thrusters).
     pub thrust: SharedBuf<f64>,
     /// Whether a vehicle's state left its bounds (or its drawn model could not be
     /// simulated, or a rollout's law failed it): it is frozen where it was last within them.
@@ -132,7 +134,7 @@ pub struct Rollout {
     pub state: Vec<f64>,
     /// steps x rows x 3: the law's force.
     pub tau: Vec<f64>,
-    /// steps x rows x N: the thrusters' commands.
+    /// steps x rows x the layout's thrusters: their commands.
     pub thrust: Vec<f64>,
     /// steps x rows x 2: the current each step was held at.
     pub current: Vec<f64>,

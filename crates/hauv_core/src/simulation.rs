@@ -29,9 +29,12 @@ const MAX_SPEED: f64 = 100.0;
 /// The thruster slots a kernel is compiled for when the layout has `count` thrusters: 4 for
 /// 3 or 4, 8 for 5 to 8. A slot beyond the layout is a thruster that cannot push (limits 0,
 /// a zero column of T, no lag), so it adds exact zeros at the end of every sum and the run
-/// is the unpadded one to the bit. Two kernels instead of six per law and lane width cut
-/// the build by three; the common layouts (4 and 8 thrusters) lose nothing.
+/// is the unpadded one to the bit (but for the sign of a sum whose every term is -0.0,
+/// which the padded +0.0 makes +0.0: a zero force either way). Two kernels instead of six
+/// per law and lane width cut the copies of the step loop from 90 to 30; the common layouts
+/// (4 and 8 thrusters) lose nothing.
 pub const fn thruster_slots(count: usize) -> usize {
+    debug_assert!(count >= crate::thrusters::MIN_THRUSTERS && count <= crate::thrusters::MAX_THRUSTERS, "a layout has 3 to 8 thrusters");
     if count <= 4 {
         4
     } else {
@@ -107,7 +110,7 @@ impl Observer for () {
 }
 
 /// The observers of one pack of lanes, type-erased: the kernel is compiled once per law,
-/// thruster count and lane width, not once more per kind of observer (which tripled the
+/// thruster slots and lane width, not once more per kind of observer (which tripled the
 /// copies). Its calls are made per step only for observers that record (one run of
 /// `simulate`, a sweep's kept paths); a sweep that keeps nothing asks `records` once.
 pub trait Observers {
@@ -873,7 +876,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
 /// Up to L runs of one loop, for [`Simd::run`]: the law and the thruster slots are
 /// dispatched here, inside the width's `#[target_feature]` copy, so that the whole step loop
 /// is compiled for them. (One loop for every built-in law, the law matched at each step, was
-/// tried on 2026-12-21: it built a third faster but ran the paper's SMC about 5 % slower, and
+/// tried on 2026-12-21: it built in a fifth less time but ran the paper's SMC about 5 % slower, and
 /// with the laws' memories as three numbers per lane the super-twisting law ran 5x slower.)
 struct Kernel<'a> {
     cl: &'a ClosedLoop,
@@ -899,7 +902,7 @@ impl LaneKernel for Kernel<'_> {
     }
 }
 
-/// All of a batch's runs under a batched law, for [`Simd::run`]: the thruster count is
+/// All of a batch's runs under a batched law, for [`Simd::run`]: the thruster slots are
 /// dispatched inside the width's copy, as for the built-ins.
 struct BatchKernel<'a> {
     cl: &'a ClosedLoop,

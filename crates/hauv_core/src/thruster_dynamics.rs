@@ -105,7 +105,11 @@ pub struct ThrusterBank<T, const N: usize> {
 }
 
 impl<T: Real, const N: usize> ThrusterBank<T, N> {
-    /// Lane i fails as `faults(i)` lists (lanes beyond `T::LANES` are ignored).
+    /// Lane i fails as `faults(i)` lists (lanes beyond `T::LANES` are ignored). The N slots
+    /// beyond the layout's thrusters cannot push.
+    ///
+    /// # Panics
+    /// If the layout has more than N thrusters.
     #[inline(always)]
     pub fn new<'f>(layout: &ThrusterLayout, dt: f64, faults: impl Fn(usize) -> &'f [ThrusterFault]) -> Self {
         assert!(layout.len() <= N, "{} thrusters in {N} slots", layout.len());

@@ -242,10 +242,14 @@ impl ThrusterLayout {
         self.thrusters().iter().map(Thruster::column)
     }
 
-    /// T as a fixed-size matrix, for a kernel compiled for exactly N thrusters (N == len).
+    /// T as a fixed-size matrix of N >= `len()` columns, zero beyond the layout's (its
+    /// thruster slots).
+    ///
+    /// # Panics
+    /// If N < `len()` or N > `MAX_THRUSTERS`.
     pub fn matrix<const N: usize>(&self) -> SMatrix<f64, 3, N> {
-        debug_assert_eq!(N, self.len);
-        SMatrix::from_fn(|r, c| self.thrusters[c].column()[r])
+        assert!(self.len <= N && N <= MAX_THRUSTERS, "{} thrusters in {N} columns", self.len);
+        SMatrix::from_fn(|r, c| if c < self.len { self.thrusters[c].column()[r] } else { 0.0 })
     }
 
     /// Whether any thruster lags its command.

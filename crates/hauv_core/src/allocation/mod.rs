@@ -119,6 +119,9 @@ impl AllocationSpec {
 
     /// The allocator for a kernel compiled for N thruster slots (N >= `len()`: the slots
     /// beyond the layout have zero columns and are always allocated 0).
+    ///
+    /// # Panics
+    /// If N < `len()` or N > `MAX_THRUSTERS` (the kernel picks N with `thruster_slots`).
     pub fn for_n<const N: usize>(&self) -> Allocator<'_, N> {
         Allocator::new(self)
     }
@@ -139,15 +142,16 @@ fn positive_ratio(name: &'static str, v: &[f64]) -> Result<()> {
     Ok(())
 }
 
-/// An allocation spec viewed for exactly N thrusters: T and T_W^+ as fixed-size matrices,
-/// so the common case (T_W^+ tau within the box) is one SIMD mat-vec for a pack of vehicles.
+/// An allocation spec viewed for N thruster slots (N >= its thrusters; the slots beyond them
+/// have zero columns of T and zero rows of T_W^+): T and T_W^+ as fixed-size matrices, so the
+/// common case (T_W^+ tau within the box) is one SIMD mat-vec for a pack of vehicles.
 #[derive(Debug, Clone)]
 pub struct Allocator<'a, const N: usize> {
     spec: &'a AllocationSpec,
     t: SMatrix<f64, 3, N>,
     t_pinv: SMatrix<f64, N, 3>,
-    /// With four thrusters the null space of T is one line: a unit vector along it and its
-    /// componentwise inverse (infinite where it is 0), for the SIMD shift along that line.
+    /// With four thrusters in four slots the null space of T is one line: a unit vector along
+    /// it and its componentwise inverse (infinite where it is 0), for the SIMD shift along it.
     null_line: Option<(SVector<f64, N>, SVector<f64, N>)>,
 }
 
