@@ -5,6 +5,26 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
+import time
+
+# Runs the code given as its argument in a child interpreter (its stderr, a progress bar,
+# dropped), then prints that child's peak resident memory: why a launcher, see `in_child`.
+_LAUNCHER = ("import resource, subprocess, sys; subprocess.run([sys.executable, '-c', sys.argv[1]], check=True, "
+             "stderr=subprocess.DEVNULL); print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+
+
+def in_child(code: str) -> tuple[float, float, list[str]]:
+    """Runs `code` in a fresh interpreter: wall seconds (start-up included), its peak resident
+    memory in MB (resource.getrusage(RUSAGE_CHILDREN).ru_maxrss, KiB on Linux) and what it
+    printed, a word per item. The peak is read in a small launcher process, not here: on
+    Linux a (v)forked child's high-water mark starts at its parent's RSS, which survives exec,
+    so read from a benchmark holding hundreds of MB every child would report the benchmark's."""
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-c", _LAUNCHER, code], check=True, capture_output=True, text=True)
+    out = res.stdout.split()
+    return time.perf_counter() - t0, int(out[-1]) / 1024, out[:-1]
 
 
 def parser(doc: str, quick: str, json: bool = False) -> argparse.ArgumentParser:

@@ -47,7 +47,6 @@ import argparse
 import json
 import math
 import os
-import subprocess
 import sys
 import time
 import types
@@ -1041,13 +1040,12 @@ def benchmark(allocation: str, runs: int, steps: int, repeat: int, entries) -> d
 
 
 def peak_memory(runs: int, steps: int) -> list:
-    """Peak RSS of a child python running the Monte Carlo, as resource.getrusage(RUSAGE_CHILDREN)
-    .ru_maxrss (KiB on Linux) read in a small launcher process. Why the launcher: on Linux a
-    (v)forked child's high-water mark starts at its parent's RSS, which survives exec; read
-    from this process (hundreds of MB after numba and the benchmark arrays) every child would
-    report our own peak. A child that only imports hauv runs first, as the floor."""
-    launcher = ("import resource, subprocess, sys; subprocess.run([sys.executable, '-c', sys.argv[1]], check=True); "
-                "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    """Peak RSS of a child python running the Monte Carlo (`_machine.in_child`: this process
+    holds hundreds of MB after numba and the benchmark arrays, which a child's own reading
+    would report). A child that only imports hauv runs first, as the floor."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
+    from _machine import in_child
+
     base = "import numpy, hauv"
     mc = (base + f"; sc = hauv.Scenario.paper_simulation().replace(duration={steps} * 0.01)"
           f"; assert sc.steps == {steps}"
@@ -1056,10 +1054,7 @@ def peak_memory(runs: int, steps: int) -> list:
     print("peak memory (child process's resource.getrusage(RUSAGE_CHILDREN).ru_maxrss, via a small launcher):")
     out = []
     for label, code in (("import numpy, hauv only", base), (f"monte_carlo {runs} runs x {steps} steps, all threads", mc)):
-        t0 = time.perf_counter()
-        res = subprocess.run([sys.executable, "-c", launcher, code], check=True, capture_output=True, text=True)
-        peak_mb = int(res.stdout.split()[-1]) / 1024
-        seconds = time.perf_counter() - t0
+        seconds, peak_mb, _ = in_child(code)
         out.append({"what": label, "peak_mb": peak_mb, "seconds": seconds})
         print(f"  {label:<50} {peak_mb:8.1f} MB   ({seconds:.1f} s)")
     return out

@@ -21,20 +21,17 @@ not the goals').
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 import time
 
 import hauv
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
-from _machine import describe, parser  # noqa: E402
+from _machine import describe, in_child, parser  # noqa: E402
 
 RUNS = 1_000_000
 WALL_GOAL_S, MEMORY_GOAL_MB, DASK_GOAL = 80.0, 300.0, 1.10
 
-LAUNCHER = ("import resource, subprocess, sys; subprocess.run([sys.executable, '-c', sys.argv[1]], check=True, "
-            "stderr=subprocess.DEVNULL); print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
 SWEEP = ("import numpy, hauv{pre}; sc = hauv.Scenario.paper_simulation().replace(duration=30.0); "
          "res = hauv.monte_carlo(sc, runs={runs}, allocation='clip', {where}); "
          "assert res.runs == {runs} and not res.metrics['diverged'].any(); print(res.elapsed_s)")
@@ -43,12 +40,10 @@ DASK = ("; from dask.distributed import Client, LocalCluster; "
 
 
 def child(code: str) -> tuple[float, float, float]:
-    """Wall seconds, peak resident MB and the sweep's own seconds (`elapsed_s`, NaN without
-    a sweep) of `code` in a fresh interpreter."""
-    t0 = time.perf_counter()
-    res = subprocess.run([sys.executable, "-c", LAUNCHER, code], check=True, capture_output=True, text=True)
-    out = res.stdout.split()
-    return time.perf_counter() - t0, int(out[-1]) / 1024, float(out[-2]) if len(out) > 1 else float("nan")
+    """Wall seconds, peak resident MB and the sweep's own seconds (`elapsed_s`, which the
+    sweep prints; NaN without a sweep) of `code` in a fresh interpreter."""
+    wall, mb, printed = in_child(code)
+    return wall, mb, float(printed[-1]) if printed else float("nan")
 
 
 def main() -> int:
