@@ -103,8 +103,28 @@ def _recovery_figures(app):
         save(recovery(make(hauv), failures=RECOVERY_FAILURES[name]).plot(), out / f"{name}.png")
 
 
+def _sensor_figures(app):
+    """docs/guides/sensors.md's figure: the boundary layer's trade under the default kit and
+    EKF, made by hauv.study.boundary_layer at each build unless present."""
+    out = GENERATED / "sensors" / "boundary_layer.png"
+    if out.exists():
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import hauv
+    from hauv.plotting import save
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    sc = hauv.Scenario.paper_simulation().replace(duration=30.0, sensors=hauv.Sensors(), estimator=hauv.Estimator.ekf())
+    # A switching gain that matters (the paper's 0.5 N is below the noise's own force).
+    law = hauv.SlidingMode(beta=(20.0, 20.0, 5.0))
+    save(hauv.study.boundary_layer(sc, runs=30, law=law).plot().figure, out)
+
+
 def setup(app):
     app.connect("autodoc-process-docstring", _literal_bars)
     app.connect("builder-inited", _reproduce)
     app.connect("builder-inited", _guide_figures)
     app.connect("builder-inited", _recovery_figures)
+    app.connect("builder-inited", _sensor_figures)

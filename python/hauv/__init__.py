@@ -15,7 +15,8 @@ from .model.own_law import NATIVE_CONTROLLER_SIGNATURE, Controller, NativeContro
 from .model.current import Current
 from .model.measured_current import MeasuredCurrent
 from .model.faults import RandomFault, ThrusterFault
-from .model.metrics import ENERGY_METRIC_NAMES, METRIC_NAMES
+from .model.metrics import ENERGY_METRIC_NAMES, ESTIMATION_METRIC_NAMES, METRIC_NAMES
+from .model.sensors import Estimator, Sensor, Sensors
 from .model.curves import ThrusterCurve
 from .model.scenario import Scenario
 from .model.thrusters import ALLOCATION_METHODS, Thruster, ThrusterLayout, allocate
@@ -42,6 +43,8 @@ __all__ = [
     "Current",
     "DivergedWarning",
     "ENERGY_METRIC_NAMES",
+    "ESTIMATION_METRIC_NAMES",
+    "Estimator",
     "FACTOR_NAMES",
     "HauvError",
     "HauvTypeError",
@@ -59,6 +62,8 @@ __all__ = [
     "RandomFault",
     "Run",
     "Scenario",
+    "Sensor",
+    "Sensors",
     "ShapeError",
     "SlidingMode",
     "SuperTwisting",

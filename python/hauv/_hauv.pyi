@@ -14,6 +14,7 @@ __all__ = [
     "ControlLaw",
     "ControllerError",
     "ENERGY_METRIC_NAMES",
+    "ESTIMATION_METRIC_NAMES",
     "FACTOR_NAMES",
     "HauvError",
     "LAWS",
@@ -51,6 +52,7 @@ FACTOR_NAMES: list[str]
 LAWS: list[dict[str, Any]]
 METRIC_NAMES: list[str]
 ENERGY_METRIC_NAMES: list[str]
+ESTIMATION_METRIC_NAMES: list[str]
 PARAM_NAMES: list[str]
 SATURATED_RTOL: float
 SYMMETRIC_LAYOUT: dict[str, Any]

@@ -6,7 +6,7 @@
 //! adaptive machinery to bypass.
 
 use crate::lanes::Real;
-use nalgebra::Vector6;
+use nalgebra::SVector;
 
 /// Where in a step the right-hand side is evaluated: RK4 samples the start, the middle
 /// (twice) and the end. Inputs that change within a step (a lagging thruster's force) use it;
@@ -20,20 +20,21 @@ pub enum Stage {
 
 /// The right-hand side `f` of `x_dot = f(x)`. Closures are one (held inputs); the closed
 /// loop uses a named type so that its evaluation can be forced inline into the SIMD kernel.
-pub trait Rhs<T> {
-    fn eval(&self, x: &Vector6<T>, stage: Stage) -> Vector6<T>;
+/// `D` is the state's dimension: the plant's 6, an estimator's 9.
+pub trait Rhs<T, const D: usize = 6> {
+    fn eval(&self, x: &SVector<T, D>, stage: Stage) -> SVector<T, D>;
 }
 
-impl<T, F: Fn(&Vector6<T>) -> Vector6<T>> Rhs<T> for F {
+impl<T, const D: usize, F: Fn(&SVector<T, D>) -> SVector<T, D>> Rhs<T, D> for F {
     #[inline(always)]
-    fn eval(&self, x: &Vector6<T>, _stage: Stage) -> Vector6<T> {
+    fn eval(&self, x: &SVector<T, D>, _stage: Stage) -> SVector<T, D> {
         self(x)
     }
 }
 
 /// One RK4 step of `x_dot = f(x)` of length `dt` (one vehicle, or one per lane).
 #[inline(always)]
-pub fn rk4_step<T: Real, F: Rhs<T>>(x: &Vector6<T>, dt: f64, f: &F) -> Vector6<T> {
+pub fn rk4_step<T: Real, F: Rhs<T, D>, const D: usize>(x: &SVector<T, D>, dt: f64, f: &F) -> SVector<T, D> {
     let (h, dt6, dtt, two) = (T::splat(0.5 * dt), T::splat(dt / 6.0), T::splat(dt), T::splat(2.0));
     let k1 = f.eval(x, Stage::Start);
     let k2 = f.eval(&(x + k1 * h), Stage::Mid);
@@ -49,10 +50,10 @@ mod tests {
     #[test]
     fn fourth_order_on_linear_system() {
         // x_dot = -x: the RK4 error after a fixed time shrinks 16-fold when dt halves.
-        let f = |x: &Vector6<f64>| -x;
+        let f = |x: &SVector<f64, 6>| -x;
         let err = |dt: f64| {
             let n = (1.0 / dt).round() as usize;
-            let mut x = Vector6::repeat(1.0);
+            let mut x = SVector::<f64, 6>::repeat(1.0);
             for _ in 0..n {
                 x = rk4_step(&x, dt, &f);
             }

@@ -13,6 +13,9 @@ const CURRENT_KEY: u64 = 0x6A09_E667_F3BC_C908;
 /// Stream that draws a Monte Carlo run's random thruster failure.
 const FAULT_STREAM: u64 = 2;
 
+/// Stream that draws a run's sensor biases, noise and dropouts and its estimator's initial error.
+const SENSOR_STREAM: u64 = 3;
+
 /// SplitMix64's finaliser: a bijective mix of 64 bits (Steele, Lea and Flood 2014).
 /// Written here because it is four lines and the seed derivation must never change
 /// with a dependency's version.
@@ -52,6 +55,14 @@ pub fn fault_generator(seed: u64) -> ChaCha8Rng {
     g
 }
 
+/// The generator of a run's measurements (`sensors`, `estimation`): its own stream, so that
+/// sensors leave every run's factors, current and failure unchanged.
+pub fn sensor_generator(seed: u64) -> ChaCha8Rng {
+    let mut g = ChaCha8Rng::seed_from_u64(seed);
+    g.set_stream(SENSOR_STREAM);
+    g
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -66,6 +77,7 @@ mod tests {
             }
         }
         assert_ne!(factor_generator(5).next_u64(), fault_generator(5).next_u64());
+        assert_ne!(sensor_generator(5).next_u64(), fault_generator(5).next_u64());
         assert_ne!(current_key(5), current_key(6));
     }
 }

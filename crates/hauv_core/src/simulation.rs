@@ -8,6 +8,7 @@ use crate::current::{CurrentModel, CurrentState};
 use crate::dynamics::{Plant, Vehicle};
 use crate::energy::{Energy, EnergyAccumulator, PowerCurves};
 use crate::error::Result;
+use crate::estimation::{Estimation, EstimationBank, EstimationMetrics};
 use crate::faults::{RandomFault, ThrusterFault, MAX_FAULTS};
 use crate::integrator::{rk4_step, Rhs, Stage};
 use crate::lanes::Mask;
@@ -73,6 +74,8 @@ pub struct ClosedLoop {
     pub measured_current: Option<std::sync::Arc<MeasuredCurrent>>,
     /// The thrusters' curves, when the layout has any: each run then reports its energy.
     pub power_curves: Option<std::sync::Arc<PowerCurves>>,
+    /// What the vehicle measures and how it estimates, unless its law is given the truth.
+    pub estimation: Option<std::sync::Arc<Estimation>>,
 }
 
 /// What one step hands to an observer.
@@ -85,6 +88,10 @@ pub struct StepRecord<'a> {
     pub thrust_actual: &'a [f64],
     pub current: &'a Vector2<f64>,
     pub next: &'a Vector6<f64>,
+    /// With sensors: the state the law was given this step (`[x, y, psi, u, v, r]`), the
+    /// step's measurements (`[x, y, psi, u, v, r, V_x, V_y]`, NaN where a channel gave
+    /// none) and the estimator's NEES (NaN but for the EKF).
+    pub sensed: Option<(&'a [f64; 6], &'a [f64; crate::sensors::MEASURED], f64)>,
 }
 
 /// Receives every step of a run (e.g. to keep the trajectory).
@@ -186,6 +193,8 @@ pub struct RunSummary {
     /// The run's electrical energy, when the loop has thruster curves (NaN where the
     /// metrics are).
     pub energy: Option<Box<Energy>>,
+    /// The run's estimation errors, when the loop has sensors (NaN where the metrics are).
+    pub estimation: Option<Box<EstimationMetrics>>,
 }
 
 /// Draws the 13 uncertainty factors, factor j uniform on [1 - u_j, 1 + u_j] (paper Sec.
@@ -312,7 +321,16 @@ impl ClosedLoop {
             random_fault: None,
             measured_current: None,
             power_curves: None,
+            estimation: None,
         })
+    }
+
+    /// The same loop with sensors and an estimator between the plant and the law
+    /// (`estimation`'s sensors perfect and no estimator: the loop as it was, bit for bit).
+    pub fn with_estimation(mut self, estimation: Estimation) -> Result<Self> {
+        let estimation = Estimation::new(estimation.sensors, estimation.estimator, self.scenario.dt)?;
+        self.estimation = (!estimation.is_trivial()).then(|| std::sync::Arc::new(estimation));
+        Ok(self)
     }
 
     /// The same loop with the thrusters' curves: every run also reports its energy
@@ -446,6 +464,14 @@ impl ClosedLoop {
         // it was before batched laws existed: in one function with the batch driver's copies
         // as well, the built-ins ran about 10 % slower.
         match &self.controller {
+            // With sensors a built-in law runs row by row in the batched loop, which alone
+            // holds the sensors and estimators: the built-ins' own loop stays the kernel it
+            // was (with them in it, even unused, it lost 5 % in callgrind's count), and no
+            // law is compiled into a second copy of it.
+            Law::Builtin(law) if self.estimation.is_some() => {
+                let rows = BuiltinRows { spec: law, nominal: &self.nominal };
+                simd.run(BatchKernel { cl: self, factory: &rows, seeds, obs })
+            }
             Law::Builtin(law) => simd.run(Kernel { cl: self, law, seeds, obs }),
             Law::Batched(factory) => simd.run(BatchKernel { cl: self, factory: factory.as_ref(), seeds, obs }),
         }
@@ -484,7 +510,7 @@ impl ClosedLoop {
             }
             let vc = pack.begin();
             let tau = law.force(&pack.nominal, &memory, &x, &pack.target, &vc);
-            pack.step(&mut x, &vc, &tau, obs, |step| law.update(&mut memory, step));
+            pack.step(&mut x, None, &vc, &tau, obs, |step| law.update(&mut memory, step));
             if pack.done() {
                 break;
             }
@@ -513,7 +539,9 @@ impl ClosedLoop {
             xs.push(x);
         }
         let mut vcs: Vec<Vector2<T>> = vec![Vector2::zeros(); packs.len()];
+        let mut seen: Vec<Option<Vector6<T>>> = vec![None; packs.len()];
         let mut io = BatchBuffers::new(seeds.len(), &self.scenario.target);
+        let remembers = law.remembers();
         // Kept here, not in the packs: a pack holds only plain numbers, which the compiler
         // keeps in registers across the built-ins' step loop.
         let mut failures: Vec<Option<LawFailure>> = vec![None; seeds.len()];
@@ -526,7 +554,10 @@ impl ClosedLoop {
             }
             for (p, pack) in packs.iter_mut().enumerate() {
                 vcs[p] = pack.begin();
-                io.gather::<L, T>(p * L, pack.runs, &xs[p], &vcs[p]);
+                let sensed = pack.sense(&xs[p], &vcs[p]);
+                let (state, current) = sensed.as_ref().map_or((&xs[p], &vcs[p]), |(s, c)| (s, c));
+                io.gather::<L, T>(p * L, pack.runs, state, current);
+                seen[p] = sensed.map(|s| s.0);
             }
             let answer = law.force(k as f64 * self.scenario.dt, &io.state, &io.target, &io.current, &mut io.tau);
             for (p, pack) in packs.iter_mut().enumerate() {
@@ -550,7 +581,14 @@ impl ClosedLoop {
                 }
                 // Runs that are over (and spare lanes) get no force: only live rows are read.
                 let tau = io.scatter::<L, T>(p * L, pack.runs, &pack.alive);
-                pack.step(x, &vcs[p], &tau, obs, |_| {});
+                let thrust = pack.step(x, seen[p].as_ref(), &vcs[p], &tau, obs, |_| {});
+                pack.predict(&thrust);
+                if remembers {
+                    io.allocated::<N, L, T>(p * L, pack.runs, &pack.t_mat, &thrust);
+                }
+            }
+            if remembers {
+                law.stepped(&io.state, &io.target, &io.tau, &io.allocated, self.scenario.dt);
             }
             if packs.iter().all(|pack| pack.done()) {
                 break;
@@ -565,6 +603,9 @@ impl ClosedLoop {
                 summary.metrics = Metrics::nan();
                 if let Some(e) = summary.energy.as_mut() {
                     **e = Energy::nan(e.thrusters.len());
+                }
+                if let Some(e) = summary.estimation.as_mut() {
+                    **e = EstimationMetrics::nan();
                 }
                 summary.law_failure = failure;
             }
@@ -600,6 +641,15 @@ pub trait BatchLaw {
         current: &[f64],
         tau: &mut [f64],
     ) -> std::result::Result<(), String>;
+
+    /// Whether the law wants [`Self::stepped`] after every step (a law with memory).
+    fn remembers(&self) -> bool {
+        false
+    }
+
+    /// After every step of the batch (when [`Self::remembers`]): the rows' states the law was
+    /// given, targets, commanded forces and the forces `T u` allocated for them (n x 3).
+    fn stepped(&mut self, _state: &[f64], _target: &[f64], _tau: &[f64], _allocated: &[f64], _dt: f64) {}
 }
 
 /// Makes a fresh [`BatchLaw`] for each batch: each batch evaluated concurrently has its own
@@ -618,6 +668,55 @@ pub trait BatchLawFactory: Send + Sync {
     /// run again in halves.
     fn cancelled(&self) -> bool {
         false
+    }
+}
+
+/// A built-in law evaluated row by row on f64, as a [`BatchLaw`]: the same operations as in
+/// lanes (so the same bits), its memory the three numbers per row a caller's loop keeps,
+/// stepped as the lanes step it.
+struct BuiltinRows<'a> {
+    spec: &'a ControllerSpec,
+    nominal: &'a Vehicle,
+}
+
+impl BatchLawFactory for BuiltinRows<'_> {
+    fn make(&self, n: usize, _dt: f64) -> std::result::Result<Box<dyn BatchLaw + '_>, String> {
+        Ok(Box::new(RowsLaw { spec: self.spec, nominal: self.nominal.plant(), memory: vec![Vector3::zeros(); n] }))
+    }
+}
+
+struct RowsLaw<'a> {
+    spec: &'a ControllerSpec,
+    nominal: &'a Plant<f64>,
+    memory: Vec<Vector3<f64>>,
+}
+
+impl BatchLaw for RowsLaw<'_> {
+    fn force(&mut self, _t: f64, state: &[f64], target: &[f64], current: &[f64], tau: &mut [f64]) -> std::result::Result<(), String> {
+        for (r, m) in self.memory.iter().enumerate() {
+            let x = Vector6::from_column_slice(&state[6 * r..6 * r + 6]);
+            let goal = Vector3::from_column_slice(&target[3 * r..3 * r + 3]);
+            let vc = Vector2::new(current[2 * r], current[2 * r + 1]);
+            tau[3 * r..3 * r + 3].copy_from_slice(self.spec.force_with(self.nominal, m, &x, &goal, &vc).as_slice());
+        }
+        Ok(())
+    }
+
+    fn remembers(&self) -> bool {
+        true
+    }
+
+    fn stepped(&mut self, state: &[f64], target: &[f64], tau: &[f64], allocated: &[f64], dt: f64) {
+        for (r, m) in self.memory.iter_mut().enumerate() {
+            // ControlStep::saturated, on this row.
+            let hold = (0..3).any(|i| {
+                let (cmd, got) = (tau[3 * r + i], allocated[3 * r + i]);
+                (got - cmd).abs() > crate::control::SATURATED_RTOL * (1.0 + cmd.abs())
+            });
+            let x = Vector6::from_column_slice(&state[6 * r..6 * r + 6]);
+            let goal = Vector3::from_column_slice(&target[3 * r..3 * r + 3]);
+            *m = self.spec.advance(m, &x, &goal, dt, hold);
+        }
     }
 }
 
@@ -651,6 +750,8 @@ struct BatchBuffers {
     target: Vec<f64>,
     current: Vec<f64>,
     tau: Vec<f64>,
+    /// `T u` per row, for a law that remembers (`BatchLaw::stepped`).
+    allocated: Vec<f64>,
 }
 
 impl BatchBuffers {
@@ -660,6 +761,24 @@ impl BatchBuffers {
             target: target.as_slice().repeat(n),
             current: vec![0.0; 2 * n],
             tau: vec![0.0; 3 * n],
+            allocated: vec![0.0; 3 * n],
+        }
+    }
+
+    /// `T u` of a pack's commands into rows `first .. first + runs`.
+    #[inline(always)]
+    fn allocated<const N: usize, const L: usize, T: Wide<L>>(
+        &mut self,
+        first: usize,
+        runs: usize,
+        t: &SMatrix<T, 3, N>,
+        u: &SVector<T, N>,
+    ) {
+        let f: [[f64; L]; 3] = mat_vec(t, u).map(|v| v.to_array()).into();
+        for i in 0..runs {
+            for j in 0..3 {
+                self.allocated[3 * (first + i) + j] = f[j][i];
+            }
         }
     }
 
@@ -732,6 +851,8 @@ pub(crate) struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
     acc: MetricsAccumulator<T>,
     /// The energy's sums, when the loop has curves (boxed: a pack without stays as small).
     energy: Option<Box<EnergyAccumulator<'a, L>>>,
+    /// The sensors and estimators, when the loop has them (boxed, as the energy's sums).
+    sensing: Option<Box<EstimationBank<'a>>>,
     current: CurrentState<T>,
     /// The measured current, when the loop has one.
     measured: Option<&'a MeasuredCurrent>,
@@ -813,6 +934,10 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             bank,
             acc,
             energy: cl.power_curves.as_deref().map(|c| Box::new(EnergyAccumulator::new(c))),
+            sensing: cl.estimation.as_deref().map(|e| {
+                let seeds: Vec<u64> = (0..runs).map(lane_seed).collect();
+                Box::new(EstimationBank::new(e, &cl.nominal, dt, &seeds, &x0))
+            }),
             current,
             measured,
             draws,
@@ -842,6 +967,32 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         Vector2::new(self.current.speed * c, self.current.speed * s)
     }
 
+    /// The state and current the law is given at this step, when the loop has sensors:
+    /// what they measure and the estimator makes of the truth `x` and the true current `vc`
+    /// (`None`: the law is given the truth). Spare lanes get the first run's.
+    #[inline(always)]
+    pub(crate) fn sense(&mut self, x: &Vector6<T>, vc: &Vector2<T>) -> Option<(Vector6<T>, Vector2<T>)> {
+        let bank = self.sensing.as_deref_mut()?;
+        // Out of the registers and back here, inside the width's copy; the sensors and
+        // estimators are scalar code kept out of line (as the energy's), so that the loop
+        // without them is the loop it was.
+        let (truth, current) = (x.map(|v| v.to_array()), vc.map(|v| v.to_array()));
+        let (mut seen, mut handed) = ([[0.0; L]; 6], [[0.0; L]; 2]);
+        bank.observe_lanes(self.k, &truth.into(), &current.into(), &mut seen, &mut handed);
+        Some((Vector6::from_fn(|r, _| T::from_array(seen[r])), Vector2::from_fn(|r, _| T::from_array(handed[r]))))
+    }
+
+    /// After [`Self::step`] with the thrusters' commands `thrust`: the estimators move on to
+    /// the next step (when the loop has sensors).
+    #[inline(always)]
+    pub(crate) fn predict(&mut self, thrust: &SVector<T, N>) {
+        if let Some(bank) = self.sensing.as_deref_mut() {
+            let (lo, hi) = self.bank.command_box();
+            let lanes = |v: &SVector<T, N>| -> [[f64; L]; N] { std::array::from_fn(|j| v[j].to_array()) };
+            bank.predict_lanes(self.k - 1, self.alloc.matrix(), &lanes(thrust), &lanes(lo), &lanes(hi));
+        }
+    }
+
     /// Ends the step `begin` started (current `vc`) under the law's force `tau`, moving the
     /// state `x` on: allocation, the thrusters, one RK4 step, the metrics and the current's
     /// next value. `after` sees what the step commanded and allocated before the state moves
@@ -850,6 +1001,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     pub(crate) fn step(
         &mut self,
         x: &mut Vector6<T>,
+        seen: Option<&Vector6<T>>,
         vc: &Vector2<T>,
         tau: &Vector3<T>,
         obs: &mut dyn Observers,
@@ -858,7 +1010,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         let method = self.cl.allocation.method;
         let (lo, hi) = self.bank.command_box();
         let thrust = self.alloc.allocate(tau, lo, hi, method);
-        self.apply(x, vc, tau, thrust, method != AllocationMethod::Pinv, obs, after);
+        self.apply(x, seen, vc, tau, thrust, method != AllocationMethod::Pinv, obs, after);
         thrust
     }
 
@@ -879,7 +1031,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
                 (mat_vec(&self.t_mat, &thrust), thrust, true)
             }
         };
-        self.apply(x, vc, &tau, thrust, within_box, &mut Silent, |_| {});
+        self.apply(x, None, vc, &tau, thrust, within_box, &mut Silent, |_| {});
         thrust
     }
 
@@ -890,6 +1042,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     fn apply(
         &mut self,
         x: &mut Vector6<T>,
+        seen: Option<&Vector6<T>>,
         vc: &Vector2<T>,
         tau: &Vector3<T>,
         thrust: SVector<T, N>,
@@ -911,7 +1064,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             let a = mat_vec(t_mat, &set);
             (set, rk4_step(x, dt, &HeldInputs { plant, forces: [&a, &a, &a], vc: &vc }))
         };
-        after(&ControlStep { state: x, target: &self.target, commanded: tau, thrust: &thrust, t: t_mat, dt });
+        after(&ControlStep { state: seen.unwrap_or(x), target: &self.target, commanded: tau, thrust: &thrust, t: t_mat, dt });
         let t = (k + 1) as f64 * dt;
         // Lanes that diverge leave NaN or huge values in the accumulator; their metrics
         // are reported as NaN below, whatever the accumulator holds.
@@ -926,6 +1079,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         if self.records {
             for i in (0..self.runs).filter(|&i| self.alive[i]) {
                 let (u, f) = (lane(&thrust, i), lane(&actual, i));
+                let sensed = self.sensing.as_deref().map(|b| b.record(i));
                 obs.step(offset + i, &StepRecord {
                     t,
                     tau: &lane(tau, i),
@@ -933,6 +1087,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
                     thrust_actual: &f.as_slice()[..self.thrusters],
                     current: &lane(&vc, i),
                     next: &lane(&next, i),
+                    sensed: sensed.as_ref().map(|(s, m, e)| (s, m, *e)),
                 });
             }
         }
@@ -1002,6 +1157,9 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
                     law_failure: None,
                     energy: self.energy.as_deref().map(|e| {
                         Box::new(if over { e.nan() } else { e.finish(i, self.cl.scenario.dt) })
+                    }),
+                    estimation: self.sensing.as_deref().map(|b| {
+                        Box::new(if over { EstimationMetrics::nan() } else { b.finish(i) })
                     }),
                 }
             })
@@ -1122,6 +1280,11 @@ pub struct Trajectory {
     pub thrust: Vec<f64>,
     pub thrust_actual: Vec<f64>,
     pub current: Vec<f64>,
+    /// With sensors, per step: the state the law was given (6), the measurements (8, NaN
+    /// where none came) and the EKF's NEES.
+    pub seen: Vec<f64>,
+    pub measured: Vec<f64>,
+    pub nees: Vec<f64>,
 }
 
 impl Trajectory {
@@ -1133,19 +1296,33 @@ impl Trajectory {
             thrust: Vec::with_capacity(thrusters * steps),
             thrust_actual: Vec::with_capacity(thrusters * steps),
             current: Vec::with_capacity(2 * steps),
+            seen: Vec::new(),
+            measured: Vec::new(),
+            nees: Vec::new(),
         }
     }
 
-    /// Bytes that `with_capacity` asks for, so a caller can refuse a run too long to keep.
-    pub fn bytes_for(steps: usize, thrusters: usize) -> Option<usize> {
-        let per_step = 1 + 6 + 3 + 2 * thrusters + 2;
+    /// Bytes that `with_capacity` asks for (and, with sensors, what they add), so a caller
+    /// can refuse a run too long to keep.
+    pub fn bytes_for(steps: usize, thrusters: usize, sensed: bool) -> Option<usize> {
+        let per_step = 1 + 6 + 3 + 2 * thrusters + 2 + if sensed { 6 + crate::sensors::MEASURED + 1 } else { 0 };
         steps.checked_add(1)?.checked_mul(per_step)?.checked_mul(8)
     }
 }
 
 impl Observer for Trajectory {
     fn start(&mut self, state: &Vector6<f64>) {
-        for v in [&mut self.t, &mut self.state, &mut self.tau, &mut self.thrust, &mut self.thrust_actual, &mut self.current] {
+        for v in [
+            &mut self.t,
+            &mut self.state,
+            &mut self.tau,
+            &mut self.thrust,
+            &mut self.thrust_actual,
+            &mut self.current,
+            &mut self.seen,
+            &mut self.measured,
+            &mut self.nees,
+        ] {
             v.clear();
         }
         self.t.push(0.0);
@@ -1159,6 +1336,11 @@ impl Observer for Trajectory {
         self.thrust.extend_from_slice(rec.thrust);
         self.thrust_actual.extend_from_slice(rec.thrust_actual);
         self.current.extend_from_slice(rec.current.as_slice());
+        if let Some((seen, measured, nees)) = rec.sensed {
+            self.seen.extend_from_slice(seen);
+            self.measured.extend_from_slice(measured);
+            self.nees.push(nees);
+        }
     }
 }
 

@@ -433,7 +433,7 @@ impl hauv_core::simulation::Observer for Interruptible {
 fn simulate<'py>(py: Python<'py>, spec: spec::RunSpec, seed: u64) -> PyResult<Bound<'py, PyDict>> {
     let cl: ClosedLoop = spec::closed_loop(&spec)?;
     let (steps, n_thr) = (cl.scenario.steps(), cl.scenario.thrusters.len());
-    match Trajectory::bytes_for(steps, n_thr) {
+    match Trajectory::bytes_for(steps, n_thr, cl.estimation.is_some()) {
         Some(b) if b <= MAX_TRAJECTORY_BYTES => {}
         _ => {
             return Err(to_py(hauv_core::HauvError::Parameter {
@@ -469,6 +469,11 @@ fn simulate<'py>(py: Python<'py>, spec: spec::RunSpec, seed: u64) -> PyResult<Bo
     out.set_item("thrust", rows(traj.thrust, n_thr)?)?;
     out.set_item("thrust_actual", rows(traj.thrust_actual, n_thr)?)?;
     out.set_item("current", rows(traj.current, 2)?)?;
+    if cl.estimation.is_some() {
+        out.set_item("estimate", rows(traj.seen, 6)?)?;
+        out.set_item("measurement", rows(traj.measured, hauv_core::sensors::MEASURED)?)?;
+        out.set_item("nees", Array1::from_vec(traj.nees).into_pyarray(py))?;
+    }
     out.set_item("factors", Array1::from_vec(summary.factors.to_vec()).into_pyarray(py))?;
     out.set_item("diverged", summary.diverged)?;
     out.set_item("law_failure", summary.law_failure.map(|f| (f.step, f.message.to_string())))?;
@@ -481,6 +486,9 @@ fn simulate<'py>(py: Python<'py>, spec: spec::RunSpec, seed: u64) -> PyResult<Bo
     // Only a loop with curves has energy: (3 + 3 per thruster,) in Energy::to_array's order.
     if let Some(e) = &summary.energy {
         out.set_item("energy", Array1::from_vec(e.to_array()).into_pyarray(py))?;
+    }
+    if let Some(e) = &summary.estimation {
+        out.set_item("estimation", Array1::from_vec(e.to_array().to_vec()).into_pyarray(py))?;
     }
     Ok(out)
 }
@@ -500,6 +508,8 @@ struct SweepColumns {
     /// Each run's `Energy::to_array`, when the loop has curves (empty otherwise, and then
     /// left out of the dict: a plain sweep's columns are what they were).
     energy: Vec<f64>,
+    /// Each run's `EstimationMetrics::to_array`, when the loop has sensors (as `energy`).
+    estimation: Vec<f64>,
 }
 
 impl SweepColumns {
@@ -514,6 +524,7 @@ impl SweepColumns {
             fault_thruster: Vec::with_capacity(count),
             fault_at: Vec::with_capacity(count),
             energy: Vec::new(),
+            estimation: Vec::new(),
         }
     }
 
@@ -530,6 +541,9 @@ impl SweepColumns {
         self.fault_at.push(s.random_fault.map_or(f64::NAN, |f| f.at));
         if let Some(e) = &s.energy {
             self.energy.extend(e.to_array());
+        }
+        if let Some(e) = &s.estimation {
+            self.estimation.extend(e.to_array());
         }
     }
 
@@ -551,6 +565,11 @@ impl SweepColumns {
             let width = self.energy.len() / runs.max(1);
             let energy = Array2::from_shape_vec((runs, width), self.energy).map_err(shape_error)?;
             out.set_item("energy", energy.into_pyarray(py))?;
+        }
+        if !self.estimation.is_empty() {
+            let width = hauv_core::ESTIMATION_METRIC_NAMES.len();
+            let estimation = Array2::from_shape_vec((runs, width), self.estimation).map_err(shape_error)?;
+            out.set_item("estimation", estimation.into_pyarray(py))?;
         }
         Ok(out)
     }
@@ -713,6 +732,7 @@ fn check_scenario(spec: spec::ScenarioSpec) -> PyResult<()> {
     if let Some(m) = spec::measured(&spec)? {
         m.check_lasts(scenario.dt, scenario.steps()).map_err(to_py)?;
     }
+    spec.estimation(scenario.dt)?;
     Ok(())
 }
 
@@ -836,6 +856,7 @@ fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FACTOR_NAMES", hauv_core::FACTOR_NAMES.to_vec())?;
     m.add("METRIC_NAMES", METRIC_NAMES.to_vec())?;
     m.add("ENERGY_METRIC_NAMES", hauv_core::ENERGY_METRIC_NAMES.to_vec())?;
+    m.add("ESTIMATION_METRIC_NAMES", hauv_core::ESTIMATION_METRIC_NAMES.to_vec())?;
     m.add("PARAM_NAMES", hauv_core::params::PARAM_NAMES.to_vec())?;
     m.add("SATURATED_RTOL", hauv_core::control::SATURATED_RTOL)?;
     m.add("LAWS", laws(m.py())?)?;

@@ -37,6 +37,15 @@ impl PlantCore {
     #[new]
     fn new(py: Python<'_>, spec: spec::RunSpec, seeds: Vec<u64>, threads: usize) -> PyResult<Self> {
         let cl: ClosedLoop = spec::closed_loop(&spec)?;
+        if cl.estimation.is_some() {
+            // The plant hands its caller the true state; sensors in its loop are the caller's.
+            return Err(to_py(hauv_core::HauvError::Parameter {
+                name: "scenario.sensors",
+                value: "sensors or an estimator".into(),
+                allowed: "hauv.Plant gives its caller the true state: make the scenario with the default \
+                          hauv.Sensors.perfect() and no estimator (measure in your own loop)",
+            }));
+        }
         let runner = py.detach(|| PlantRunner::new(cl, &seeds, threads, Simd::current())).map_err(to_py)?;
         Ok(Self { runner: Mutex::new(runner) })
     }

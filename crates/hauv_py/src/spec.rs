@@ -152,6 +152,94 @@ pub struct ScenarioSpec {
     /// volts) or `None`, when any thruster has one (`None`: no curves, no energy).
     #[pyo3(default)]
     curves: Option<Vec<Option<CurveSpec>>>,
+    /// `hauv.Sensors._spec()`, `None` for perfect ones.
+    #[pyo3(default)]
+    sensors: Option<SensorsSpec>,
+    /// `hauv.Estimator._spec()`, `None` for none.
+    #[pyo3(default)]
+    estimator: Option<EstimatorArg>,
+}
+
+/// One channel of `hauv.Sensors._spec()` (SI units).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct ChannelSpec {
+    rate_hz: Option<f64>,
+    sigma: f64,
+    bias_sigma: f64,
+    dropout: f64,
+    gaps: Vec<[f64; 2]>,
+}
+
+/// `hauv.Sensors._spec()`: its channels in `hauv_core::Quantity` order, and whether an
+/// unmeasured current is known to the law.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct SensorsSpec {
+    channels: [Option<ChannelSpec>; 5],
+    current_known: bool,
+}
+
+/// `hauv.Estimator._spec()`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct EstimatorArg {
+    kind: String,
+    bandwidth: f64,
+    velocity_gain: f64,
+    initial_sigma: [f64; 4],
+    force_noise: [f64; 3],
+    bias_noise: [f64; 3],
+    bias_sigma: [f64; 3],
+}
+
+impl ScenarioSpec {
+    /// The sensors and estimator, checked against the step; `None` for perfect sensors
+    /// and no estimator.
+    pub fn estimation(&self, dt: f64) -> PyResult<Option<hauv_core::Estimation>> {
+        if self.sensors.is_none() && self.estimator.is_none() {
+            return Ok(None);
+        }
+        let sensors = match &self.sensors {
+            None => hauv_core::Sensors::perfect(),
+            Some(s) => hauv_core::Sensors {
+                channels: std::array::from_fn(|i| {
+                    s.channels[i].as_ref().map(|c| hauv_core::Channel {
+                        rate_hz: c.rate_hz,
+                        sigma: c.sigma,
+                        bias_sigma: c.bias_sigma,
+                        dropout: c.dropout,
+                        gaps: c.gaps.clone(),
+                    })
+                }),
+                current_known: s.current_known,
+            },
+        };
+        let estimator = match &self.estimator {
+            None => None,
+            Some(e) => Some(match e.kind.as_str() {
+                "passive" => hauv_core::EstimatorSpec::Passive {
+                    bandwidth: e.bandwidth,
+                    velocity_gain: e.velocity_gain,
+                    initial_sigma: e.initial_sigma,
+                },
+                "ekf" => hauv_core::EstimatorSpec::Ekf {
+                    force_noise: e.force_noise,
+                    bias_noise: e.bias_noise,
+                    initial_sigma: e.initial_sigma,
+                    bias_sigma: e.bias_sigma,
+                },
+                other => {
+                    return Err(to_py(HauvError::Choice {
+                        name: "estimator",
+                        value: other.to_string(),
+                        allowed: "passive, ekf",
+                    }))
+                }
+            }),
+        };
+        hauv_core::Estimation::new(sensors, estimator, dt).map(Some).map_err(to_py)
+    }
 }
 
 /// `hauv.ThrusterCurve._spec()`: its table and supply voltage.
@@ -284,6 +372,9 @@ pub fn closed_loop(r: &RunSpec) -> PyResult<ClosedLoop> {
     }
     if let Some(curves) = r.scenario.power_curves()? {
         cl = cl.with_power_curves(curves).map_err(to_py)?;
+    }
+    if let Some(e) = r.scenario.estimation(cl.scenario.dt)? {
+        cl = cl.with_estimation(e).map_err(to_py)?;
     }
     match &r.random_fault {
         None => Ok(cl),

@@ -17,7 +17,7 @@ from ..errors import ConfigError
 from ..model.control import LAWS
 from ..model.control import law_class as control_law_class
 from ..model.faults import ThrusterFault
-from ..model.metrics import METRIC_NAMES
+from ..model.metrics import metric_names
 from ..model.scenario import Scenario
 from ..model.thrusters import ALLOCATION_METHODS
 
@@ -113,6 +113,16 @@ def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: b
                    help="a measured current (CSV or Parquet with columns t, vx, vy: s and m/s, earth frame), "
                         "linearly interpolated, in place of the Gauss-Markov model (hauv.Current.from_file)")
 
+    g = parser.add_argument_group("sensors", "What the law sees (docs/guides/sensors.md; a --config file's [sensors] "
+                                             "and [estimator] tables tune them).")
+    g.add_argument("--sensors", choices=("perfect", "bluerov2"),
+                   help="'perfect' = the truth at every step (the paper's loop, the default); 'bluerov2' = "
+                        "hauv.Sensors(), a BlueROV2-class kit with a DVL")
+    g.add_argument("--estimator", choices=("none", "passive", "ekf"),
+                   help="what turns the measurements into the state the law uses: 'none' = the latest samples, "
+                        "'passive' = hauv.Estimator.passive(), 'ekf' = hauv.Estimator.ekf() (default: none, or "
+                        "the --config file's [estimator]; with --sensors bluerov2 and no estimator given, ekf)")
+
     g = parser.add_argument_group("controller", "How the vehicle is controlled. Gains are per axis (surge, sway, yaw).")
     controller_help = ("the control law: " + ", ".join(f"'{i['short']}' = hauv.{i['name']}" for i in LAWS.values())
                        + " (or its kind, as in a scenario file's [controller] table). Default: smc, or the "
@@ -172,12 +182,29 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             ThrusterFault(thruster=_thruster_index(i, "--fault"), at=_seconds(at, "--fault"), remaining=_remaining(args),
                           known_after=_known_after(args), **_kind(args))
             for i, at in args.fault)
+    top.update(_sensing(args))
     if getattr(args, "current_file", None) is None:
         return config.apply(base, cfg, source, current, **top)
     if current:
         raise UsageError("--current-file takes no --current-speed, --current-direction-deg or --constant-current")
     measured = _build_measured(args.current_file)
     return config.apply(base, cfg, source, **top).replace(current=measured)
+
+
+def _sensing(args: argparse.Namespace) -> dict:
+    """--sensors and --estimator as Scenario fields (none given: the file's or the base's)."""
+    from ..model.sensors import Estimator, Sensors
+
+    out: dict = {}
+    sensors = getattr(args, "sensors", None)
+    estimator = getattr(args, "estimator", None)
+    if sensors is not None:
+        out["sensors"] = Sensors.perfect() if sensors == "perfect" else Sensors()
+        if estimator is None and sensors == "bluerov2":
+            estimator = "ekf"
+    if estimator is not None:
+        out["estimator"] = {"none": None, "passive": Estimator.passive(), "ekf": Estimator.ekf()}[estimator]
+    return out
 
 
 def _build_measured(path: str):
@@ -317,8 +344,10 @@ def controller_spec(controller) -> dict:
 
 
 def format_metrics(metrics: dict) -> str:
-    width = max(map(len, METRIC_NAMES))
-    return "\n".join(f"  {name.ljust(width)}  {metrics[name]:.6g}" for name in METRIC_NAMES)
+    """Every metric the run has (energy and estimation ones too, where it has them)."""
+    names = metric_names(metrics)
+    width = max(map(len, names))
+    return "\n".join(f"  {name.ljust(width)}  {metrics[name]:.6g}" for name in names)
 
 
 def output_dir(path: str) -> Path:

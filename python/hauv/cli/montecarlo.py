@@ -12,7 +12,7 @@ import numpy as np
 from .._version import __version__
 from ..io import write_json
 from ..model.faults import RandomFault
-from ..model.metrics import METRIC_NAMES
+from ..model.metrics import metric_names
 from ._common import (SCHEDULER_TIMEOUT_S, UsageError, _kind, _known_after, connect, _remaining, add_scenario_options, add_seed_option, is_builtin,
                       check_controller_options, controller_from_args, controller_names, controller_spec, output_dir,
                       preload, scenario_from_args)
@@ -25,10 +25,11 @@ def format_sweep_summary(results) -> str:
     """The table `hauv montecarlo` prints: percentiles and max of every metric per
     controller (over the runs that did not diverge), then failure rate and speed."""
     summaries = {name: res.summary() for name, res in results.items()}
-    mw, cw = max(map(len, METRIC_NAMES)), max(len("controller"), *map(len, results))
+    names = metric_names(next(iter(results.values())).metrics)
+    mw, cw = max(map(len, names)), max(len("controller"), *map(len, results))
     cols = ("p5", "p50", "p95", "max")
     lines = [f"  {'metric'.ljust(mw)}  {'controller'.ljust(cw)}" + "".join(f"{c:>11}" for c in cols)]
-    for metric in METRIC_NAMES:
+    for metric in names:
         for i, (name, summary) in enumerate(summaries.items()):
             row = summary[metric]
             lines.append(f"  {(metric if i == 0 else '').ljust(mw)}  {name.ljust(cw)}"

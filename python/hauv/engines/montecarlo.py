@@ -20,7 +20,7 @@ from .._validate import MAX_ANGLE_RAD, HauvTypeError, ParameterError, ShapeError
 from .._validate import seed as check_seed
 from ..model.control import LAW_NAMES, LAW_TYPES, Law, NativeController, SlidingMode
 from ..model.faults import RandomFault
-from ..model.metrics import METRIC_NAMES, energy_names
+from ..model.metrics import ESTIMATION_METRIC_NAMES, METRIC_NAMES, energy_names
 from ..model.measured_current import MeasuredCurrent
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
@@ -183,6 +183,8 @@ def monte_carlo(
     metrics = {name: out["metrics"][:, i] for i, name in enumerate(METRIC_NAMES)}
     if "energy" in out:  # the layout has curves: energy per run, and per thruster
         metrics.update((name, out["energy"][:, i]) for i, name in enumerate(energy_names(len(scenario.thrusters))))
+    if "estimation" in out:  # sensors or an estimator: each run's estimation errors
+        metrics.update((name, out["estimation"][:, i]) for i, name in enumerate(ESTIMATION_METRIC_NAMES))
     metrics["diverged"] = out["diverged"]
     metrics["failed"] = out["failed"]
     failures = {int(i): f"control step {step} (t = {step * scenario.dt:g} s): {message}"

@@ -13,7 +13,7 @@ from ..errors import ControllerError
 from .._validate import seed as check_seed
 from ..model.control import LAW_NAMES, LAW_TYPES, Law, SlidingMode
 from ..model.faults import RandomFault
-from ..model.metrics import energy_names
+from ..model.metrics import ESTIMATION_METRIC_NAMES, energy_names
 from ..model.scenario import Scenario
 from ..model.thrusters import ALLOCATION_METHODS
 from ..results.run import Run
@@ -54,7 +54,9 @@ def simulate(
     the scenario's failures. weights (N,) and priority (3,) are hauv.allocate's. The same
     seed gives bit-identical results. Where the thrusters have curves (`hauv.ThrusterCurve`),
     the metrics also hold the run's energy (`hauv.ENERGY_METRIC_NAMES`, and each
-    thruster's).
+    thruster's). With sensors or an estimator in the scenario, the law is given the state
+    they make of the truth, and the run keeps it (`Run.estimate`, `Run.measurement`,
+    `Run.nees`) with its estimation errors (`hauv.ESTIMATION_METRIC_NAMES`).
 
     Examples
     --------
@@ -72,6 +74,8 @@ def simulate(
     metrics = dict(out["metrics"])
     if "energy" in out:  # the layout has curves
         metrics.update(zip(energy_names(len(scenario.thrusters)), out["energy"].tolist()))
+    if "estimation" in out:  # the law does not see the truth
+        metrics.update(zip(ESTIMATION_METRIC_NAMES, out["estimation"].tolist()))
     if out["law_failure"] is not None:
         step, message = out["law_failure"]
         raise ControllerError(f"controller {controller!r} failed in the run with seed {s} at control step {step} "
@@ -92,6 +96,9 @@ def simulate(
         seed=s,
         weights=None if weights is None else np.asarray(weights, dtype=float),
         priority=None if priority is None else np.asarray(priority, dtype=float),
+        estimate=out.get("estimate"),
+        measurement=out.get("measurement"),
+        nees=out.get("nees"),
     )
     if run.diverged:
         warnings.warn(

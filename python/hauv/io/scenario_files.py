@@ -40,6 +40,16 @@ speed = 0.4
 # kind = "measured"
 # file = "adcp.csv"        # or: t = [0.0, 30.0, 60.0], vx = [...], vy = [...]
 
+[sensors]                  # hauv.Sensors (default: perfect): a preset, then channels that
+preset = "bluerov2"        # change it: "bluerov2" (hauv.Sensors()) or "perfect"; each channel
+position = { rate_hz = 2.0, sigma = 0.1, dropout = 0.05, gaps = [[20.0, 25.0]] }  # a table of
+current = "none"           # hauv.Sensor fields or "none"; channels: position, heading,
+current_known = false      # velocity, yaw_rate, current (docs/guides/sensors.md)
+
+[estimator]                # hauv.Estimator.passive(...) or .ekf(...) and its arguments
+kind = "ekf"               # "ekf" | "passive" | "none"
+force_noise = [5.0, 5.0, 2.0]
+
 [controller]               # a built-in law and its parameters (default: the paper's SMC)
 kind = "super_twisting"    # "sliding_mode" | "pd" | "super_twisting" (or "smc", "pd", "sta")
 k1 = [30.0, 30.0, 8.0]
@@ -76,6 +86,7 @@ from ..model.current import Current
 from ..model.measured_current import MeasuredCurrent
 from ..model.faults import ThrusterFault
 from ..model.scenario import Scenario
+from ..model.sensors import Estimator, Sensor, Sensors
 from ..model.curves import ThrusterCurve
 from ..model.thrusters import SYMMETRIC, Thruster, ThrusterLayout
 from ..model.vehicle import FACTOR_NAMES, VehicleParams
@@ -166,7 +177,11 @@ def check(data: Any, source: str) -> dict:
     if isinstance(data.get("uncertainty"), dict):  # per-factor half-ranges
         tables["uncertainty"] = FACTOR_NAMES
     arrays = {"thruster": _fields(Thruster), "fault": _fields(ThrusterFault)}
-    _check_keys(data, TOP_KEYS + tuple(tables) + tuple(arrays) + ("controller_args",), "the top level", source)
+    _check_keys(data, TOP_KEYS + tuple(tables) + tuple(arrays) + ("controller_args", "sensors", "estimator"),
+                "the top level", source)
+    for name in ("sensors", "estimator"):  # read whole when the scenario is built
+        if name in data and not isinstance(data[name], dict):
+            raise ConfigError(f"{source}: {name!r} must be a table ([{name}]), got {data[name]!r}")
     if isinstance(data.get("controller"), str):  # a law of your own, named by import path
         tables = {k: v for k, v in tables.items() if k != "controller"}
     elif "controller_args" in data:
@@ -247,6 +262,63 @@ _CONTROLLER_KEYS = ("kind",) + tuple(dict.fromkeys(p["name"] for info in LAWS.va
 _FLAGS = tuple(p["name"] for info in LAWS.values() for p in info["params"] if p["kind"] == "flag")
 
 
+_SENSOR_PRESETS = {"bluerov2": Sensors, "perfect": Sensors.perfect}
+_CHANNELS = ("position", "heading", "velocity", "yaw_rate", "current")
+_ESTIMATORS = {"passive": Estimator.passive, "ekf": Estimator.ekf}
+
+
+def _sensors(table: Mapping, source: str) -> Sensors:
+    """A [sensors] table: its preset (hauv.Sensors() unless "perfect"), then its channels
+    (tables of hauv.Sensor fields, or "none") and current_known."""
+    _check_keys(table, ("preset",) + _CHANNELS + ("current_known",), "[sensors]", source)
+    base = _preset(dict(table), _SENSOR_PRESETS, "[sensors]", source) if "preset" in table else Sensors()
+    changes: dict = {}
+    for name in _CHANNELS:
+        if name not in table:
+            continue
+        value = table[name]
+        if value == "none":
+            changes[name] = None
+        elif isinstance(value, Mapping):
+            _check_keys(value, _fields(Sensor), f"[sensors] {name}", source)
+            changes[name] = _build(Sensor, dict(value), f"[sensors] {name} of {source}")
+        else:
+            raise ConfigError(f"{source}: [sensors] {name} must be a table of hauv.Sensor fields "
+                              f"({', '.join(_fields(Sensor))}) or \"none\", got {value!r}")
+    if "current_known" in table:
+        changes["current_known"] = table["current_known"]
+    return _build(lambda **kw: dataclasses.replace(base, **kw), changes, f"[sensors] of {source}")
+
+
+def _estimator(table: Mapping, source: str):
+    """An [estimator] table: kind ("passive", "ekf" or "none") and its arguments."""
+    table = dict(table)
+    kind = table.pop("kind", None)
+    if kind == "none" and not table:
+        return None
+    if kind not in _ESTIMATORS:
+        raise ConfigError(f"{source}: [estimator] kind must be one of 'passive', 'ekf', 'none'; got {kind!r}")
+    return _build(_ESTIMATORS[kind], table, f"[estimator] of {source}")
+
+
+def _sensors_table(sensors: Sensors) -> dict:
+    """hauv.Sensors as a [sensors] table, every channel written out."""
+    def channel(c):
+        if c is None:
+            return "none"
+        fields = {f.name: getattr(c, f.name) for f in dataclasses.fields(c)}
+        fields["gaps"] = [list(g) for g in c.gaps]
+        return {k: v for k, v in fields.items() if v is not None}
+
+    return {**{n: channel(getattr(sensors, n)) for n in _CHANNELS}, "current_known": sensors.current_known}
+
+
+def _estimator_table(e: Estimator) -> dict:
+    names = ("bandwidth", "velocity_gain", "initial_sigma") if e.kind == "passive" else (
+        "force_noise", "bias_noise", "initial_sigma", "bias_sigma")
+    return {"kind": e.kind, **{n: list(v) if isinstance(v, tuple) else v for n in names for v in [getattr(e, n)]}}
+
+
 def controller(config: Mapping, source: str, default=None, allow_import: bool = False):
     """The law a loaded scenario file describes, or `default` if the file has none: a
     built-in law from its [controller] table (its `kind` and that law's parameters), or a law
@@ -318,6 +390,10 @@ def scenario_table(scenario: Scenario) -> dict:
         table["fault"] = [{**{k: v for k, v in drop_none(dataclasses.asdict(f)).items() if (k, v) != ("kind", "loss")},
                            **({"known_after": "never"} if f.known_after is None else {})}
                           for f in scenario.faults]
+    if not scenario.sensors.is_perfect:
+        table["sensors"] = _sensors_table(scenario.sensors)
+    if scenario.estimator is not None:
+        table["estimator"] = _estimator_table(scenario.estimator)
     if isinstance(scenario.current, MeasuredCurrent):
         t, vx, vy = (a.tolist() for a in scenario.current._series())
         table["current"] = {"kind": "measured", "t": t, "vx": vx, "vy": vy}
@@ -404,6 +480,10 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
             _build(ThrusterFault, {**f, **(never if f.get("known_after") == "never" else {})},
                    f"[[fault]] number {i + 1} of {source}")
             for i, f in enumerate(config["fault"]))
+    if "sensors" in config:
+        changes["sensors"] = _sensors(instance("[sensors]", config["sensors"], Mapping, "a table"), source)
+    if "estimator" in config:
+        changes["estimator"] = _estimator(instance("[estimator]", config["estimator"], Mapping, "a table"), source)
     table = dict(config.get("current", {}))
     if table.get("kind") == "measured":
         if current:

@@ -9,6 +9,10 @@ METRIC_NAMES: tuple[str, ...] = tuple(_hauv.METRIC_NAMES)
 #: electrical energy (Wh), peak and mean power (W) over its thrusters with curves; each
 #: thruster's own follow as "thruster_<i>_energy_wh" and so on (`energy_names`).
 ENERGY_METRIC_NAMES: tuple[str, ...] = tuple(_hauv.ENERGY_METRIC_NAMES)
+#: What a run whose law does not see the truth (sensors, an estimator) reports besides
+#: (docs/guides/sensors.md): the largest and RMS distance between the position its law used
+#: and the true one (m), and the largest heading error of the same (deg).
+ESTIMATION_METRIC_NAMES: tuple[str, ...] = tuple(_hauv.ESTIMATION_METRIC_NAMES)
 # The metrics a one-line summary shows, with their units split off the name.
 HEADLINE_METRICS = ("max_position_error_m", "final_position_error_m", "max_heading_error_deg", "max_thrust_n")
 
@@ -21,9 +25,17 @@ def energy_names(thrusters: int) -> tuple[str, ...]:
 
 def metric_names(metrics) -> tuple[str, ...]:
     """The metrics `metrics` (a dict) holds, in order: METRIC_NAMES, then the energy
-    metrics where the run's thrusters have curves."""
-    return METRIC_NAMES + (tuple(n for n in metrics if n.endswith(ENERGY_METRIC_NAMES))
-                           if ENERGY_METRIC_NAMES[0] in metrics else ())
+    metrics where the run's thrusters have curves, then the estimation metrics where its
+    law does not see the truth."""
+    energy = tuple(n for n in metrics if n.endswith(ENERGY_METRIC_NAMES)) if ENERGY_METRIC_NAMES[0] in metrics else ()
+    return METRIC_NAMES + energy + tuple(n for n in ESTIMATION_METRIC_NAMES if n in metrics)
+
+
+def extra_names(scenario) -> tuple[str, ...]:
+    """The metrics a scenario's runs report beyond METRIC_NAMES: energy (thruster curves),
+    then estimation (sensors or an estimator)."""
+    energy = energy_names(len(scenario.thrusters)) if scenario.thrusters.has_curves else ()
+    return energy + (ESTIMATION_METRIC_NAMES if scenario.estimates else ())
 
 
 def metric_label(name: str) -> tuple[str, str]:

@@ -14,6 +14,7 @@ from .._validate import HauvTypeError, ParameterError, angle_deg, instance, real
 from .current import Current
 from .measured_current import MeasuredCurrent
 from .faults import ThrusterFault
+from .sensors import Estimator, Sensors
 from .thrusters import ThrusterLayout
 from .vehicle import FACTOR_NAMES, VehicleParams
 
@@ -58,7 +59,10 @@ class Scenario:
     the nominal vehicle, the thrusters and their failures (a tuple of
     hauv.ThrusterFault). The vehicle starts at rest. `factors` (a mapping from factor name to
     multiplier, the rest 1) fixes the true plant for every run instead of drawing it, as
-    `hauv.study.worst_case` returns the worst plant it found.
+    `hauv.study.worst_case` returns the worst plant it found. `sensors` (a `hauv.Sensors`)
+    is what the vehicle measures and `estimator` (a `hauv.Estimator` or None) what turns
+    that into the state its law uses; the default, perfect sensors and no estimator, is the
+    paper's loop (docs/guides/sensors.md).
 
     Examples
     --------
@@ -82,6 +86,8 @@ class Scenario:
     thrusters: ThrusterLayout = field(default_factory=ThrusterLayout)
     faults: tuple = ()
     factors: Optional[Mapping] = None
+    sensors: Sensors = field(default_factory=Sensors.perfect)
+    estimator: Optional[Estimator] = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", tuple(vector("start", self.start, 3).tolist()))
@@ -111,6 +117,14 @@ class Scenario:
                                 f"{type(self.uncertainty).__name__}, whose order would be a guess")
         else:
             object.__setattr__(self, "uncertainty", real("uncertainty", self.uncertainty))
+        instance("sensors", self.sensors, Sensors, "a hauv.Sensors (hauv.Sensors.perfect() for the truth)")
+        if self.estimator is not None:
+            instance("estimator", self.estimator, Estimator, "a hauv.Estimator (hauv.Estimator.passive() or "
+                     ".ekf()) or None")
+        elif not self.sensors.measures_the_state:
+            raise ParameterError("estimator = None is invalid with these sensors: without an estimator the law reads "
+                                 "the measurements themselves, so position, heading, velocity and yaw rate must all be "
+                                 "measured; give an estimator (hauv.Estimator.passive() or .ekf())")
         if self.factors is not None:
             instance("factors", self.factors, Mapping, "a mapping from factor name to multiplier "
                      "(e.g. {'x_uu': 1.3}), or None to draw them per run")
@@ -129,6 +143,12 @@ class Scenario:
     def __hash__(self) -> int:
         # As the dataclass would; the per-factor values hash as FactorValues do.
         return hash(tuple(getattr(self, f) for f in self.__dataclass_fields__))
+
+    @property
+    def estimates(self) -> bool:
+        """Whether the law sees something other than the truth (sensors other than perfect,
+        or an estimator): its runs then report estimation metrics."""
+        return not self.sensors.is_perfect or self.estimator is not None
 
     @property
     def uncertainty_ranges(self) -> tuple:
@@ -163,9 +183,16 @@ class Scenario:
             return f"({p[0]:g} m, {p[1]:g} m, {p[2]:g} deg)"
 
         faults = ", ".join(f"thruster {f.thruster} at {f.at:g} s" for f in self.faults) or "no failures"
+        sensing = ""
+        if self.estimates:
+            kit = "perfect sensors" if self.sensors.is_perfect else "sensors " + ", ".join(
+                f"{n} {'every step' if c.rate_hz is None else f'{c.rate_hz:g} Hz'}" for n in
+                ("position", "heading", "velocity", "yaw_rate", "current") for c in [getattr(self.sensors, n)] if c)
+            estimator = "no estimator" if self.estimator is None else f"{self.estimator.kind} estimator"
+            sensing = f", {kit}, {estimator}"
         return (f"{self.duration:g} s at dt = {self.dt:g} s, start {pose(self.start)}, target {pose(self.target)}, "
                 f"{current}, {self.uncertainty_text()}, "
-                f"vehicle m = {self.vehicle.m:g} kg, {len(self.thrusters)} thrusters, {faults}")
+                f"vehicle m = {self.vehicle.m:g} kg, {len(self.thrusters)} thrusters, {faults}{sensing}")
 
     def uncertainty_text(self) -> str:
         """The model uncertainty in words: '+-35 %', each factor's own range, or the fixed factors."""
@@ -204,4 +231,6 @@ class Scenario:
             "faults": [f._spec() for f in self.faults],
             "current_series": self.current._series() if isinstance(self.current, MeasuredCurrent) else None,
             "curves": self.thrusters._curves_spec(),
+            "sensors": None if self.sensors.is_perfect else self.sensors._spec(),
+            "estimator": None if self.estimator is None else self.estimator._spec(),
         }

@@ -350,6 +350,10 @@ def _group_current(sf, run: Run, hull: bool) -> list:
 def _group_trajectory(sf, run: Run, hull: bool) -> list:
     axes = list(np.atleast_1d(sf.subplots(1, 2 if hull else 1)))
     _trajectory(axes[0], {"path": run}, "2-D trajectory")
+    if run.estimate is not None:
+        # What the law was given, beside where the vehicle was (sensors and an estimator).
+        axes[0].plot(run.estimate[:, 1], run.estimate[:, 0], lw=0.8, ls=":", color="C3", label="estimate")
+        axes[0].legend(fontsize="small", loc="upper left")
     if not hull:
         return axes
     ax = axes[1]

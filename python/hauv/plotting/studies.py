@@ -73,3 +73,28 @@ def plot_worst_case(worst: WorstCase, title: Optional[str] = None, *, fig=None):
     _suptitle(fig, title or f"Worst case of {label}: {worst.value:.4g}" + (f" {unit}" if unit else "")
               + f" after {worst.runs} runs")
     return fig
+
+
+def plot_boundary_layer(bl, *, ax=None, fig=None):
+    """The boundary layer's trade (`hauv.study.BoundaryLayer.plot`): median chattering of the
+    commanded force against median RMS position error, one point per phi, labelled, with the
+    scenario's sensors and with perfect ones."""
+    from .figures import _one_axes
+
+    ax = _one_axes(ax, fig, (7, 5))
+    for name, label, style in (("noisy", "with the scenario's sensors and estimator", "o-"),
+                               ("perfect", "perfect sensors", "s--")):
+        x, y = getattr(bl, f"{name}_rms_error_m"), getattr(bl, f"{name}_chattering")
+        ax.plot(x, y, style, label=label)
+        # The perfect-sensor points lie close together: only its ends are named.
+        named = range(len(x)) if name == "noisy" else (0, len(x) - 1)
+        for i in dict.fromkeys(named):
+            ax.annotate(f"φ = {bl.phi[i]:g}", (x[i], y[i]), textcoords="offset points",
+                        xytext=(6, 4 if name == "noisy" else -12), fontsize=8)
+    ax.set_yscale("log")
+    ax.set_xlabel("median RMS position error (m)")
+    ax.set_ylabel("median chattering of the commanded force (N, total variation)")
+    ax.set_title(f"Sliding-mode boundary layer φ: chatter against accuracy ({bl.runs} runs per point)")
+    ax.legend()
+    ax.grid(True, alpha=0.3)
+    return ax

@@ -17,7 +17,7 @@ from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Law
 from ..model.faults import RandomFault
-from ..model.metrics import METRIC_NAMES, energy_names, headline, metric_label, metric_names, summary_html
+from ..model.metrics import METRIC_NAMES, extra_names, headline, metric_label, metric_names, summary_html
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
 from ._files import documented, read_settings, settings
@@ -270,8 +270,7 @@ class MonteCarloResult:
             raise ConfigError(f"{stored.source}: it records {runs} runs and holds {rows.stop - rows.start}")
         col = lambda name, dtype=np.float64: stored.column(name, dtype=dtype)[rows]  # noqa: E731
         metrics = {name: col(name) for name in METRIC_NAMES}
-        if scenario.thrusters.has_curves:
-            metrics.update((name, col(name)) for name in energy_names(len(scenario.thrusters)))
+        metrics.update((name, col(name)) for name in extra_names(scenario))
         metrics["diverged"] = col("diverged", np.bool_)
         states = None
         if keep_every is not None:

@@ -13,7 +13,7 @@ from .._validate import HauvError, vector
 from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Law
-from ..model.metrics import METRIC_NAMES, energy_names, headline, metric_label, metric_names, summary_html
+from ..model.metrics import METRIC_NAMES, extra_names, headline, metric_label, metric_names, summary_html
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
 from ._files import documented, metrics_of, read_settings, settings
@@ -32,6 +32,11 @@ class Run:
     stops where it left its bounds. weights and priority: the allocation's, if given.
     metrics: hauv.METRIC_NAMES, and where the thrusters have curves the energy metrics
     (hauv.ENERGY_METRIC_NAMES, then each thruster's, "thruster_0_energy_wh" and so on).
+    Where the scenario has sensors or an estimator (`Scenario.estimates`), per step:
+    estimate (n, 6) the state the law was given, measurement (n, 8) what the sensors gave
+    ([x, y, psi, u, v, r, V_x, V_y], NaN where a channel gave nothing that step) and nees
+    (n,) the EKF's normalised estimation error squared over the 6 states (NaN for other
+    estimators); the metrics then add hauv.ESTIMATION_METRIC_NAMES.
 
     Examples
     --------
@@ -59,6 +64,9 @@ class Run:
     weights: Optional[np.ndarray] = None
     priority: Optional[np.ndarray] = None
     extra: dict = field(default_factory=dict)
+    estimate: Optional[np.ndarray] = None
+    measurement: Optional[np.ndarray] = None
+    nees: Optional[np.ndarray] = None
 
     def _title(self) -> str:
         sc = self.scenario
@@ -107,8 +115,14 @@ class Run:
     def _step_columns(self):
         # Thruster columns by index from 0, as ThrusterFault and the layout number them.
         thrusters = tuple(f"{i}_n" for i in range(len(self.scenario.thrusters)))
-        return (("tau", self.tau, ("x_n", "y_n", "n_nm")), ("thrust", self.thrust, thrusters),
-                ("thrust_actual", self.thrust_actual, thrusters), ("current", self.current, ("x_mps", "y_mps")))
+        steps = (("tau", self.tau, ("x_n", "y_n", "n_nm")), ("thrust", self.thrust, thrusters),
+                 ("thrust_actual", self.thrust_actual, thrusters), ("current", self.current, ("x_mps", "y_mps")))
+        if not self.scenario.estimates:
+            return steps
+        nees = None if self.nees is None else np.asarray(self.nees).reshape(-1, 1)
+        return steps + (("estimate", self.estimate, _STATE_COLUMNS),
+                        ("measurement", self.measurement, _STATE_COLUMNS + ("current_x_mps", "current_y_mps")),
+                        ("nees", nees, ("ekf",)))
 
     def to_pandas(self):
         """One row per sample time; per-step columns (forces, current) are NaN at the last sample.
@@ -163,7 +177,7 @@ class Run:
             factors = vector("factors", stored.value("factors", list, "a list of 13 numbers"), len(FACTOR_NAMES))
         except HauvError as exc:
             raise ConfigError(f"{stored.source}: {exc}") from exc
-        names = METRIC_NAMES + (energy_names(len(scenario.thrusters)) if scenario.thrusters.has_curves else ())
+        names = METRIC_NAMES + extra_names(scenario)
         run = cls(t=t, state=state, tau=np.empty((0, 3)), thrust=np.empty((0, 0)), thrust_actual=np.empty((0, 0)),
                   current=np.empty((0, 2)), factors=factors, metrics=metrics_of(stored, names),
                   diverged=diverged, scenario=scenario,
@@ -172,6 +186,8 @@ class Run:
         for prefix, _, names in run._step_columns():
             # Per step: every row but the last sample's.
             setattr(run, prefix, np.column_stack([stored.column(f"{prefix}_{n}", rows)[:-1] for n in names]))
+        if run.nees is not None:
+            run.nees = run.nees[:, 0]
         return run
 
     def plot(self, *, fig=None, ax=None, **kwargs):
