@@ -15,7 +15,7 @@ from .model.own_law import NATIVE_CONTROLLER_SIGNATURE, Controller, NativeContro
 from .model.current import Current
 from .model.measured_current import MeasuredCurrent
 from .model.faults import RandomFault, ThrusterFault
-from .model.metrics import ENERGY_METRIC_NAMES, METRIC_NAMES
+from .model.metrics import ENERGY_METRIC_NAMES, METRIC_NAMES, WRENCH_METRIC_NAMES
 from .model.curves import ThrusterCurve
 from .model.scenario import Scenario
 from .model.thrusters import ALLOCATION_METHODS, Thruster, ThrusterLayout, allocate
@@ -68,6 +68,7 @@ __all__ = [
     "ThrusterLayout",
     "Vehicle",
     "VehicleParams",
+    "WRENCH_METRIC_NAMES",
     "allocate",
     "capability",
     "compare",

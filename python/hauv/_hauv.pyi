@@ -41,6 +41,7 @@ __all__ = [
     "THRUSTER",
     "thruster_matrix",
     "VEHICLE",
+    "WRENCH_METRIC_NAMES",
 ]
 
 # A model's spec: its kind and (name, value) per parameter (hauv_core::describe).
@@ -51,6 +52,7 @@ FACTOR_NAMES: list[str]
 LAWS: list[dict[str, Any]]
 METRIC_NAMES: list[str]
 ENERGY_METRIC_NAMES: list[str]
+WRENCH_METRIC_NAMES: list[str]
 PARAM_NAMES: list[str]
 SATURATED_RTOL: float
 SYMMETRIC_LAYOUT: dict[str, Any]

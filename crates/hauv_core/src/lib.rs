@@ -40,7 +40,7 @@ pub use energy::{Energy, PowerCurve, PowerCurves, ENERGY_METRIC_NAMES};
 pub use error::{HauvError, Result};
 pub use faults::{FaultKind, Faults, RandomFault, ThrusterFault};
 pub use measured::MeasuredCurrent;
-pub use metrics::{Metrics, METRIC_NAMES};
+pub use metrics::{Metrics, Unallocated, METRIC_NAMES, WRENCH_METRIC_NAMES};
 pub use nalgebra;
 pub use params::{VehicleParams, FACTOR_NAMES, N_FACTORS};
 pub use plant::PlantRunner;

@@ -177,6 +177,77 @@ impl<T: Real> MetricsAccumulator<T> {
     }
 }
 
+/// Names and order of a run's unallocated-wrench metrics ([`Unallocated::to_array`]), which
+/// only a loop with failures reports (a listed `ThrusterFault` or a `RandomFault`).
+pub const WRENCH_METRIC_NAMES: [&str; 3] =
+    ["max_unallocated_force_n", "max_unallocated_moment_nm", "unallocated_impulse_ns"];
+
+/// The wrench the thrusters did not give (docs/model.md §8): per step, the commanded body
+/// force tau less the body force `T f` of the forces the thrusters delivered at the step's
+/// start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Unallocated {
+    /// Largest horizontal norm `|(tau - T f)_xy|` over the steps, N.
+    pub max_force_n: f64,
+    /// Largest `|(tau - T f)_yaw|` over the steps, N m.
+    pub max_moment_nm: f64,
+    /// Integral of that horizontal norm over the run (rectangle rule, as
+    /// `control_effort_n2s`), N s.
+    pub impulse_ns: f64,
+}
+
+impl Unallocated {
+    pub fn nan() -> Self {
+        Self::from_array([f64::NAN; 3])
+    }
+
+    pub fn to_array(&self) -> [f64; 3] {
+        [self.max_force_n, self.max_moment_nm, self.impulse_ns]
+    }
+
+    pub fn from_array(a: [f64; 3]) -> Self {
+        Self { max_force_n: a[0], max_moment_nm: a[1], impulse_ns: a[2] }
+    }
+}
+
+/// The running reduction behind [`Unallocated`], lane by lane in the lanes' own arithmetic
+/// (the same operations in the same order at every width). The kernel keeps one only when
+/// the loop has failures, so a loop without them steps as it did.
+#[derive(Debug, Clone, Copy)]
+pub struct WrenchAccumulator<T> {
+    dt: T,
+    max_force: T,
+    max_moment: T,
+    impulse: T,
+}
+
+impl<T: Real> WrenchAccumulator<T> {
+    pub fn new(dt: f64) -> Self {
+        let zero = T::zero();
+        Self { dt: T::splat(dt), max_force: zero, max_moment: zero, impulse: zero }
+    }
+
+    /// One step: the commanded body force and the body force the thrusters delivered at the
+    /// step's start.
+    #[inline(always)]
+    pub fn step(&mut self, commanded: &Vector3<T>, delivered: &Vector3<T>) {
+        let (dx, dy) = (commanded.x - delivered.x, commanded.y - delivered.y);
+        let force = (dx * dx + dy * dy).simd_sqrt();
+        self.max_force = self.max_force.simd_max(force);
+        self.max_moment = self.max_moment.simd_max((commanded.z - delivered.z).simd_abs());
+        self.impulse += force * self.dt;
+    }
+
+    /// The unallocated wrench of lane `lane` (0 for `f64`).
+    pub fn finish(&self, lane: usize) -> Unallocated {
+        Unallocated {
+            max_force_n: self.max_force.extract(lane),
+            max_moment_nm: self.max_moment.extract(lane),
+            impulse_ns: self.impulse.extract(lane),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -206,5 +277,19 @@ mod tests {
         assert!((m.control_effort_n2s - (10_000.0 + 25.0) * 0.5).abs() < 1e-9);
         assert_eq!(m.saturated_fraction, 0.5);
         assert_eq!(m.chattering, 3.0);
+    }
+
+    #[test]
+    fn the_unallocated_wrench_of_hand_made_steps() {
+        let mut acc = WrenchAccumulator::<f64>::new(0.5);
+        // Short by (3, 4) N and 2 N m, then by (0, -1) N and -5 N m, then nothing.
+        acc.step(&Vector3::new(10.0, 4.0, 1.0), &Vector3::new(7.0, 0.0, -1.0));
+        acc.step(&Vector3::new(0.0, -1.0, -5.0), &Vector3::zeros());
+        acc.step(&Vector3::new(2.0, 2.0, 2.0), &Vector3::new(2.0, 2.0, 2.0));
+        let u = acc.finish(0);
+        assert_eq!(u.max_force_n, 5.0);
+        assert_eq!(u.max_moment_nm, 5.0);
+        assert_eq!(u.impulse_ns, (5.0 + 1.0) * 0.5);
+        assert_eq!(Unallocated::from_array(u.to_array()), u);
     }
 }

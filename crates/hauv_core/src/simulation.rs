@@ -13,7 +13,7 @@ use crate::integrator::{rk4_step, Rhs, Stage};
 use crate::lanes::Mask;
 use crate::measured::MeasuredCurrent;
 use crate::lanes::{clamp_each, mat_vec, sin_cos, splat_matrix, vector_of, LaneKernel, Real, Simd, Wide};
-use crate::metrics::{Metrics, MetricsAccumulator};
+use crate::metrics::{Metrics, MetricsAccumulator, Unallocated, WrenchAccumulator};
 use crate::normals::LaneNormals;
 use crate::params::N_FACTORS;
 use crate::scenario::Scenario;
@@ -186,6 +186,9 @@ pub struct RunSummary {
     /// The run's electrical energy, when the loop has thruster curves (NaN where the
     /// metrics are).
     pub energy: Option<Box<Energy>>,
+    /// The wrench the thrusters did not give, when the loop has failures (NaN where the
+    /// metrics are).
+    pub unallocated: Option<Unallocated>,
 }
 
 /// Draws the 13 uncertainty factors, factor j uniform on [1 - u_j, 1 + u_j] (paper Sec.
@@ -347,6 +350,12 @@ impl ClosedLoop {
         crate::faults::check_period(fault.kind, fault.value, self.scenario.dt)?;
         self.random_fault = Some(fault);
         Ok(self)
+    }
+
+    /// Whether the loop's runs have failures (the scenario lists some, or one is drawn per
+    /// run): each run then reports the wrench its thrusters did not give ([`Unallocated`]).
+    pub fn has_failures(&self) -> bool {
+        !self.scenario.faults.as_slice().is_empty() || self.random_fault.is_some()
     }
 
     /// The true plant for a draw of uncertainty factors.
@@ -566,6 +575,9 @@ impl ClosedLoop {
                 if let Some(e) = summary.energy.as_mut() {
                     **e = Energy::nan(e.thrusters.len());
                 }
+                if let Some(u) = summary.unallocated.as_mut() {
+                    *u = Unallocated::nan();
+                }
                 summary.law_failure = failure;
             }
         }
@@ -732,6 +744,8 @@ pub(crate) struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
     acc: MetricsAccumulator<T>,
     /// The energy's sums, when the loop has curves (boxed: a pack without stays as small).
     energy: Option<Box<EnergyAccumulator<'a, L>>>,
+    /// The unallocated wrench's reduction, when the loop has failures.
+    wrench: Option<WrenchAccumulator<T>>,
     current: CurrentState<T>,
     /// The measured current, when the loop has one.
     measured: Option<&'a MeasuredCurrent>,
@@ -813,6 +827,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             bank,
             acc,
             energy: cl.power_curves.as_deref().map(|c| Box::new(EnergyAccumulator::new(c))),
+            wrench: cl.has_failures().then(|| WrenchAccumulator::new(dt)),
             current,
             measured,
             draws,
@@ -923,6 +938,9 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             let forces: [[f64; L]; N] = std::array::from_fn(|i| actual[i].to_array());
             e.step(&forces);
         }
+        if let Some(w) = self.wrench.as_mut() {
+            w.step(tau, &mat_vec(t_mat, &actual));
+        }
         if self.records {
             for i in (0..self.runs).filter(|&i| self.alive[i]) {
                 let (u, f) = (lane(&thrust, i), lane(&actual, i));
@@ -1003,6 +1021,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
                     energy: self.energy.as_deref().map(|e| {
                         Box::new(if over { e.nan() } else { e.finish(i, self.cl.scenario.dt) })
                     }),
+                    unallocated: self.wrench.as_ref().map(|w| if over { Unallocated::nan() } else { w.finish(i) }),
                 }
             })
             .collect()
@@ -1457,6 +1476,10 @@ mod tests {
             b.push(f.known_after.map_or(u64::MAX, f64::to_bits));
         }
         b.push(r.law_failure.as_ref().map_or(u64::MAX, |f| f.step as u64));
+        // A loop with failures: the unallocated wrench too.
+        if let Some(u) = r.unallocated {
+            b.extend(u.to_array().map(f64::to_bits));
+        }
         b
     }
 
@@ -1495,6 +1518,11 @@ mod tests {
         let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
         let reference_runs = one.install(|| crate::montecarlo::sweep_on(Simd::Sse2, &cl, &seeds));
         assert!(reference_runs.iter().any(|r| r.metrics.saturated_fraction > 0.0));
+        // Failures: every run reports what its thrusters did not give (in `bits`, so compared
+        // at every width below); the same loop without them reports nothing of it.
+        assert!(reference_runs.iter().all(|r| r.unallocated.is_some_and(|u| u.max_force_n > 0.0 && u.impulse_ns > 0.0)));
+        let plain = ClosedLoop { random_fault: None, scenario: Scenario { faults: crate::Faults::none(), ..cl.scenario }, ..cl.clone() };
+        assert!(!plain.has_failures() && plain.run(seeds[0], &mut ()).unallocated.is_none());
         let reference = all(reference_runs);
         let mut ran = vec![];
         for simd in Simd::ALL.into_iter().filter(|s| s.available()) {

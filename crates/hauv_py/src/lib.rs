@@ -482,6 +482,10 @@ fn simulate<'py>(py: Python<'py>, spec: spec::RunSpec, seed: u64) -> PyResult<Bo
     if let Some(e) = &summary.energy {
         out.set_item("energy", Array1::from_vec(e.to_array()).into_pyarray(py))?;
     }
+    // Only a loop with failures has the unallocated wrench: (3,), WRENCH_METRIC_NAMES' order.
+    if let Some(u) = &summary.unallocated {
+        out.set_item("unallocated", Array1::from_vec(u.to_array().to_vec()).into_pyarray(py))?;
+    }
     Ok(out)
 }
 
@@ -500,6 +504,9 @@ struct SweepColumns {
     /// Each run's `Energy::to_array`, when the loop has curves (empty otherwise, and then
     /// left out of the dict: a plain sweep's columns are what they were).
     energy: Vec<f64>,
+    /// Each run's `Unallocated::to_array`, when the loop has failures (else empty and left
+    /// out, as `energy`).
+    unallocated: Vec<f64>,
 }
 
 impl SweepColumns {
@@ -514,6 +521,7 @@ impl SweepColumns {
             fault_thruster: Vec::with_capacity(count),
             fault_at: Vec::with_capacity(count),
             energy: Vec::new(),
+            unallocated: Vec::new(),
         }
     }
 
@@ -530,6 +538,9 @@ impl SweepColumns {
         self.fault_at.push(s.random_fault.map_or(f64::NAN, |f| f.at));
         if let Some(e) = &s.energy {
             self.energy.extend(e.to_array());
+        }
+        if let Some(u) = &s.unallocated {
+            self.unallocated.extend(u.to_array());
         }
     }
 
@@ -551,6 +562,11 @@ impl SweepColumns {
             let width = self.energy.len() / runs.max(1);
             let energy = Array2::from_shape_vec((runs, width), self.energy).map_err(shape_error)?;
             out.set_item("energy", energy.into_pyarray(py))?;
+        }
+        if !self.unallocated.is_empty() {
+            let width = hauv_core::WRENCH_METRIC_NAMES.len();
+            let unallocated = Array2::from_shape_vec((runs, width), self.unallocated).map_err(shape_error)?;
+            out.set_item("unallocated", unallocated.into_pyarray(py))?;
         }
         Ok(out)
     }
@@ -836,6 +852,7 @@ fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("FACTOR_NAMES", hauv_core::FACTOR_NAMES.to_vec())?;
     m.add("METRIC_NAMES", METRIC_NAMES.to_vec())?;
     m.add("ENERGY_METRIC_NAMES", hauv_core::ENERGY_METRIC_NAMES.to_vec())?;
+    m.add("WRENCH_METRIC_NAMES", hauv_core::WRENCH_METRIC_NAMES.to_vec())?;
     m.add("PARAM_NAMES", hauv_core::params::PARAM_NAMES.to_vec())?;
     m.add("SATURATED_RTOL", hauv_core::control::SATURATED_RTOL)?;
     m.add("LAWS", laws(m.py())?)?;

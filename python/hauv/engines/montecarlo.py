@@ -20,7 +20,7 @@ from .._validate import MAX_ANGLE_RAD, HauvTypeError, ParameterError, ShapeError
 from .._validate import seed as check_seed
 from ..model.control import LAW_NAMES, LAW_TYPES, Law, NativeController, SlidingMode
 from ..model.faults import RandomFault
-from ..model.metrics import METRIC_NAMES, energy_names
+from ..model.metrics import METRIC_NAMES, WRENCH_METRIC_NAMES, energy_names
 from ..model.measured_current import MeasuredCurrent
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
@@ -136,7 +136,9 @@ def monte_carlo(
     thruster and time drawn from the run's seed (recorded in `fault_thruster`, `fault_at`).
     A run that diverges is marked `diverged` with NaN metrics; the sweep goes on. Ctrl-C
     stops it within a second. Where the thrusters have curves (`hauv.ThrusterCurve`), the
-    metrics also hold each run's energy (`hauv.ENERGY_METRIC_NAMES`, and each thruster's).
+    metrics also hold each run's energy (`hauv.ENERGY_METRIC_NAMES`, and each thruster's);
+    where the runs have failures (the scenario's faults or random_fault), the wrench the
+    thrusters did not give (`hauv.WRENCH_METRIC_NAMES`).
 
     Examples
     --------
@@ -183,6 +185,8 @@ def monte_carlo(
     metrics = {name: out["metrics"][:, i] for i, name in enumerate(METRIC_NAMES)}
     if "energy" in out:  # the layout has curves: energy per run, and per thruster
         metrics.update((name, out["energy"][:, i]) for i, name in enumerate(energy_names(len(scenario.thrusters))))
+    if "unallocated" in out:  # failures (listed or random): the wrench the thrusters did not give
+        metrics.update((name, out["unallocated"][:, i]) for i, name in enumerate(WRENCH_METRIC_NAMES))
     metrics["diverged"] = out["diverged"]
     metrics["failed"] = out["failed"]
     failures = {int(i): f"control step {step} (t = {step * scenario.dt:g} s): {message}"

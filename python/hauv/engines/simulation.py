@@ -13,7 +13,7 @@ from ..errors import ControllerError
 from .._validate import seed as check_seed
 from ..model.control import LAW_NAMES, LAW_TYPES, Law, SlidingMode
 from ..model.faults import RandomFault
-from ..model.metrics import energy_names
+from ..model.metrics import WRENCH_METRIC_NAMES, energy_names
 from ..model.scenario import Scenario
 from ..model.thrusters import ALLOCATION_METHODS
 from ..results.run import Run
@@ -54,7 +54,8 @@ def simulate(
     the scenario's failures. weights (N,) and priority (3,) are hauv.allocate's. The same
     seed gives bit-identical results. Where the thrusters have curves (`hauv.ThrusterCurve`),
     the metrics also hold the run's energy (`hauv.ENERGY_METRIC_NAMES`, and each
-    thruster's).
+    thruster's); where the scenario has failures, the wrench the thrusters did not give
+    (`hauv.WRENCH_METRIC_NAMES`).
 
     Examples
     --------
@@ -72,6 +73,8 @@ def simulate(
     metrics = dict(out["metrics"])
     if "energy" in out:  # the layout has curves
         metrics.update(zip(energy_names(len(scenario.thrusters)), out["energy"].tolist()))
+    if "unallocated" in out:  # the scenario has failures
+        metrics.update(zip(WRENCH_METRIC_NAMES, out["unallocated"].tolist()))
     if out["law_failure"] is not None:
         step, message = out["law_failure"]
         raise ControllerError(f"controller {controller!r} failed in the run with seed {s} at control step {step} "

@@ -9,6 +9,11 @@ METRIC_NAMES: tuple[str, ...] = tuple(_hauv.METRIC_NAMES)
 #: electrical energy (Wh), peak and mean power (W) over its thrusters with curves; each
 #: thruster's own follow as "thruster_<i>_energy_wh" and so on (`energy_names`).
 ENERGY_METRIC_NAMES: tuple[str, ...] = tuple(_hauv.ENERGY_METRIC_NAMES)
+#: What a run whose loop has a failure (a listed `ThrusterFault` or a `RandomFault`) reports
+#: besides (docs/guides/failures.md): of the commanded body force tau less the force the
+#: thrusters delivered, T f, at each step's start, the largest horizontal norm (N), the
+#: largest |yaw moment| (N m) and the time integral of that norm (N s).
+WRENCH_METRIC_NAMES: tuple[str, ...] = tuple(_hauv.WRENCH_METRIC_NAMES)
 # The metrics a one-line summary shows, with their units split off the name.
 HEADLINE_METRICS = ("max_position_error_m", "final_position_error_m", "max_heading_error_deg", "max_thrust_n")
 
@@ -19,17 +24,33 @@ def energy_names(thrusters: int) -> tuple[str, ...]:
     return ENERGY_METRIC_NAMES + tuple(f"thruster_{i}_{n}" for i in range(thrusters) for n in ENERGY_METRIC_NAMES)
 
 
+def has_failures(scenario, random_fault=None) -> bool:
+    """Whether the runs of `scenario` (with a Monte Carlo's `random_fault`) have failures,
+    and so report the WRENCH_METRIC_NAMES."""
+    return bool(scenario.faults) or random_fault is not None
+
+
+def optional_names(scenario, random_fault=None) -> tuple[str, ...]:
+    """The metrics the runs of `scenario` (and a Monte Carlo's `random_fault`) report besides
+    METRIC_NAMES, in the core's order: the energy metrics where the thrusters have curves,
+    then the WRENCH_METRIC_NAMES where there are failures."""
+    return ((energy_names(len(scenario.thrusters)) if scenario.thrusters.has_curves else ())
+            + (WRENCH_METRIC_NAMES if has_failures(scenario, random_fault) else ()))
+
+
 def metric_names(metrics) -> tuple[str, ...]:
     """The metrics `metrics` (a dict) holds, in order: METRIC_NAMES, then the energy
-    metrics where the run's thrusters have curves."""
-    return METRIC_NAMES + (tuple(n for n in metrics if n.endswith(ENERGY_METRIC_NAMES))
-                           if ENERGY_METRIC_NAMES[0] in metrics else ())
+    metrics where the run's thrusters have curves, then the unallocated wrench's where it
+    has failures."""
+    return (METRIC_NAMES
+            + (tuple(n for n in metrics if n.endswith(ENERGY_METRIC_NAMES)) if ENERGY_METRIC_NAMES[0] in metrics else ())
+            + (WRENCH_METRIC_NAMES if WRENCH_METRIC_NAMES[0] in metrics else ()))
 
 
 def metric_label(name: str) -> tuple[str, str]:
     """("max position error", "m") from "max_position_error_m"; unitless metrics get ""."""
     words = name.split("_")
-    units = {"m": "m", "deg": "deg", "n": "N", "n2s": "N²s", "wh": "Wh", "w": "W"}
+    units = {"m": "m", "deg": "deg", "n": "N", "n2s": "N²s", "wh": "Wh", "w": "W", "nm": "N m", "ns": "N s"}
     if words[-1] in units:
         return " ".join(words[:-1]), units[words[-1]]
     return " ".join(words), ""

@@ -17,7 +17,7 @@ from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Law
 from ..model.faults import RandomFault
-from ..model.metrics import METRIC_NAMES, energy_names, headline, metric_label, metric_names, summary_html
+from ..model.metrics import METRIC_NAMES, headline, metric_label, metric_names, optional_names, summary_html
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
 from ._files import documented, read_settings, settings
@@ -132,7 +132,8 @@ class MonteCarloResult:
 
     def summary(self) -> dict:
         """Percentiles (5, 50, 95) and max of each metric over the runs that did not diverge,
-        and the failure (divergence) rate; with thruster curves, the energy metrics too."""
+        and the failure (divergence) rate; with thruster curves, the energy metrics too, and
+        with failures the unallocated wrench's (hauv.WRENCH_METRIC_NAMES)."""
         ok = self.completed
         out: dict = {"runs": self.runs, "failure_rate": self.failure_rate}
         for name in metric_names(self.metrics):
@@ -152,7 +153,8 @@ class MonteCarloResult:
         Parameters
         ----------
         metric : str, default "max_position_error_m"
-            One of hauv.METRIC_NAMES (or, with thruster curves, an energy metric).
+            One of hauv.METRIC_NAMES (or, with thruster curves, an energy metric; with
+            failures, one of hauv.WRENCH_METRIC_NAMES).
         percentiles : sequence of float, default (5, 50, 95)
             Each in (0, 100).
         level : float, default 0.95
@@ -270,8 +272,7 @@ class MonteCarloResult:
             raise ConfigError(f"{stored.source}: it records {runs} runs and holds {rows.stop - rows.start}")
         col = lambda name, dtype=np.float64: stored.column(name, dtype=dtype)[rows]  # noqa: E731
         metrics = {name: col(name) for name in METRIC_NAMES}
-        if scenario.thrusters.has_curves:
-            metrics.update((name, col(name)) for name in energy_names(len(scenario.thrusters)))
+        metrics.update((name, col(name)) for name in optional_names(scenario, random_fault))
         metrics["diverged"] = col("diverged", np.bool_)
         states = None
         if keep_every is not None:

@@ -13,7 +13,7 @@ from .._validate import HauvError, vector
 from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Law
-from ..model.metrics import METRIC_NAMES, energy_names, headline, metric_label, metric_names, summary_html
+from ..model.metrics import METRIC_NAMES, headline, metric_label, metric_names, optional_names, summary_html
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
 from ._files import documented, metrics_of, read_settings, settings
@@ -31,7 +31,9 @@ class Run:
     factors (13,) the plant's uncertainty multipliers (FACTOR_NAMES order). A diverged run
     stops where it left its bounds. weights and priority: the allocation's, if given.
     metrics: hauv.METRIC_NAMES, and where the thrusters have curves the energy metrics
-    (hauv.ENERGY_METRIC_NAMES, then each thruster's, "thruster_0_energy_wh" and so on).
+    (hauv.ENERGY_METRIC_NAMES, then each thruster's, "thruster_0_energy_wh" and so on), and
+    where the scenario has failures the wrench the thrusters did not give
+    (hauv.WRENCH_METRIC_NAMES).
 
     Examples
     --------
@@ -163,7 +165,7 @@ class Run:
             factors = vector("factors", stored.value("factors", list, "a list of 13 numbers"), len(FACTOR_NAMES))
         except HauvError as exc:
             raise ConfigError(f"{stored.source}: {exc}") from exc
-        names = METRIC_NAMES + (energy_names(len(scenario.thrusters)) if scenario.thrusters.has_curves else ())
+        names = METRIC_NAMES + optional_names(scenario)
         run = cls(t=t, state=state, tau=np.empty((0, 3)), thrust=np.empty((0, 0)), thrust_actual=np.empty((0, 0)),
                   current=np.empty((0, 2)), factors=factors, metrics=metrics_of(stored, names),
                   diverged=diverged, scenario=scenario,
