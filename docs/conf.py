@@ -103,8 +103,29 @@ def _recovery_figures(app):
         save(recovery(make(hauv), failures=RECOVERY_FAILURES[name]).plot(), out / f"{name}.png")
 
 
+# docs/guides/failures.md's figure of excursion against detection delay: thruster 3 of the
+# paper simulation dead from 20 s, 1000 runs per delay (hauv.study.detection_delay's defaults).
+DELAY_FIGURE = GENERATED / "delay" / "excursion_vs_delay.png"
+
+
+def _delay_figure(app):
+    """The excursion against detection delay, made by hauv.study.detection_delay at each
+    build unless present."""
+    if DELAY_FIGURE.exists():
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import hauv
+    from hauv.plotting import save
+
+    DELAY_FIGURE.parent.mkdir(parents=True, exist_ok=True)
+    save(hauv.study.detection_delay(runs=1000, seed=0).plot(), DELAY_FIGURE)
+
+
 def setup(app):
     app.connect("autodoc-process-docstring", _literal_bars)
     app.connect("builder-inited", _reproduce)
     app.connect("builder-inited", _guide_figures)
     app.connect("builder-inited", _recovery_figures)
+    app.connect("builder-inited", _delay_figure)

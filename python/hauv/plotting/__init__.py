@@ -21,7 +21,7 @@ from .figures import (
     save_all,
 )
 from .recovery import plot_recovery
-from .studies import plot_sobol, plot_worst_case
+from .studies import plot_excursion_vs_delay, plot_sobol, plot_worst_case
 
 __all__ = [
     "HULL_LENGTH",
@@ -34,6 +34,7 @@ __all__ = [
     "plot_comparison",
     "plot_error_vs_factors",
     "plot_error_vs_fault",
+    "plot_excursion_vs_delay",
     "plot_montecarlo",
     "plot_recovery",
     "plot_run",

@@ -73,3 +73,46 @@ def plot_worst_case(worst: WorstCase, title: Optional[str] = None, *, fig=None):
     _suptitle(fig, title or f"Worst case of {label}: {worst.value:.4g}" + (f" {unit}" if unit else "")
               + f" after {worst.runs} runs")
     return fig
+
+
+@_figure_doc
+def plot_excursion_vs_delay(study: Any, metric: str = "max_position_error_m", percentiles=(50, 95),
+                            title: Optional[str] = None, *, fig=None):
+    """A metric's percentiles over the runs (by default the p50 and p95 of the largest
+    position error) against the delay before the allocator learns of the failure, one line
+    per percentile, on a log scale; "never" (the allocator never learns) is the last point,
+    past the longest delay.
+
+    Parameters
+    ----------
+    study : hauv.study.DetectionDelay
+        The sweep to draw (what `hauv.study.detection_delay` returns).
+    metric : str, default "max_position_error_m"
+        One of the metrics its runs report.
+    percentiles : sequence of float, default (50, 95)
+        Each in (0, 100): one line each.
+    {figure}
+    """
+    values = study.percentiles(metric, percentiles)
+    ps = [float(p) for p in percentiles]
+    finite = [d for d in study.delays if d is not None]
+    span = max(finite) - min(finite) if finite else 0.0
+    never = (max(finite) if finite else 0.0) + max(0.25 * span, 0.5)
+    x = np.array([never if d is None else d for d in study.delays])
+    fig = _canvas(fig, (8, 5))
+    ax = fig.subplots()
+    for j, p in enumerate(ps):
+        ax.plot(x, values[:, j], marker="o", label=f"p{p:g} over {study.runs} runs")
+    ax.set_xticks(x, study.labels())
+    label, unit = metric_label(metric)
+    ax.set_xlabel("delay before the allocator knows of the failure (s)")
+    ax.set_ylabel(label + (f" ({unit})" if unit else ""))
+    # Log scale: a failure never learnt can cost a hundred times what a prompt one does.
+    ax.set_yscale("log")
+    ax.legend(loc="upper left")
+    ax.grid(alpha=0.3)
+    f = study.fault
+    lost = "dead" if f.kind == "loss" and f.remaining == 0.0 else f"failed ({f.kind})"
+    _suptitle(fig, title or f"{label.capitalize()} against detection delay: thruster {f.thruster} {lost} "
+              f"at {f.at:g} s, {type(study.controller).__name__}, {study.allocation} allocation")
+    return fig
