@@ -499,7 +499,8 @@ def check_run(run, scenario, controller, allocation, seed, caught, weights=None,
     for name, cols in (("tau", 3), ("thrust", N), ("thrust_actual", N), ("current", 2)):
         assert getattr(run, name).shape == (k - 1, cols), (name, getattr(run, name).shape)
     assert run.factors.shape == (len(hauv.FACTOR_NAMES),) and finite(run.factors)
-    assert set(run.metrics) == set(hauv.METRIC_NAMES)
+    # With failures, also the wrench the thrusters did not give.
+    assert set(run.metrics) == set(hauv.METRIC_NAMES) | (set(hauv.WRENCH_METRIC_NAMES) if scenario.faults else set())
     u = scenario.uncertainty
     assert np.all(np.abs(run.factors - 1.0) <= u + 1e-12), "factors outside [1-u, 1+u]"
     # Methods work on every run, diverged or not.

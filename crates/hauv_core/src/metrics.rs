@@ -238,6 +238,17 @@ impl<T: Real> WrenchAccumulator<T> {
         self.impulse += force * self.dt;
     }
 
+    /// Every lane's unallocated wrench, each register stored once: the kernel's summaries
+    /// (collected out of line) then read plain numbers, not lanes.
+    #[inline(always)]
+    pub fn lanes<const L: usize>(&self) -> [Unallocated; L]
+    where
+        T: crate::lanes::Wide<L>,
+    {
+        let (f, m, i) = (self.max_force.to_array(), self.max_moment.to_array(), self.impulse.to_array());
+        std::array::from_fn(|lane| Unallocated { max_force_n: f[lane], max_moment_nm: m[lane], impulse_ns: i[lane] })
+    }
+
     /// The unallocated wrench of lane `lane` (0 for `f64`).
     pub fn finish(&self, lane: usize) -> Unallocated {
         Unallocated {

@@ -1006,6 +1006,9 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     /// The runs' summaries (a failed run's `law_failure` is its caller's to fill in).
     #[inline(always)]
     pub(crate) fn finish(&self) -> Vec<RunSummary> {
+        // Out of the lanes here, inside the width's copy: the collect below may be compiled
+        // out of line, and then must not touch a lane.
+        let wrench: Option<[Unallocated; L]> = self.wrench.as_ref().map(|w| w.lanes());
         (0..self.runs)
             .map(|i| {
                 let diverged = self.blew_up[i] || !self.plant_ok[i];
@@ -1021,7 +1024,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
                     energy: self.energy.as_deref().map(|e| {
                         Box::new(if over { e.nan() } else { e.finish(i, self.cl.scenario.dt) })
                     }),
-                    unallocated: self.wrench.as_ref().map(|w| if over { Unallocated::nan() } else { w.finish(i) }),
+                    unallocated: wrench.map(|w| if over { Unallocated::nan() } else { w[i] }),
                 }
             })
             .collect()
