@@ -270,3 +270,15 @@ def test_the_cli_runs_with_sensors_and_an_estimator(capsys):
     assert main(["simulate", "--duration", "3", "--sensors", "bluerov2", "--estimator", "passive"]) == 0
     out = capsys.readouterr().out
     assert "estimation" in out
+
+
+def test_a_failure_with_sensors_reports_both_the_wrench_and_the_estimation_and_keeps_them(tmp_path):
+    sc = hauv.Scenario(duration=3.0, faults=(hauv.ThrusterFault(1, at=1.0),), sensors=Sensors(),
+                       estimator=Estimator.passive())
+    run = hauv.simulate(sc, seed=0)
+    names = hauv.model.metrics.metric_names(run.metrics)
+    assert names[-6:] == (*hauv.WRENCH_METRIC_NAMES, *hauv.ESTIMATION_METRIC_NAMES)
+    mc = hauv.monte_carlo(sc, runs=4, seed=0, progress=False)
+    back = hauv.load(mc.save(tmp_path / "both.parquet"))
+    for name in (*hauv.WRENCH_METRIC_NAMES, *hauv.ESTIMATION_METRIC_NAMES):
+        assert np.array_equal(back.metrics[name], mc.metrics[name]) and np.isfinite(mc.metrics[name]).all()

@@ -42,6 +42,7 @@ __all__ = [
     "THRUSTER",
     "thruster_matrix",
     "VEHICLE",
+    "WRENCH_METRIC_NAMES",
 ]
 
 # A model's spec: its kind and (name, value) per parameter (hauv_core::describe).
@@ -53,6 +54,7 @@ LAWS: list[dict[str, Any]]
 METRIC_NAMES: list[str]
 ENERGY_METRIC_NAMES: list[str]
 ESTIMATION_METRIC_NAMES: list[str]
+WRENCH_METRIC_NAMES: list[str]
 PARAM_NAMES: list[str]
 SATURATED_RTOL: float
 SYMMETRIC_LAYOUT: dict[str, Any]

@@ -44,7 +44,7 @@ pub use estimation::{Estimation, EstimationMetrics, EstimatorSpec, ESTIMATION_ME
 pub use sensors::{Channel, Quantity, Sensors};
 pub use faults::{FaultKind, Faults, RandomFault, ThrusterFault};
 pub use measured::MeasuredCurrent;
-pub use metrics::{Metrics, METRIC_NAMES};
+pub use metrics::{Metrics, Unallocated, METRIC_NAMES, WRENCH_METRIC_NAMES};
 pub use nalgebra;
 pub use params::{VehicleParams, FACTOR_NAMES, N_FACTORS};
 pub use plant::PlantRunner;

@@ -490,6 +490,10 @@ fn simulate<'py>(py: Python<'py>, spec: spec::RunSpec, seed: u64) -> PyResult<Bo
     if let Some(e) = &summary.estimation {
         out.set_item("estimation", Array1::from_vec(e.to_array().to_vec()).into_pyarray(py))?;
     }
+    // Only a loop with failures has the unallocated wrench: (3,), WRENCH_METRIC_NAMES' order.
+    if let Some(u) = &summary.unallocated {
+        out.set_item("unallocated", Array1::from_vec(u.to_array().to_vec()).into_pyarray(py))?;
+    }
     Ok(out)
 }
 
@@ -510,6 +514,9 @@ struct SweepColumns {
     energy: Vec<f64>,
     /// Each run's `EstimationMetrics::to_array`, when the loop has sensors (as `energy`).
     estimation: Vec<f64>,
+    /// Each run's `Unallocated::to_array`, when the loop has failures (else empty and left
+    /// out, as `energy`).
+    unallocated: Vec<f64>,
 }
 
 impl SweepColumns {
@@ -525,6 +532,7 @@ impl SweepColumns {
             fault_at: Vec::with_capacity(count),
             energy: Vec::new(),
             estimation: Vec::new(),
+            unallocated: Vec::new(),
         }
     }
 
@@ -544,6 +552,9 @@ impl SweepColumns {
         }
         if let Some(e) = &s.estimation {
             self.estimation.extend(e.to_array());
+        }
+        if let Some(u) = &s.unallocated {
+            self.unallocated.extend(u.to_array());
         }
     }
 
@@ -570,6 +581,11 @@ impl SweepColumns {
             let width = hauv_core::ESTIMATION_METRIC_NAMES.len();
             let estimation = Array2::from_shape_vec((runs, width), self.estimation).map_err(shape_error)?;
             out.set_item("estimation", estimation.into_pyarray(py))?;
+        }
+        if !self.unallocated.is_empty() {
+            let width = hauv_core::WRENCH_METRIC_NAMES.len();
+            let unallocated = Array2::from_shape_vec((runs, width), self.unallocated).map_err(shape_error)?;
+            out.set_item("unallocated", unallocated.into_pyarray(py))?;
         }
         Ok(out)
     }
@@ -857,6 +873,7 @@ fn _hauv(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("METRIC_NAMES", METRIC_NAMES.to_vec())?;
     m.add("ENERGY_METRIC_NAMES", hauv_core::ENERGY_METRIC_NAMES.to_vec())?;
     m.add("ESTIMATION_METRIC_NAMES", hauv_core::ESTIMATION_METRIC_NAMES.to_vec())?;
+    m.add("WRENCH_METRIC_NAMES", hauv_core::WRENCH_METRIC_NAMES.to_vec())?;
     m.add("PARAM_NAMES", hauv_core::params::PARAM_NAMES.to_vec())?;
     m.add("SATURATED_RTOL", hauv_core::control::SATURATED_RTOL)?;
     m.add("LAWS", laws(m.py())?)?;
