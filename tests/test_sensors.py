@@ -40,6 +40,34 @@ def test_exact_channels_through_the_sensor_path_give_the_perfect_loop_bit_for_bi
     assert np.isfinite(b.measurement[:, :6]).all() and np.isnan(b.measurement[:, 6:]).all()
 
 
+@pytest.mark.parametrize("law, allocation, faults", [
+    (hauv.SlidingMode(offset_free=True), "exact", ()),
+    (hauv.SuperTwisting(), "clip", ()),
+    (hauv.PD(), "pinv", (hauv.ThrusterFault(1, at=2.0, known_after=0.5),)),
+    (hauv.SlidingMode(offset_free=True), "exact", (hauv.ThrusterFault(2, at=1.0, known_after=None),)),
+], ids=["offset-free", "super-twisting", "pd-pinv-failure", "offset-free-unknown-failure"])
+def test_a_built_in_law_run_row_by_row_with_exact_sensors_is_the_lane_kernels_run(law, allocation, faults):
+    # Exact channels and an exact current meter hand the law the truth and the true current,
+    # through the batched loop where a built-in law runs row by row with its memory stepped
+    # there (saturation hold included): the lanes' run, to the bit.
+    base = hauv.Scenario(duration=6.0, faults=faults, current=hauv.Current.gauss_markov(0.8, 30.0))
+    through = base.replace(sensors=Sensors(**EXACT, current=Sensor()))
+    a, b = hauv.simulate(base, law, allocation, seed=2), hauv.simulate(through, law, allocation, seed=2)
+    assert a.state.tobytes() == b.state.tobytes() and a.thrust.tobytes() == b.thrust.tobytes()
+    assert a.metrics["saturated_fraction"] > 0 or not faults
+
+
+def test_an_estimator_that_blows_up_makes_its_run_diverged_not_its_controller_failed():
+    sc = hauv.Scenario(duration=3.0, sensors=Sensors(), estimator=Estimator.ekf(initial_sigma=1e100))
+    with pytest.warns(RuntimeWarning, match="diverged"):
+        run = hauv.simulate(sc, seed=0)
+    assert run.diverged and np.isnan(run.metrics["max_position_error_m"])
+    mc = hauv.monte_carlo(sc, runs=3, seed=0, progress=False)
+    assert mc.metrics["diverged"].all() and not mc.metrics["failed"].any()
+    with pytest.raises(ValueError, match="bandwidth"):
+        hauv.Scenario(sensors=Sensors(), estimator=Estimator.passive(bandwidth=1e3))
+
+
 def test_samples_come_at_their_rate_with_their_noise_bias_and_losses():
     sc = hauv.Scenario(duration=200.0, sensors=Sensors(
         position=Sensor(rate_hz=4.0, sigma=0.3, dropout=0.25), heading=Sensor(rate_hz=10.0, sigma=2.0, bias_sigma=5.0),
@@ -129,13 +157,30 @@ def test_an_estimator_left_without_position_fixes_drifts_away(estimator):
     assert without > 3 * with_fixes, (with_fixes, without)
 
 
-def test_a_measured_current_is_what_the_law_is_handed():
-    sc = hauv.Scenario(duration=5.0, sensors=Sensors(**EXACT, current=Sensor(rate_hz=1.0, sigma=0.05)),
-                       estimator=None)
-    run = hauv.simulate(sc, seed=4)
-    got = run.measurement[:, 6:]
-    rows = np.isfinite(got[:, 0])
-    assert rows.sum() == 5 and np.abs(got[rows] - run.current[rows]).max() < 0.3
+@pytest.mark.parametrize("current, known", [(Sensor(rate_hz=1.0, sigma=0.05), True), (None, True), (None, False)],
+                         ids=["measured", "known", "unknown"])
+def test_the_law_is_handed_the_measured_the_true_or_no_current(current, known):
+    handed = []
+
+    class Recording(hauv.Controller):
+        def force(self, t, state, target, current):
+            handed.append(np.array(current, dtype=float).reshape(-1, 2)[0].copy())
+            return np.zeros((1, 3))
+
+    sc = hauv.Scenario(duration=5.0, sensors=Sensors(**EXACT, current=current, current_known=known), estimator=None)
+    run = hauv.simulate(sc, Recording(), seed=4)
+    handed = np.array(handed)
+    if current is not None:
+        got = run.measurement[:, 6:]
+        rows = np.isfinite(got[:, 0])
+        assert rows.sum() == 5 and np.abs(got[rows] - run.current[rows]).max() < 0.3
+        # Held between the 1 Hz samples.
+        held = np.repeat(got[rows], 100, axis=0)[:len(handed)]
+        assert np.array_equal(handed, held)
+    elif known:
+        assert np.array_equal(handed, run.current)
+    else:
+        assert not handed.any()
 
 
 def test_a_law_of_ones_own_is_given_the_estimate():
@@ -164,11 +209,27 @@ def test_every_width_gives_the_same_bits_with_an_estimator():
         assert len(set(got.values())) == 1, got
 
 
-def test_sensors_leave_the_runs_other_draws_alone():
+def test_sensors_leave_the_runs_other_draws_alone_and_channels_leave_each_other_alone():
     base = hauv.Scenario(duration=2.0)
-    a = hauv.monte_carlo(base, runs=9, seed=1, progress=False)
-    b = hauv.monte_carlo(base.replace(sensors=Sensors(), estimator=Estimator.ekf()), runs=9, seed=1, progress=False)
-    assert np.array_equal(a.factors, b.factors)
+    a = hauv.simulate(base, seed=1)
+    b = hauv.simulate(base.replace(sensors=Sensors(), estimator=Estimator.ekf()), seed=1)
+    assert np.array_equal(a.factors, b.factors) and a.current.tobytes() == b.current.tobytes()
+    rf = hauv.RandomFault(at=(0.5, 1.5))
+    fa = hauv.monte_carlo(base, runs=6, seed=1, random_fault=rf, progress=False)
+    fb = hauv.monte_carlo(base.replace(sensors=Sensors(), estimator=Estimator.ekf()), runs=6, seed=1, random_fault=rf,
+                          progress=False)
+    assert np.array_equal(fa.fault_thruster, fb.fault_thruster) and np.array_equal(fa.fault_at, fb.fault_at)
+    # One channel's settings do not move another's noise; the estimator does not move any.
+    kit = Sensors()
+    noisier = dataclasses.replace(kit, position=dataclasses.replace(kit.position, sigma=0.5, dropout=0.3))
+    c = hauv.simulate(base.replace(sensors=kit, estimator=None), seed=1)
+    d = hauv.simulate(base.replace(sensors=noisier, estimator=None), seed=1)
+    e = hauv.simulate(base.replace(sensors=kit, estimator=Estimator.passive()), seed=1)
+    # The heading's error (bias and noise), to rounding: the trajectories differ.
+    heading = lambda r: r.measurement[:, 2] - r.state[:-1, 2]  # noqa: E731
+    assert np.allclose(heading(c), heading(d), rtol=0, atol=1e-12, equal_nan=True)
+    assert np.allclose(heading(c), heading(e), rtol=0, atol=1e-12, equal_nan=True)
+    assert np.isfinite(heading(c)).sum() == 20 and np.nanstd(heading(c)) > 1e-3
 
 
 def test_files_keep_the_sensors_and_the_estimation_metrics(tmp_path):

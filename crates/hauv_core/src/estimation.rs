@@ -13,6 +13,8 @@ use crate::dynamics::Vehicle;
 use crate::error::{check, HauvError, Result};
 use crate::integrator::rk4_step;
 use crate::kinematics::wrap_angle;
+use crate::scenario::MAX_POSITION_M;
+use crate::simulation::MAX_SPEED;
 use crate::lanes::sin_cos;
 use crate::seeds::sensor_generator;
 use crate::sensors::{normal, Quantity, RunSensors, Sensors, MEASURED};
@@ -59,8 +61,11 @@ pub enum EstimatorSpec {
 
 impl EstimatorSpec {
     pub fn validate(&self) -> Result<()> {
+        // Bounded so that their squares (variances) stay finite.
         let nonneg = |name, values: &[f64]| {
-            values.iter().try_for_each(|&v| check(name, v, |v| v >= 0.0, "every value must be finite and >= 0").map(drop))
+            values
+                .iter()
+                .try_for_each(|&v| check(name, v, |v| (0.0..=1e100).contains(&v), "every value must be finite, >= 0 and <= 1e100").map(drop))
         };
         match self {
             Self::Passive { bandwidth, velocity_gain, initial_sigma } => {
@@ -75,6 +80,16 @@ impl EstimatorSpec {
                 nonneg("bias_sigma", bias_sigma)
             }
         }
+    }
+
+    /// Gains the estimator's RK4 step at `dt` keeps stable (RK4 is stable for a real
+    /// eigenvalue up to 2.78 / dt; the largest injections are 3 bandwidth and velocity_gain).
+    pub fn check_step(&self, dt: f64) -> Result<()> {
+        if let Self::Passive { bandwidth, velocity_gain, .. } = self {
+            check("bandwidth", *bandwidth, |w| 3.0 * w * dt <= 2.5, "must keep the observer's step stable: 3 bandwidth dt <= 2.5")?;
+            check("velocity_gain", *velocity_gain, |k| k * dt <= 2.5, "must keep the observer's step stable: velocity_gain dt <= 2.5")?;
+        }
+        Ok(())
     }
 
     fn initial_sigma(&self) -> [f64; 4] {
@@ -97,6 +112,7 @@ impl Estimation {
         sensors.validate(dt)?;
         if let Some(e) = &estimator {
             e.validate()?;
+            e.check_step(dt)?;
         } else if !sensors.measures_the_state() {
             return Err(HauvError::Parameter {
                 name: "estimator",
@@ -146,6 +162,8 @@ struct RunEstimate {
     x: State,
     /// The EKF's covariance (unused by the passive observer).
     p: Covariance,
+    /// Its estimate went non-finite (the run then counts as diverged).
+    broken: bool,
     /// The normalised estimation error squared of the pose and velocity after this step's
     /// update (EKF; NaN otherwise).
     nees: f64,
@@ -186,7 +204,12 @@ impl<'a> EstimationBank<'a> {
         let runs = seeds
             .iter()
             .map(|&seed| {
-                let mut sensors = RunSensors::new(&spec.sensors, sensor_generator(seed), &truth);
+                let sensors =
+                    RunSensors::new(&spec.sensors, std::array::from_fn(|c| sensor_generator(seed, c as u64)), &truth);
+                // The initial error from a stream of its own, drawn with or without an
+                // estimator (so that the sensors' noise is the same either way).
+                let mut start_rng = sensor_generator(seed, 5);
+                let drawn: [f64; 6] = std::array::from_fn(|_| normal(&mut start_rng));
                 let mut x = State::zeros();
                 x.fixed_rows_mut::<6>(0).copy_from(start);
                 let mut p = Covariance::zeros();
@@ -194,7 +217,7 @@ impl<'a> EstimationBank<'a> {
                     let s = e.initial_sigma();
                     let sigma = [s[0], s[0], s[1], s[2], s[2], s[3]];
                     for (i, sd) in sigma.iter().enumerate() {
-                        x[i] += sd * normal(sensors.rng());
+                        x[i] += sd * drawn[i];
                         p[(i, i)] = sd * sd;
                     }
                     if let EstimatorSpec::Ekf { bias_sigma, .. } = e {
@@ -207,6 +230,7 @@ impl<'a> EstimationBank<'a> {
                     sensors,
                     x,
                     p,
+                    broken: false,
                     nees: f64::NAN,
                     innovation: [0.0; 6],
                     max_pos: 0.0,
@@ -316,6 +340,18 @@ impl<'a> EstimationBank<'a> {
                 }
             }
             let s = &self.seen[i];
+            let within = |v: f64, bound: f64| v.abs() <= bound; // false for NaN
+            let sane = within(s[0], MAX_POSITION_M)
+                && within(s[1], MAX_POSITION_M)
+                && within(s[2], crate::error::MAX_ANGLE)
+                && (3..6).all(|j| within(s[j], MAX_SPEED));
+            if !sane {
+                // An estimator that blew up (its estimate beyond the bounds a diverged run
+                // leaves): its run is over, counted as diverged, its law handed the truth.
+                run.broken = true;
+                self.seen[i] = truth[i];
+            }
+            let s = &self.seen[i];
             let d = ((s[0] - truth[i][0]).powi(2) + (s[1] - truth[i][1]).powi(2)).sqrt();
             run.max_pos = run.max_pos.max(d);
             run.sum_pos2 += d * d;
@@ -387,6 +423,11 @@ impl<'a> EstimationBank<'a> {
         (self.seen[i], measured, run.nees)
     }
 
+    /// Whether run i's estimate has gone non-finite.
+    pub(crate) fn broken(&self, i: usize) -> bool {
+        self.runs[i].broken
+    }
+
     pub(crate) fn finish(&self, i: usize) -> EstimationMetrics {
         let run = &self.runs[i];
         EstimationMetrics {
@@ -435,7 +476,10 @@ fn ekf_update(run: &mut RunEstimate, sensors: &Sensors) {
         if !run.sensors.sampled[q as usize] {
             continue;
         }
-        let r = c.sigma * c.sigma + MIN_VARIANCE;
+        // The channel's bias, constant over the run, is not in the state: counted as noise,
+        // which keeps the filter from growing surer than a biased sensor allows (its NEES
+        // is then about consistent, not exactly: a bias is not white).
+        let r = c.sigma * c.sigma + c.bias_sigma * c.bias_sigma + MIN_VARIANCE;
         for &i in q.components() {
             let innovation = run.sensors.held[i] - run.x[i];
             let innovation = if i == 2 { wrap_angle(innovation) } else { innovation };

@@ -13,7 +13,8 @@ const CURRENT_KEY: u64 = 0x6A09_E667_F3BC_C908;
 /// Stream that draws a Monte Carlo run's random thruster failure.
 const FAULT_STREAM: u64 = 2;
 
-/// Stream that draws a run's sensor biases, noise and dropouts and its estimator's initial error.
+/// The first of the streams that draw a run's sensors (one per channel, then its estimator's
+/// initial error): 3 to 8.
 const SENSOR_STREAM: u64 = 3;
 
 /// SplitMix64's finaliser: a bijective mix of 64 bits (Steele, Lea and Flood 2014).
@@ -55,11 +56,13 @@ pub fn fault_generator(seed: u64) -> ChaCha8Rng {
     g
 }
 
-/// The generator of a run's measurements (`sensors`, `estimation`): its own stream, so that
-/// sensors leave every run's factors, current and failure unchanged.
-pub fn sensor_generator(seed: u64) -> ChaCha8Rng {
+/// The generator of a run's sensor channel `channel` (0 to 4, `sensors::Quantity` order; 5:
+/// its estimator's initial error): a stream each, so that sensors leave every run's factors,
+/// current and failure unchanged, and one channel's settings never move another's draws.
+pub fn sensor_generator(seed: u64, channel: u64) -> ChaCha8Rng {
+    debug_assert!(channel <= 5);
     let mut g = ChaCha8Rng::seed_from_u64(seed);
-    g.set_stream(SENSOR_STREAM);
+    g.set_stream(SENSOR_STREAM + channel);
     g
 }
 
@@ -77,7 +80,8 @@ mod tests {
             }
         }
         assert_ne!(factor_generator(5).next_u64(), fault_generator(5).next_u64());
-        assert_ne!(sensor_generator(5).next_u64(), fault_generator(5).next_u64());
+        assert_ne!(sensor_generator(5, 0).next_u64(), fault_generator(5).next_u64());
+        assert_ne!(sensor_generator(5, 0).next_u64(), sensor_generator(5, 1).next_u64());
         assert_ne!(current_key(5), current_key(6));
     }
 }

@@ -1,7 +1,9 @@
 //! What the vehicle measures (docs/model.md §13): position, heading, body velocity, yaw rate
 //! and, optionally, the current, each a channel with its rate, white noise, a bias drawn per
-//! run and dropouts. A run's measurements come from a ChaCha8 stream of its own
-//! ([`crate::seeds::sensor_generator`]), so adding sensors changes none of a run's other draws.
+//! run and dropouts. Each channel of a run draws from a ChaCha8 stream of its own
+//! ([`crate::seeds::sensor_generator`]), every draw made whatever the channel's settings (a
+//! zero sigma scales its normal to nothing): adding sensors changes none of a run's other
+//! draws, and one channel's settings never move another channel's noise.
 
 use crate::error::{check, HauvError, Result};
 use rand_chacha::ChaCha8Rng;
@@ -132,7 +134,8 @@ impl Sensors {
 /// One run's sensors while it goes: its biases, its generator and the latest samples.
 #[derive(Debug, Clone)]
 pub(crate) struct RunSensors {
-    rng: ChaCha8Rng,
+    /// One generator per channel (`Quantity` order).
+    rngs: [ChaCha8Rng; 5],
     bias: [f64; MEASURED],
     /// The latest sample of each component (the start's truth until one comes).
     pub(crate) held: [f64; MEASURED],
@@ -144,25 +147,18 @@ pub(crate) struct RunSensors {
 }
 
 impl RunSensors {
-    /// Draws the run's biases first (every component of every channel, in order), so that
-    /// what is drawn later does not move them.
-    pub(crate) fn new(sensors: &Sensors, mut rng: ChaCha8Rng, start: &[f64; MEASURED]) -> Self {
+    /// Each channel's generator (`rngs`, `Quantity` order) draws its biases first, one per
+    /// component, then per sample.
+    pub(crate) fn new(sensors: &Sensors, mut rngs: [ChaCha8Rng; 5], start: &[f64; MEASURED]) -> Self {
         let mut bias = [0.0; MEASURED];
         for q in Quantity::ALL {
             if let Some(c) = sensors.channel(q) {
                 for &i in q.components() {
-                    if c.bias_sigma > 0.0 {
-                        bias[i] = c.bias_sigma * normal(&mut rng);
-                    }
+                    bias[i] = c.bias_sigma * normal(&mut rngs[q as usize]);
                 }
             }
         }
-        Self { rng, bias, held: *start, fresh_until: [0; 5], sampled: [false; 5] }
-    }
-
-    /// The run's generator, for the estimator's draws after the biases.
-    pub(crate) fn rng(&mut self) -> &mut ChaCha8Rng {
-        &mut self.rng
+        Self { rngs, bias, held: *start, fresh_until: [0; 5], sampled: [false; 5] }
     }
 
     /// Step k (time `t`): each channel due now samples `truth` (state then current), unless
@@ -175,14 +171,14 @@ impl RunSensors {
             if k % periods[ch] != 0 {
                 continue;
             }
-            // The dropout's uniform is drawn whether or not the sample falls in a gap, so
-            // a gap does not shift the noise of the samples after it.
-            let lost = c.dropout > 0.0 && uniform(&mut self.rng) < c.dropout;
+            // The dropout's uniform and the noise are drawn whether or not the sample is lost
+            // or falls in a gap, so that neither shifts the noise of the samples after it.
+            let rng = &mut self.rngs[ch];
+            let lost = uniform(rng) < c.dropout;
             let in_gap = c.gaps.iter().any(|g| g[0] <= t && t < g[1]);
             let mut value = [0.0; 2];
             for (j, &i) in q.components().iter().enumerate() {
-                let noise = if c.sigma > 0.0 { c.sigma * normal(&mut self.rng) } else { 0.0 };
-                value[j] = truth[i] + self.bias[i] + noise;
+                value[j] = truth[i] + self.bias[i] + c.sigma * normal(rng);
             }
             if lost || in_gap {
                 continue;
@@ -214,13 +210,13 @@ fn uniform(rng: &mut ChaCha8Rng) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
 
     fn run(c: Channel, steps: usize, dt: f64) -> Vec<Option<f64>> {
         let mut s = Sensors::perfect();
         s.channels[0] = Some(c);
         let periods = std::array::from_fn(|i| s.channels[i].as_ref().map_or(1, |c| c.period_steps(dt)));
-        let mut r = RunSensors::new(&s, ChaCha8Rng::seed_from_u64(3), &[0.0; MEASURED]);
+        let rngs = std::array::from_fn(|i| crate::seeds::sensor_generator(3, i as u64));
+        let mut r = RunSensors::new(&s, rngs, &[0.0; MEASURED]);
         (0..steps)
             .map(|k| {
                 r.sample(&s, &periods, k, k as f64 * dt, &[1.0; MEASURED]);

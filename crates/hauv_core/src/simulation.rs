@@ -26,7 +26,7 @@ use rand_distr::{Distribution, StandardUniform};
 
 /// A state leaving these bounds counts as diverged: no station-keeping run gets near them.
 use crate::scenario::MAX_POSITION_M;
-const MAX_SPEED: f64 = 100.0;
+pub(crate) const MAX_SPEED: f64 = 100.0;
 
 /// The thruster slots a kernel is compiled for when the layout has `count` thrusters: 4 for
 /// 3 or 4, 8 for 5 to 8. A slot beyond the layout is a thruster that cannot push (limits 0,
@@ -786,7 +786,11 @@ impl BatchBuffers {
         t: &SMatrix<T, 3, N>,
         u: &SVector<T, N>,
     ) {
-        let f: [[f64; L]; 3] = mat_vec(t, u).map(|v| v.to_array()).into();
+        let force = mat_vec(t, u);
+        let mut f = [[0.0; L]; 3];
+        for j in 0..3 {
+            f[j] = force[j].to_array();
+        }
         for i in 0..runs {
             for j in 0..3 {
                 self.allocated[3 * (first + i) + j] = f[j][i];
@@ -991,10 +995,34 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         // Out of the registers and back here, inside the width's copy; the sensors and
         // estimators are scalar code kept out of line (as the energy's), so that the loop
         // without them is the loop it was.
-        let (truth, current) = (x.map(|v| v.to_array()), vc.map(|v| v.to_array()));
+        // Plain loops: nalgebra's map and from_fn, and closures, may be compiled out of line
+        // with the lane intrinsics in them (scripts/disasm_hot_loop.sh refuses that).
+        let (mut truth, mut current) = ([[0.0; L]; 6], [[0.0; L]; 2]);
+        for j in 0..6 {
+            truth[j] = x[j].to_array();
+        }
+        for j in 0..2 {
+            current[j] = vc[j].to_array();
+        }
         let (mut seen, mut handed) = ([[0.0; L]; 6], [[0.0; L]; 2]);
-        bank.observe_lanes(self.k, &truth.into(), &current.into(), &mut seen, &mut handed);
-        Some((Vector6::from_fn(|r, _| T::from_array(seen[r])), Vector2::from_fn(|r, _| T::from_array(handed[r]))))
+        bank.observe_lanes(self.k, &truth, &current, &mut seen, &mut handed);
+        // A run whose estimator blew up has diverged (its law is handed the truth meanwhile,
+        // and is given no force from here on).
+        for i in 0..self.runs {
+            if self.alive[i] && bank.broken(i) {
+                self.alive[i] = false;
+                self.blew_up[i] = true;
+                self.steps[i] = self.k;
+            }
+        }
+        let (mut state, mut water) = (*x, *vc);
+        for r in 0..6 {
+            state[r] = T::from_array(seen[r]);
+        }
+        for r in 0..2 {
+            water[r] = T::from_array(handed[r]);
+        }
+        Some((state, water))
     }
 
     /// After [`Self::step`] with the thrusters' commands `thrust`: the estimators move on to
@@ -1003,8 +1031,13 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     pub(crate) fn predict(&mut self, thrust: &SVector<T, N>) {
         if let Some(bank) = self.sensing.as_deref_mut() {
             let (lo, hi) = self.bank.command_box();
-            let lanes = |v: &SVector<T, N>| -> [[f64; L]; N] { std::array::from_fn(|j| v[j].to_array()) };
-            bank.predict_lanes(self.k - 1, self.alloc.matrix(), &lanes(thrust), &lanes(lo), &lanes(hi));
+            let (mut u, mut l, mut h) = ([[0.0; L]; N], [[0.0; L]; N], [[0.0; L]; N]);
+            for j in 0..N {
+                u[j] = thrust[j].to_array();
+                l[j] = lo[j].to_array();
+                h[j] = hi[j].to_array();
+            }
+            bank.predict_lanes(self.k - 1, self.alloc.matrix(), &u, &l, &h);
         }
     }
 

@@ -182,7 +182,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             ThrusterFault(thruster=_thruster_index(i, "--fault"), at=_seconds(at, "--fault"), remaining=_remaining(args),
                           known_after=_known_after(args), **_kind(args))
             for i, at in args.fault)
-    top.update(_sensing(args))
+    top.update(_sensing(args, named_estimator="estimator" in cfg))
     if getattr(args, "current_file", None) is None:
         return config.apply(base, cfg, source, current, **top)
     if current:
@@ -191,8 +191,9 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     return config.apply(base, cfg, source, **top).replace(current=measured)
 
 
-def _sensing(args: argparse.Namespace) -> dict:
-    """--sensors and --estimator as Scenario fields (none given: the file's or the base's)."""
+def _sensing(args: argparse.Namespace, named_estimator: bool = False) -> dict:
+    """--sensors and --estimator as Scenario fields (none given: the file's or the base's;
+    --sensors bluerov2 with no estimator named by option or file: the EKF)."""
     from ..model.sensors import Estimator, Sensors
 
     out: dict = {}
@@ -200,7 +201,7 @@ def _sensing(args: argparse.Namespace) -> dict:
     estimator = getattr(args, "estimator", None)
     if sensors is not None:
         out["sensors"] = Sensors.perfect() if sensors == "perfect" else Sensors()
-        if estimator is None and sensors == "bluerov2":
+        if estimator is None and sensors == "bluerov2" and not named_estimator:
             estimator = "ekf"
     if estimator is not None:
         out["estimator"] = {"none": None, "passive": Estimator.passive(), "ekf": Estimator.ekf()}[estimator]

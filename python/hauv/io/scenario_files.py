@@ -298,7 +298,8 @@ def _estimator(table: Mapping, source: str):
         return None
     if kind not in _ESTIMATORS:
         raise ConfigError(f"{source}: [estimator] kind must be one of 'passive', 'ekf', 'none'; got {kind!r}")
-    return _build(_ESTIMATORS[kind], table, f"[estimator] of {source}")
+    _check_keys(table, tuple(f for f in _fields(Estimator) if f != "kind"), "[estimator]", source)
+    return _build(Estimator, {"kind": kind, **table}, f"[estimator] of {source}")
 
 
 def _sensors_table(sensors: Sensors) -> dict:
@@ -314,9 +315,8 @@ def _sensors_table(sensors: Sensors) -> dict:
 
 
 def _estimator_table(e: Estimator) -> dict:
-    names = ("bandwidth", "velocity_gain", "initial_sigma") if e.kind == "passive" else (
-        "force_noise", "bias_noise", "initial_sigma", "bias_sigma")
-    return {"kind": e.kind, **{n: list(v) if isinstance(v, tuple) else v for n in names for v in [getattr(e, n)]}}
+    """hauv.Estimator as an [estimator] table, every field written out."""
+    return {n: list(v) if isinstance(v, tuple) else v for n in _fields(Estimator) for v in [getattr(e, n)]}
 
 
 def controller(config: Mapping, source: str, default=None, allow_import: bool = False):

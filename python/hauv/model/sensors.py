@@ -8,7 +8,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Optional
 
-from .._validate import HauvTypeError, ParameterError, flag, instance, optional_real, real, keywords_checked
+import numpy as np
+
+from .._validate import HauvTypeError, ParameterError, choice, flag, instance, optional_real, real, keywords_checked
 
 _CHANNELS = ("position", "heading", "velocity", "yaw_rate", "current")
 # Channels whose numbers users give in degrees (and the core takes in radians).
@@ -166,7 +168,11 @@ class Sensors:
 
 
 def _nonnegative(name: str, value, n: int) -> tuple:
-    """n finite numbers >= 0 from a number (for each) or a sequence of n."""
+    """n finite numbers in [0, 1e100] from a number (the same for each) or a sequence of n."""
+    if isinstance(value, (str, bytes)):
+        raise HauvTypeError(f"{name} must be a number or a sequence of {n} numbers, got {type(value).__name__}")
+    if isinstance(value, np.ndarray):
+        value = value.tolist() if value.ndim == 1 else value
     if isinstance(value, (tuple, list)):
         if len(value) != n:
             raise ParameterError(f"{name} must have {n} entries, got {len(value)}")
@@ -174,16 +180,18 @@ def _nonnegative(name: str, value, n: int) -> tuple:
     else:
         values = (real(name, value),) * n
     for v in values:
-        if not (math.isfinite(v) and v >= 0):
-            raise ParameterError(f"{name} = {value!r} is invalid: every entry must be finite and >= 0")
+        if not (math.isfinite(v) and 0 <= v <= 1e100):
+            raise ParameterError(f"{name} = {value!r} is invalid: every entry must be finite, >= 0 and <= 1e100")
     return values
 
 
+@keywords_checked
 @dataclass(frozen=True)
 class Estimator:
     """How measurements become the state the law uses; make one with `Estimator.passive()`
-    or `Estimator.ekf()`. Both estimate pose, body velocity and an earth-fixed bias force
-    (the current's drag and the model's error) on the nominal vehicle, driven by the
+    or `Estimator.ekf()` (their arguments are documented there; the fields of the other
+    kind stay at their defaults). Both estimate pose, body velocity and an earth-fixed bias
+    force (the current's drag and the model's error) on the nominal vehicle, driven by the
     thrusters' commanded force and the current the law is handed (docs/model.md §13).
 
     Examples
@@ -194,17 +202,26 @@ class Estimator:
     """
 
     kind: str
-    bandwidth: float = 0.0
-    velocity_gain: float = 0.0
-    initial_sigma: tuple = (0.0, 0.0, 0.0, 0.0)
-    force_noise: tuple = (0.0, 0.0, 0.0)
-    bias_noise: tuple = (0.0, 0.0, 0.0)
-    bias_sigma: tuple = (0.0, 0.0, 0.0)
+    bandwidth: float = 0.5
+    velocity_gain: float = 2.0
+    initial_sigma: tuple = (0.05, 1.0, 0.01, 0.1)
+    force_noise: tuple = (5.0, 5.0, 2.0)
+    bias_noise: tuple = (1.0, 1.0, 0.5)
+    bias_sigma: tuple = (20.0, 20.0, 5.0)
 
     def __post_init__(self) -> None:
-        if self.kind not in ("passive", "ekf"):
-            raise ParameterError(f"kind = {self.kind!r} is invalid: make an estimator with hauv.Estimator.passive() "
-                                 "or hauv.Estimator.ekf()")
+        kind = choice("kind", self.kind, ("passive", "ekf"))
+        w, kv = real("bandwidth", self.bandwidth), real("velocity_gain", self.velocity_gain)
+        if not (math.isfinite(w) and w > 0):
+            raise ParameterError(f"bandwidth = {w!r} is invalid: must be finite and > 0 (rad/s)")
+        if not (math.isfinite(kv) and kv >= 0):
+            raise ParameterError(f"velocity_gain = {kv!r} is invalid: must be finite and >= 0 (1/s)")
+        fields = {"kind": kind, "bandwidth": w, "velocity_gain": kv,
+                  "initial_sigma": _nonnegative("initial_sigma", self.initial_sigma, 4)}
+        for name in ("force_noise", "bias_noise", "bias_sigma"):
+            fields[name] = _nonnegative(name, getattr(self, name), 3)
+        for name, value in fields.items():
+            object.__setattr__(self, name, value)
 
     @classmethod
     def passive(cls, bandwidth: float = 0.5, velocity_gain: float = 2.0,
@@ -214,14 +231,17 @@ class Estimator:
         Parameters
         ----------
         bandwidth : float
-            w in rad/s: each axis' pose error has a triple pole at -w (gains K2 = 3 w,
-            K3 = 3 m w^2, K4 = m w^3 with m the axis' nominal mass or inertia). Each
-            sample's innovation is injected over its channel's period T, so keep 3 w T
-            below 1 (the default suits fixes at 2 Hz or faster; 0.1 for a USBL at 1 Hz).
+            w in rad/s. Per axis the injection gains are K2 = 3 w on the pose, K3 = 3 m w^2
+            on the velocity and K4 = m w^3 on the bias (m the axis' nominal mass or inertia;
+            Fossen and Strand name the last two K4 and K3): a triple pole at -w of the
+            axis' error without damping and velocity injection, which move the poles (with
+            the defaults the bias mode settles in tens of seconds, the velocity fixes
+            carrying the rest). Each sample's innovation is injected over its channel's
+            period T, so keep 3 w T below 1; and 3 w dt <= 2.5 for the step.
         velocity_gain : float
             1/s: where velocity or yaw rate is measured, `velocity_gain (measured - estimate)`
-            is injected (0: Fossen's observer on pose alone).
-        initial_sigma : sequence of 4 floats
+            is injected (0: Fossen's observer on pose alone); velocity_gain dt <= 2.5.
+        initial_sigma : float or sequence of 4 floats
             Standard deviations of the initial estimate's error: position m, heading deg,
             velocity m/s, yaw rate deg/s (the start estimate is the truth plus a draw).
 
@@ -229,12 +249,7 @@ class Estimator:
         -------
         Estimator
         """
-        w, kv = real("bandwidth", bandwidth), real("velocity_gain", velocity_gain)
-        if not (math.isfinite(w) and w > 0):
-            raise ParameterError(f"bandwidth = {w!r} is invalid: must be finite and > 0 (rad/s)")
-        if not (math.isfinite(kv) and kv >= 0):
-            raise ParameterError(f"velocity_gain = {kv!r} is invalid: must be finite and >= 0 (1/s)")
-        return cls("passive", bandwidth=w, velocity_gain=kv, initial_sigma=_nonnegative("initial_sigma", initial_sigma, 4))
+        return cls("passive", bandwidth=bandwidth, velocity_gain=velocity_gain, initial_sigma=initial_sigma)
 
     @classmethod
     def ekf(cls, force_noise=(5.0, 5.0, 2.0), bias_noise=(1.0, 1.0, 0.5), initial_sigma=(0.05, 1.0, 0.01, 0.1),
@@ -249,7 +264,7 @@ class Estimator:
         bias_noise : float or sequence of 3
             Random walk of the bias force (N, N, N m per sqrt(s)): how fast the current's
             drag may change.
-        initial_sigma : sequence of 4 floats
+        initial_sigma : float or sequence of 4
             As for `passive`; also the filter's initial covariance.
         bias_sigma : float or sequence of 3
             Initial standard deviation of the bias force (N, N, N m).
@@ -257,11 +272,15 @@ class Estimator:
         Returns
         -------
         Estimator
+
+        Notes
+        -----
+        A sensor's bias is not a state of the filter: its variance is added to the
+        channel's noise variance, so the filter is not surer than a biased sensor allows,
+        though its NEES is exactly chi-square only for unbiased sensors.
         """
-        return cls("ekf", force_noise=_nonnegative("force_noise", force_noise, 3),
-                   bias_noise=_nonnegative("bias_noise", bias_noise, 3),
-                   initial_sigma=_nonnegative("initial_sigma", initial_sigma, 4),
-                   bias_sigma=_nonnegative("bias_sigma", bias_sigma, 3))
+        return cls("ekf", force_noise=force_noise, bias_noise=bias_noise, initial_sigma=initial_sigma,
+                   bias_sigma=bias_sigma)
 
     def _spec(self) -> dict:
         p, h, v, r = self.initial_sigma

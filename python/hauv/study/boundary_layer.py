@@ -96,7 +96,9 @@ def boundary_layer(scenario: Scenario, phi=(0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0
     if phis.size == 0 or not np.all(np.isfinite(phis) & (phis > 0)):
         raise ParameterError(f"phi = {phi!r} is invalid: give one or more thicknesses, each finite and > 0")
     runs = count("runs", runs, 1)
-    perfect = scenario.replace(sensors=Sensors.perfect(), estimator=None)
+    # Perfect sensors, told the current as the scenario's law is (or not): one change at a time.
+    perfect = scenario.replace(sensors=dataclasses.replace(Sensors.perfect(), current_known=scenario.sensors.current_known),
+                               estimator=None)
     out = {}
     for name, sc in (("noisy", scenario), ("perfect", perfect)):
         results = [monte_carlo(sc, runs=runs, controller=dataclasses.replace(law, phi=(p, p, p)), seed=seed,
