@@ -268,6 +268,9 @@ def test_a_scenario_file_reads_sensors_and_an_estimator(tmp_path):
     (lambda: Sensor(dropout=1.5), ValueError, "dropout"),
     (lambda: Sensor(gaps=((2.0, 1.0),)), ValueError, "gaps"),
     (lambda: Sensor(gaps="soon"), TypeError, "gaps"),
+    (lambda: Sensor(gaps={(1.0, 2.0)}), TypeError, "gaps"),
+    (lambda: hauv.study.boundary_layer(hauv.Scenario(sensors=Sensors(), estimator=Estimator.ekf()), phi={0.1, 0.2}),
+     TypeError, "phi"),
     (lambda: Sensors(position="usbl"), TypeError, "position"),
     (lambda: Sensors(current_known="yes"), TypeError, "current_known"),
     (lambda: Estimator.ekf(force_noise=(1.0, 2.0)), ValueError, "force_noise"),
@@ -325,12 +328,23 @@ def test_the_run_figure_draws_the_estimate_beside_the_path():
     assert "estimate" not in {line.get_label() for ax in plain.get_axes() for line in ax.get_lines()}
 
 
-def test_the_cli_runs_with_sensors_and_an_estimator(capsys):
+def test_the_cli_runs_with_sensors_and_an_estimator(capsys, tmp_path):
+    import argparse
+
     from hauv.cli import main
+    from hauv.cli._common import add_scenario_options, scenario_from_args
 
     assert main(["simulate", "--duration", "3", "--sensors", "bluerov2", "--estimator", "passive"]) == 0
     out = capsys.readouterr().out
     assert "estimation" in out
+    # --sensors bluerov2 means the EKF only where neither an option nor the file names one.
+    p = argparse.ArgumentParser()
+    add_scenario_options(p)
+    path = tmp_path / "s.toml"
+    path.write_text('[estimator]\nkind = "passive"\n')
+    assert scenario_from_args(p.parse_args(["--config", str(path), "--sensors", "bluerov2"])).estimator.kind == "passive"
+    assert scenario_from_args(p.parse_args(["--sensors", "bluerov2"])).estimator.kind == "ekf"
+    assert scenario_from_args(p.parse_args(["--sensors", "bluerov2", "--estimator", "none"])).estimator is None
 
 
 def test_a_failure_with_sensors_reports_both_the_wrench_and_the_estimation_and_keeps_them(tmp_path):

@@ -19,7 +19,8 @@ _UNITS = {"position": "m", "heading": "deg", "velocity": "m/s", "yaw_rate": "deg
 
 
 def _gaps(value) -> tuple:
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+    # A sequence only: a set's or a dict's order would be a guess.
+    if isinstance(value, (str, bytes, set, frozenset, dict)) or not hasattr(value, "__iter__"):
         raise HauvTypeError(f"gaps must be a sequence of (start, end) pairs in s, got {type(value).__name__}")
     out = []
     for i, g in enumerate(value):

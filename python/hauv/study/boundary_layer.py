@@ -90,7 +90,7 @@ def boundary_layer(scenario: Scenario, phi=(0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0
                              "scenario.replace(sensors=hauv.Sensors(), estimator=hauv.Estimator.ekf())) to compare "
                              "against perfect ones")
     law = SlidingMode() if law is None else instance("law", law, SlidingMode, "a hauv.SlidingMode")
-    if isinstance(phi, (str, bytes)) or not hasattr(phi, "__iter__"):
+    if isinstance(phi, (str, bytes, set, frozenset, dict)) or not hasattr(phi, "__iter__"):
         raise HauvTypeError(f"phi must be a sequence of thicknesses, got {type(phi).__name__}")
     phis = np.array([real(f"phi[{i}]", p) for i, p in enumerate(phi)], dtype=float)
     if phis.size == 0 or not np.all(np.isfinite(phis) & (phis > 0)):
