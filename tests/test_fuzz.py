@@ -194,6 +194,8 @@ class K:
 
 REAL, OPT_REAL, BOOL = K("real"), K("real", optional=True), K("bool")
 TRIPLE = K("triple", n=3)
+# RandomFault's known_after: a delay, a (lo, hi) range of them, or None.
+OPT_DRAWN = K("real_or_pair", optional=True)
 
 
 def VEC(n, optional=False):
@@ -288,6 +290,8 @@ def kind_of(value, k: K) -> str:
     b = k.base
     if b == "any":
         return "grey"
+    if b == "real_or_pair":  # a number, or a (lo, hi) range to draw from
+        return kind_of(value, K("pair") if isinstance(value, (list, tuple, np.ndarray)) else REAL)
     if b == "real":
         if is_real(value):
             f = as_float(value)
@@ -829,6 +833,8 @@ def odd(k: K):
                                                     np.int64(1), [0], (0, 1)]))
     elif b == "pair":
         near = near_pairs()
+    elif b == "real_or_pair":
+        near = st.one_of(near_pairs(), floats_any)
     elif b == "bounds":
         near = near_bounds(k.n)
     elif b == "seq" and k.cls is hauv.Thruster:
@@ -869,6 +875,8 @@ def fields_match(obj, kw, kinds) -> None:
                 assert got is None
             else:
                 assert type(got) is float and (got == float(v)), f"{name}: {v!r} stored as {got!r}"
+        elif k.base == "real_or_pair":
+            fields_match(obj, kw, {name: K("pair") if isinstance(v, (list, tuple, np.ndarray)) else OPT_REAL})
         elif k.base in ("triple", "vec", "pair") and v is not None and not hasattr(v, "__next__"):
             arr = np.asarray(v, dtype=float)
             want = np.repeat(arr, 3) if (k.base == "triple" and arr.ndim == 0) else arr
@@ -994,7 +1002,7 @@ def check_fault(f, kw, caught) -> None:
 
 def check_random_fault(rf, kw, caught) -> None:
     assert isinstance(rf, hauv.RandomFault)
-    fields_match(rf, kw, {"at": K("pair"), "remaining": REAL, "known_after": OPT_REAL})
+    fields_match(rf, kw, {"at": K("pair"), "remaining": REAL, "known_after": OPT_DRAWN})
     mkw = dict(scenario=TINY, runs=2, random_fault=rf, progress=False)
     check_rule(lambda: hauv.monte_carlo(**mkw), ("at", "random_fault", "remaining", "known_after"),
                sanity=lambda r, c: check_mc(r, mkw, c), label="monte_carlo(random_fault)")
@@ -1306,8 +1314,8 @@ ENTRIES: dict[str, Entry] = {
                            check_fault),
     "RandomFault": Entry(lambda kw: hauv.RandomFault(**kw),
                          st.fixed_dictionaries({"at": st.tuples(fl(0, 0.2), fl(0.2, 0.4)), "remaining": fl(0, 0.99),
-                                                "known_after": st.none() | fl(0, 1)}),
-                         _lift({"at": K("pair"), "remaining": REAL, "known_after": OPT_REAL}), check_random_fault),
+                                                "known_after": st.none() | fl(0, 1) | st.tuples(fl(0, 0.5), fl(0.5, 1))}),
+                         _lift({"at": K("pair"), "remaining": REAL, "known_after": OPT_DRAWN}), check_random_fault),
     "SlidingMode": Entry(lambda kw: hauv.SlidingMode(**kw), smc_kwargs,
                          _lift({"lam": TRIPLE, "beta": TRIPLE, "phi": TRIPLE, "current_feedforward": BOOL}),
                          check_controller),

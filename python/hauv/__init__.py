@@ -14,7 +14,7 @@ from .model.control import PD, SlidingMode, SuperTwisting
 from .model.own_law import NATIVE_CONTROLLER_SIGNATURE, Controller, NativeController
 from .model.current import Current
 from .model.measured_current import MeasuredCurrent
-from .model.faults import RandomFault, ThrusterFault
+from .model.faults import RandomFault, ResidualDetector, ThrusterFault
 from .model.sensors import Estimator, Sensor, Sensors
 from .model.metrics import ENERGY_METRIC_NAMES, ESTIMATION_METRIC_NAMES, METRIC_NAMES, WRENCH_METRIC_NAMES
 from .model.curves import ThrusterCurve
@@ -60,6 +60,7 @@ __all__ = [
     "PlantRollout",
     "ParameterError",
     "RandomFault",
+    "ResidualDetector",
     "Run",
     "Scenario",
     "Sensor",

@@ -42,7 +42,7 @@ pub use energy::{Energy, PowerCurve, PowerCurves, ENERGY_METRIC_NAMES};
 pub use error::{HauvError, Result};
 pub use estimation::{Estimation, EstimationMetrics, EstimatorSpec, ESTIMATION_METRIC_NAMES};
 pub use sensors::{Channel, Quantity, Sensors};
-pub use faults::{FaultKind, Faults, RandomFault, ThrusterFault};
+pub use faults::{FaultKind, Faults, RandomFault, ResidualDetector, ThrusterFault};
 pub use measured::MeasuredCurrent;
 pub use metrics::{Metrics, Unallocated, METRIC_NAMES, WRENCH_METRIC_NAMES};
 pub use nalgebra;

@@ -762,11 +762,11 @@ mod tests {
         let mut ts = sc.thrusters.thrusters().to_vec();
         ts[1].time_constant = 0.15;
         ts[2].rate_limit = Some(300.0);
-        let faults = crate::Faults::new(&[ThrusterFault { thruster: 3, at: 0.4, remaining: 0.3, known_after: Some(0.2), kind: crate::FaultKind::Loss, value: 0.0 }]).unwrap();
+        let faults = crate::Faults::new(&[ThrusterFault { thruster: 3, at: 0.4, remaining: 0.3, known_after: Some(0.2), kind: crate::FaultKind::Loss, value: 0.0, detector: None }]).unwrap();
         let sc = Scenario { duration: 1.5, thrusters: crate::ThrusterLayout::new(&ts).unwrap(), faults, ..sc };
         ClosedLoop::with_method(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), method)
             .unwrap()
-            .with_random_fault(RandomFault { at: (0.2, 1.2), remaining: 0.0, known_after: Some(0.1), kind: crate::FaultKind::Loss, value: 0.0 })
+            .with_random_fault(RandomFault::single((0.2, 1.2), 0.0, Some(0.1), crate::FaultKind::Loss, 0.0))
             .unwrap()
     }
 

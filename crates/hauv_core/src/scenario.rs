@@ -189,6 +189,7 @@ mod tests {
             known_after: None,
             kind: crate::FaultKind::Loss,
             value: 0.0,
+            detector: None,
         };
         assert!(err(Scenario { faults: crate::faults::Faults::new(&[late]).unwrap(), ..base })
             .starts_with("fault at"));

@@ -198,6 +198,9 @@ pub struct RunSummary {
     /// The wrench the thrusters did not give, when the loop has failures (NaN where the
     /// metrics are).
     pub unallocated: Option<Unallocated>,
+    /// When the loop has failures: per failure (the scenario's, then the drawn one), the
+    /// time in s from which the allocator knew it (None: it never did within the run).
+    pub known_at: Option<Vec<Option<f64>>>,
 }
 
 /// Draws the 13 uncertainty factors, factor j uniform on [1 - u_j, 1 + u_j] (paper Sec.
@@ -365,7 +368,11 @@ impl ClosedLoop {
     /// The same loop with a failure drawn for every run.
     pub fn with_random_fault(mut self, fault: RandomFault) -> Result<Self> {
         fault.validate(self.scenario.thrusters.len(), self.scenario.duration)?;
-        crate::faults::check_period(fault.kind, fault.value, self.scenario.dt)?;
+        for &(kind, (lo, hi)) in fault.kinds() {
+            for value in [lo, hi] {
+                crate::faults::check_period(kind, value, self.scenario.dt)?;
+            }
+        }
         self.random_fault = Some(fault);
         Ok(self)
     }
@@ -489,7 +496,7 @@ impl ClosedLoop {
     /// This run's failures: the scenario's, and the one drawn from its seed.
     fn lane_faults(&self, seed: u64) -> (LaneFaults, Option<ThrusterFault>) {
         let listed = self.scenario.faults.as_slice();
-        let none = ThrusterFault { thruster: 0, at: 0.0, remaining: 1.0, known_after: None, kind: crate::FaultKind::Loss, value: 0.0 };
+        let none = ThrusterFault { thruster: 0, at: 0.0, remaining: 1.0, known_after: None, kind: crate::FaultKind::Loss, value: 0.0, detector: None };
         let mut out = LaneFaults { faults: [none; MAX_FAULTS + 1], len: listed.len() };
         out.faults[..listed.len()].copy_from_slice(listed);
         let drawn =
@@ -857,6 +864,8 @@ pub(crate) struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
     pub(crate) factors: [[f64; N_FACTORS]; L],
     noise: LaneNormals<L>,
     drawn_fault: [Option<ThrusterFault>; L],
+    /// Each lane's failures, listed and drawn.
+    fault_count: [usize; L],
     pub(crate) plant_ok: [bool; L],
     plant: Plant<T>,
     /// The controller's model, gathered once.
@@ -944,6 +953,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             factors,
             noise,
             drawn_fault: std::array::from_fn(|i| faults[i].1),
+            fault_count: std::array::from_fn(|i| faults[i].0.len),
             plant_ok: alive,
             plant,
             nominal: Plant::<T>::gather(&[&cl.nominal]),
@@ -1104,14 +1114,23 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         // The thrusters' forces at the step's start (what the run records) and the body
         // force over the step: held, or three RK4 samples of the lag.
         let (plant, t_mat) = (&self.plant, &self.t_mat);
-        let (actual, mut next) = if self.bank.lags() {
+        let (actual, end, mut next) = if self.bank.lags() {
             let (at_start, [start, mid, end]) = self.bank.lag(&set);
             let (a, b, c) = (mat_vec(t_mat, &start), mat_vec(t_mat, &mid), mat_vec(t_mat, &end));
-            (at_start, rk4_step(x, dt, &HeldInputs { plant, forces: [&a, &b, &c], vc: &vc }))
+            (at_start, end, rk4_step(x, dt, &HeldInputs { plant, forces: [&a, &b, &c], vc: &vc }))
         } else {
             let a = mat_vec(t_mat, &set);
-            (set, rk4_step(x, dt, &HeldInputs { plant, forces: [&a, &a, &a], vc: &vc }))
+            (set, set, rk4_step(x, dt, &HeldInputs { plant, forces: [&a, &a, &a], vc: &vc }))
         };
+        if self.bank.watching() {
+            // Out of the registers here, inside the width's copy (plain loops, as `sense`).
+            let (mut u, mut f) = ([[0.0; L]; N], [[0.0; L]; N]);
+            for j in 0..N {
+                u[j] = thrust[j].to_array();
+                f[j] = end[j].to_array();
+            }
+            self.bank.check_residuals(k, &u, &f);
+        }
         after(&ControlStep { state: seen.unwrap_or(x), target: &self.target, commanded: tau, thrust: &thrust, t: t_mat, dt });
         let t = (k + 1) as f64 * dt;
         // Lanes that diverge leave NaN or huge values in the accumulator; their metrics
@@ -1216,6 +1235,11 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
                         Box::new(if over { EstimationMetrics::nan() } else { b.finish(i) })
                     }),
                     unallocated: wrench.map(|w| if over { Unallocated::nan() } else { w[i] }),
+                    known_at: self.wrench.is_some().then(|| {
+                        let dt = self.cl.scenario.dt;
+                        let known = self.bank.known_steps(i, self.fault_count[i]);
+                        known.iter().map(|&s| (s < self.steps[i]).then(|| s as f64 * dt)).collect()
+                    }),
                 }
             })
             .collect()
@@ -1584,6 +1608,7 @@ mod tests {
             known_after: None,
             kind: crate::FaultKind::Loss,
             value: 0.0,
+            detector: None,
         }])
         .unwrap();
         let sc = Scenario {
@@ -1593,7 +1618,7 @@ mod tests {
             ..Scenario::paper_simulation()
         };
         let cl = closed_loop(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), AllocationMethod::Exact)
-            .with_random_fault(RandomFault { at: (1.0, 5.0), remaining: 0.0, known_after: Some(0.3), kind: crate::FaultKind::Loss, value: 0.0 })
+            .with_random_fault(RandomFault::single((1.0, 5.0), 0.0, Some(0.3), crate::FaultKind::Loss, 0.0))
             .unwrap();
         let seeds = [21, 22, 23, 24];
         let packed = cl.run_lanes(&seeds, &mut [(); 4]);
@@ -1647,6 +1672,7 @@ mod tests {
             known_after: Some(0.4),
             kind: crate::FaultKind::Loss,
             value: 0.0,
+            detector: None,
         }])
         .unwrap();
         let sc = Scenario {
@@ -1656,7 +1682,7 @@ mod tests {
             ..Scenario::paper_simulation()
         };
         closed_loop(sc, law, method)
-            .with_random_fault(RandomFault { at: (0.5, 2.5), remaining: 0.0, known_after: Some(0.3), kind: crate::FaultKind::Loss, value: 0.0 })
+            .with_random_fault(RandomFault::single((0.5, 2.5), 0.0, Some(0.3), crate::FaultKind::Loss, 0.0))
             .unwrap()
     }
 
@@ -1716,6 +1742,7 @@ mod tests {
             known_after: None,
             kind: crate::FaultKind::Loss,
             value: 0.0,
+            detector: None,
         }])
         .unwrap();
         let sc = Scenario {
@@ -1725,7 +1752,7 @@ mod tests {
             ..Scenario::paper_simulation()
         };
         let cl = closed_loop(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), AllocationMethod::Exact)
-            .with_random_fault(RandomFault { at: (0.5, 3.5), remaining: 0.0, known_after: Some(0.3), kind: crate::FaultKind::Loss, value: 0.0 })
+            .with_random_fault(RandomFault::single((0.5, 3.5), 0.0, Some(0.3), crate::FaultKind::Loss, 0.0))
             .unwrap();
         let seeds = crate::montecarlo::run_seeds(9, 0, 11);
         let all = |out: Vec<RunSummary>| out.iter().map(bits).collect::<Vec<_>>();
@@ -1784,7 +1811,7 @@ mod tests {
             ..Scenario::paper_simulation()
         };
         let rf =
-            RandomFault { at: (0.5, 3.5), remaining: 0.0, known_after: Some(0.3), kind: Stuck, value: 1.0 };
+            RandomFault::single((0.5, 3.5), 0.0, Some(0.3), Stuck, 1.0);
         let cl = closed_loop(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), AllocationMethod::Exact)
             .with_random_fault(rf)
             .unwrap();
@@ -1865,7 +1892,7 @@ mod tests {
         ts[1].time_constant = 0.15;
         ts[2].rate_limit = Some(300.0);
         let faults =
-            crate::Faults::new(&[crate::ThrusterFault { thruster: 5, at: 1.0, remaining: 0.5, known_after: None, kind: crate::FaultKind::Loss, value: 0.0 }])
+            crate::Faults::new(&[crate::ThrusterFault { thruster: 5, at: 1.0, remaining: 0.5, known_after: None, kind: crate::FaultKind::Loss, value: 0.0, detector: None }])
                 .unwrap();
         let sc = Scenario {
             duration: 4.0,
@@ -1874,7 +1901,7 @@ mod tests {
             start: Vector3::new(1.5, -1.0, 0.4),
             ..Scenario::paper_simulation()
         };
-        (sc, RandomFault { at: (0.5, 3.5), remaining: 0.0, known_after: Some(0.3), kind: crate::FaultKind::Loss, value: 0.0 })
+        (sc, RandomFault::single((0.5, 3.5), 0.0, Some(0.3), crate::FaultKind::Loss, 0.0))
     }
 
     #[test]

@@ -41,6 +41,26 @@ struct Toggle {
     phase: u64,
 }
 
+/// A failure that a residual detector watches for, on one lane: the thruster's expected
+/// force, and how many steps in a row its residual has exceeded the threshold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Watch {
+    /// Its index among the lane's faults.
+    fault: usize,
+    thruster: usize,
+    remaining: f64,
+    kind: FaultKind,
+    value: f64,
+    /// The threshold in N: the detector's fraction of the thruster's larger limit.
+    threshold: f64,
+    hold_steps: usize,
+    /// The force the thruster is expected to give: its command, clamped to the limits the
+    /// allocator knows, through its nominal lag (N).
+    expected: f64,
+    over: usize,
+    done: bool,
+}
+
 /// What one thruster of one lane does, physically or as the allocator knows it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct State {
@@ -67,6 +87,19 @@ impl State {
         }
     }
 
+    /// The failure `kind` (with `remaining` or `value`) as it acts on this state, on a
+    /// thruster of full limits [lo, hi]; as known, an intermittent thruster is dead from then on.
+    fn fail(&mut self, kind: FaultKind, remaining: f64, value: f64, lo: f64, hi: f64) {
+        match kind {
+            // The most severe loss of a thruster wins: a milder later one restores nothing.
+            FaultKind::Loss => self.remaining = self.remaining.min(remaining),
+            // A signed fraction of the limit in that direction.
+            FaultKind::Stuck | FaultKind::DriveOff => self.pinned = if value >= 0.0 { hi * value } else { lo * -value },
+            // Dead for the first half period; as known: dead from then on.
+            FaultKind::Intermittent => self.off = true,
+        }
+    }
+
     fn same(&self, other: &Self) -> bool {
         self.remaining == other.remaining
             && self.pinned.to_bits() == other.pinned.to_bits()
@@ -86,10 +119,15 @@ struct Schedule {
     /// The intermittent failures that have begun, at most one per fault.
     toggles: [Toggle; MAX_FAULTS + 1],
     toggles_len: usize,
+    /// The failures a residual detector watches for, at most one per fault.
+    watches: [Watch; MAX_FAULTS + 1],
+    watches_len: usize,
+    /// Per fault, the step from which the allocator knows it (`usize::MAX`: not yet).
+    known_step: [usize; MAX_FAULTS + 1],
 }
 
 impl Schedule {
-    fn new(faults: &[ThrusterFault], dt: f64) -> Self {
+    fn new(faults: &[ThrusterFault], dt: f64, full_limit: impl Fn(usize) -> f64) -> Self {
         let none = Event {
             step: usize::MAX,
             thruster: 0,
@@ -105,9 +143,41 @@ impl Schedule {
             next: 0,
             toggles: [toggle; MAX_FAULTS + 1],
             toggles_len: 0,
+            watches: [Watch {
+                fault: 0,
+                thruster: 0,
+                remaining: 1.0,
+                kind: FaultKind::Loss,
+                value: 0.0,
+                threshold: 0.0,
+                hold_steps: 1,
+                expected: 0.0,
+                over: 0,
+                done: true,
+            }; MAX_FAULTS + 1],
+            watches_len: 0,
+            known_step: [usize::MAX; MAX_FAULTS + 1],
         };
-        for f in faults.iter().take(MAX_FAULTS + 1) {
+        for (index, f) in faults.iter().take(MAX_FAULTS + 1).enumerate() {
             let (acts, known) = f.steps(dt);
+            s.known_step[index] = known;
+            if let Some(d) = f.detector {
+                // Watched from step 0, not from the failure: the detector does not know
+                // when it comes (and before it, the residual is exactly 0).
+                s.watches[s.watches_len] = Watch {
+                    fault: index,
+                    thruster: f.thruster,
+                    remaining: f.remaining,
+                    kind: f.kind,
+                    value: f.value,
+                    threshold: d.threshold * full_limit(f.thruster),
+                    hold_steps: d.hold_steps(dt),
+                    expected: 0.0,
+                    over: 0,
+                    done: false,
+                };
+                s.watches_len += 1;
+            }
             for (step, known) in [(acts, false), (known, true)] {
                 if step != usize::MAX {
                     let (thruster, remaining, kind, value) = (f.thruster, f.remaining, f.kind, f.value);
@@ -131,6 +201,10 @@ impl Schedule {
     fn next_step(&self) -> usize {
         let event = if self.next < self.len { self.events[self.next].step } else { usize::MAX };
         self.toggles[..self.toggles_len].iter().map(|t| t.step).fold(event, usize::min)
+    }
+
+    fn watching(&self) -> bool {
+        self.watches[..self.watches_len].iter().any(|w| !w.done)
     }
 }
 
@@ -170,6 +244,8 @@ pub struct ThrusterBank<T, const N: usize> {
     state_known: [[State; N]; MAX_LANES],
     schedules: [Schedule; MAX_LANES],
     next_event: usize,
+    /// Whether a residual detector watches any lane for a failure it has not yet seen.
+    watching: bool,
     dt: f64,
 }
 
@@ -200,8 +276,10 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
         let decay =
             |h: f64| col(&|i| if th(i).time_constant > 0.0 { (-h / th(i).time_constant).exp() } else { 0.0 });
         let lanes = T::LANES.min(MAX_LANES);
+        let larger = |i: usize| th(i).forward_max.max(th(i).reverse_max);
         let schedules: [Schedule; MAX_LANES] =
-            std::array::from_fn(|l| Schedule::new(if l < lanes { faults(l) } else { &[] }, dt));
+            std::array::from_fn(|l| Schedule::new(if l < lanes { faults(l) } else { &[] }, dt, larger));
+        let watching = schedules[..lanes].iter().any(Schedule::watching);
         let next_event = schedules[..lanes].iter().map(Schedule::next_step).min().unwrap_or(usize::MAX);
         Self {
             full_lo,
@@ -227,6 +305,7 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
             state_known: [[State::FINE; N]; MAX_LANES],
             schedules,
             next_event,
+            watching,
             dt,
         }
     }
@@ -263,18 +342,8 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
                 let e = s.events[s.next];
                 s.next += 1;
                 let i = e.thruster;
-                let (lo, hi) = (self.full_lo[i], self.full_hi[i]);
                 let st = if e.known { &mut self.state_known[lane][i] } else { &mut self.state[lane][i] };
-                match e.kind {
-                    // The most severe loss of a thruster wins: a milder later one restores nothing.
-                    FaultKind::Loss => st.remaining = st.remaining.min(e.remaining),
-                    // A signed fraction of the limit in that direction.
-                    FaultKind::Stuck | FaultKind::DriveOff => {
-                        st.pinned = if e.value >= 0.0 { hi * e.value } else { lo * -e.value }
-                    }
-                    // Dead for the first half period; as known: dead from then on.
-                    FaultKind::Intermittent => st.off = true,
-                }
+                st.fail(e.kind, e.remaining, e.value, self.full_lo[i], self.full_hi[i]);
             }
             // An intermittent thruster's phase at step k: the number m of its changes, at
             // the first steps with k dt >= at + m value / 2 (as a failure's own time), since
@@ -304,6 +373,56 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
             (self.box_lo, self.box_hi) = (self.known_lo, self.known_hi);
         }
         self.next_event = self.schedules[..lanes].iter().map(Schedule::next_step).min().unwrap_or(usize::MAX);
+    }
+
+    /// Whether a residual detector is still watching (then [`Self::check_residuals`] is due
+    /// every step).
+    #[inline(always)]
+    pub fn watching(&self) -> bool {
+        self.watching
+    }
+
+    /// The residual detectors' step k: `command` is what the thrusters were commanded and
+    /// `delivered` the force they give at the step's end, lane by lane. A failure whose
+    /// residual has exceeded its threshold at `hold_steps` steps in a row is known from step
+    /// k + 1 on.
+    ///
+    /// Scalar, and out of line (it runs only in loops with such detectors); the lanes come
+    /// as arrays, so that no lane intrinsic is compiled out of the width's copy.
+    #[cold]
+    #[inline(never)]
+    pub fn check_residuals<const L: usize>(&mut self, k: usize, command: &[[f64; L]; N], delivered: &[[f64; L]; N]) {
+        let lanes = T::LANES.min(MAX_LANES).min(L);
+        let mut learnt = false;
+        for lane in 0..lanes {
+            let s = &mut self.schedules[lane];
+            for w in s.watches[..s.watches_len].iter_mut().filter(|w| !w.done) {
+                let i = w.thruster;
+                let (lo, hi) = self.state_known[lane][i].limits(self.full_lo[i], self.full_hi[i]);
+                // The same arithmetic as the force's lag (`lag`): before a failure acts the
+                // residual is exactly 0.
+                let set = command[i][lane].max(lo).min(hi);
+                w.expected = set + (w.expected - set) * self.decay_full[i];
+                w.over = if (w.expected - delivered[i][lane]).abs() > w.threshold { w.over + 1 } else { 0 };
+                if w.over >= w.hold_steps {
+                    w.done = true;
+                    s.known_step[w.fault] = s.known_step[w.fault].min(k + 1);
+                    self.state_known[lane][i].fail(w.kind, w.remaining, w.value, self.full_lo[i], self.full_hi[i]);
+                    learnt = true;
+                }
+            }
+        }
+        if learnt {
+            // The known limits change from the next step on.
+            self.next_event = self.next_event.min(k + 1);
+            self.watching = self.schedules[..lanes].iter().any(Schedule::watching);
+        }
+    }
+
+    /// Per fault of lane `lane` (as listed to [`Self::new`]), the step from which the
+    /// allocator knows it (`usize::MAX`: not known).
+    pub fn known_steps(&self, lane: usize, faults: usize) -> &[usize] {
+        &self.schedules[lane].known_step[..faults.min(MAX_FAULTS + 1)]
     }
 
     /// The box the allocator may command within this step.
@@ -372,6 +491,7 @@ pub fn start_weight(tau: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::faults::ResidualDetector;
 
     fn layout(tc: f64, rate: Option<f64>) -> ThrusterLayout {
         let p = ThrusterLayout::paper();
@@ -566,5 +686,74 @@ mod tests {
         let expect =
             [true, true, false, false, true, true, false, false, true, true, false, false, true, true];
         assert_eq!(on, expect);
+    }
+
+    /// Steps 0..n of a bank under the command `ask(k)` on every thruster (clamped into the
+    /// box), as the closed loop runs it with a residual detector: (known step of each fault,
+    /// the boxes' upper limits of thruster `i` per step).
+    fn detect(f: &[ThrusterFault], tc: f64, i: usize, ask: impl Fn(usize) -> f64, n: usize) -> (Vec<usize>, Vec<f64>) {
+        let mut bank = ThrusterBank::<f64, 4>::new(&layout(tc, None), 0.1, |_| f);
+        let mut his = vec![];
+        for k in 0..n {
+            bank.begin_step(k);
+            let (lo, hi) = bank.command_box();
+            his.push(hi[i]);
+            let u = SVector::<f64, 4>::from_fn(|j, _| ask(k).clamp(lo[j], hi[j]));
+            let set = bank.deliver(&u, true);
+            let end = if bank.lags() { bank.lag(&set).1[2] } else { set };
+            if bank.watching() {
+                let (c, d): ([[f64; 1]; 4], [[f64; 1]; 4]) = (std::array::from_fn(|j| [u[j]]), std::array::from_fn(|j| [end[j]]));
+                bank.check_residuals(k, &c, &d);
+            }
+        }
+        (bank.known_steps(0, f.len()).to_vec(), his)
+    }
+
+    /// `f` known by a residual detector that holds for `hold_steps` steps of 0.1 s.
+    fn residual(f: ThrusterFault, threshold: f64, hold_steps: usize) -> ThrusterFault {
+        let hold = if hold_steps == 1 { 0.0 } else { hold_steps as f64 * 0.1 };
+        ThrusterFault { detector: Some(ResidualDetector { threshold, hold }), known_after: None, ..f }
+    }
+
+    #[test]
+    fn a_residual_detector_learns_when_the_discrete_lag_says() {
+        // Dead from step 3 under a steady 90 N command, lag T = 2 s at dt 0.1 (a = e^-0.05):
+        // the residual after m steps is 90 (1 - a^m), above 10 N (0.1 of the larger limit,
+        // 100 N) first at m* = 3, so with a hold of 2 steps it is known from step
+        // 3 + m* + 2 - 1 = 7, and from then on the box is [0, 0].
+        let f = [residual(kind(2, 0.3, None, FaultKind::Loss, 0.0), 0.1, 2)];
+        let a = (-0.05f64).exp();
+        let m = (1..).find(|&m| 90.0 * (1.0 - a.powi(m)) > 10.0).unwrap();
+        assert_eq!(m, 3);
+        let (known, his) = detect(&f, 2.0, 2, |_| 90.0, 12);
+        assert_eq!(known, [7]);
+        assert!(his[..7].iter().all(|&h| h == 100.0) && his[7..].iter().all(|&h| h == 0.0), "{his:?}");
+        // Instantaneous thrusters: the residual is the whole 90 N at once (m* = 1).
+        assert_eq!(detect(&f, 0.0, 2, |_| 90.0, 12).0, [3 + 1 + 2 - 1]);
+        // A stuck thruster known as its force: the box is that force from the step on.
+        let stuck = [residual(kind(1, 0.3, None, FaultKind::Stuck, -0.5), 0.1, 1)];
+        let (known, his) = detect(&stuck, 0.0, 1, |_| 20.0, 8);
+        assert_eq!(known, [4]);
+        assert_eq!(his[4..], [-30.0; 4]);
+    }
+
+    #[test]
+    fn a_residual_detector_raises_no_false_alarm_and_misses_what_it_cannot_see() {
+        // A varying command through lag and rate limits, with no failure until 5 s: the
+        // residual is exactly 0 before it (the same arithmetic as the force).
+        let f = [residual(kind(0, 5.0, None, FaultKind::Loss, 0.0), 1e-9, 1)];
+        let ask = |k: usize| 80.0 * (0.37 * k as f64).sin();
+        let (known, _) = detect(&f, 0.3, 0, ask, 100);
+        assert!(known[0] > 50 && known[0] <= 52, "{known:?}");
+        // A thruster stuck at what it is asked, or a loss never asked beyond what is left,
+        // gives no residual: never known.
+        let same = [residual(kind(3, 0.5, None, FaultKind::Stuck, 0.4), 0.05, 1)];
+        assert_eq!(detect(&same, 0.0, 3, |_| 40.0, 30).0, [usize::MAX]);
+        let mild = [residual(kind(3, 0.5, None, FaultKind::Loss, 0.0), 0.05, 1)];
+        let half = [ThrusterFault { remaining: 0.5, ..mild[0] }];
+        assert_eq!(detect(&half, 0.0, 3, |_| 40.0, 30).0, [usize::MAX]);
+        // A delay and a detector side by side: each known when its rule says.
+        let both = [kind(1, 0.2, Some(0.3), FaultKind::Loss, 0.0), mild[0]];
+        assert_eq!(detect(&both, 0.0, 3, |_| 40.0, 30).0, [5, 6]);
     }
 }

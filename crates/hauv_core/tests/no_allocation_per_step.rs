@@ -59,7 +59,7 @@ fn general(duration: f64) -> Scenario {
         t.time_constant = 0.1;
         t.rate_limit = Some(500.0);
     }
-    let fault = ThrusterFault { thruster: 3, at: 0.5, remaining: 0.0, known_after: Some(0.2), kind: hauv_core::FaultKind::Loss, value: 0.0 };
+    let fault = ThrusterFault { thruster: 3, at: 0.5, remaining: 0.0, known_after: Some(0.2), kind: hauv_core::FaultKind::Loss, value: 0.0, detector: None };
     Scenario {
         duration,
         thrusters: ThrusterLayout::new(&ts).unwrap_or_else(|e| panic!("{e}")),

@@ -494,6 +494,11 @@ fn simulate<'py>(py: Python<'py>, spec: spec::RunSpec, seed: u64) -> PyResult<Bo
     if let Some(u) = &summary.unallocated {
         out.set_item("unallocated", Array1::from_vec(u.to_array().to_vec()).into_pyarray(py))?;
     }
+    // And when each failure became known (NaN: never), in the scenario's order.
+    if let Some(k) = &summary.known_at {
+        let known: Vec<f64> = k.iter().map(|t| t.unwrap_or(f64::NAN)).collect();
+        out.set_item("known_at", Array1::from_vec(known).into_pyarray(py))?;
+    }
     Ok(out)
 }
 
@@ -509,6 +514,13 @@ struct SweepColumns {
     failures: Vec<(u64, usize, String)>,
     fault_thruster: Vec<i64>,
     fault_at: Vec<f64>,
+    /// The rest of each run's drawn failure, when the loop has a random fault (else empty
+    /// and left out): its kind (index in `FaultKind`'s order), value, delay (NaN: none) and
+    /// the time from which the allocator knew it (NaN: never).
+    fault_kind: Vec<i64>,
+    fault_value: Vec<f64>,
+    fault_known_after: Vec<f64>,
+    fault_known_at: Vec<f64>,
     /// Each run's `Energy::to_array`, when the loop has curves (empty otherwise, and then
     /// left out of the dict: a plain sweep's columns are what they were).
     energy: Vec<f64>,
@@ -530,6 +542,10 @@ impl SweepColumns {
             failures: Vec::new(),
             fault_thruster: Vec::with_capacity(count),
             fault_at: Vec::with_capacity(count),
+            fault_kind: Vec::new(),
+            fault_value: Vec::new(),
+            fault_known_after: Vec::new(),
+            fault_known_at: Vec::new(),
             energy: Vec::new(),
             estimation: Vec::new(),
             unallocated: Vec::new(),
@@ -547,6 +563,14 @@ impl SweepColumns {
         }
         self.fault_thruster.push(s.random_fault.map_or(-1, |f| f.thruster as i64));
         self.fault_at.push(s.random_fault.map_or(f64::NAN, |f| f.at));
+        if let Some(f) = s.random_fault {
+            self.fault_kind.push(f.kind as i64);
+            self.fault_value.push(f.value);
+            self.fault_known_after.push(f.known_after.filter(|_| f.detector.is_none()).unwrap_or(f64::NAN));
+            // The drawn failure comes after the scenario's.
+            let known = s.known_at.as_ref().and_then(|k| k.last().copied().flatten());
+            self.fault_known_at.push(known.unwrap_or(f64::NAN));
+        }
         if let Some(e) = &s.energy {
             self.energy.extend(e.to_array());
         }
@@ -572,6 +596,12 @@ impl SweepColumns {
         out.set_item("failures", self.failures)?;
         out.set_item("fault_thruster", Array1::from_vec(self.fault_thruster).into_pyarray(py))?;
         out.set_item("fault_at", Array1::from_vec(self.fault_at).into_pyarray(py))?;
+        if !self.fault_kind.is_empty() {
+            out.set_item("fault_kind", Array1::from_vec(self.fault_kind).into_pyarray(py))?;
+            out.set_item("fault_value", Array1::from_vec(self.fault_value).into_pyarray(py))?;
+            out.set_item("fault_known_after", Array1::from_vec(self.fault_known_after).into_pyarray(py))?;
+            out.set_item("fault_known_at", Array1::from_vec(self.fault_known_at).into_pyarray(py))?;
+        }
         if !self.energy.is_empty() {
             let width = self.energy.len() / runs.max(1);
             let energy = Array2::from_shape_vec((runs, width), self.energy).map_err(shape_error)?;

@@ -6,9 +6,10 @@ use crate::convert::fixed;
 use crate::errors::to_py;
 use hauv_core::describe::{Described, ModelInfo, Value, Values};
 use hauv_core::{
-    AllocationMethod, AllocationSpec, ClosedLoop, ControllerSpec, CurrentModel, FaultKind, Faults, HauvError,
+    AllocationMethod, AllocationSpec, ClosedLoop, ControllerSpec, CurrentModel, FaultKind, Faults, HauvError, ResidualDetector,
     MeasuredCurrent, RandomFault, Scenario, Thruster, ThrusterFault, ThrusterLayout, VehicleParams,
 };
+use hauv_core::faults::MAX_KINDS;
 use numpy::PyReadonlyArray1;
 use pyo3::prelude::*;
 
@@ -85,6 +86,20 @@ pub fn layout(thrusters: &[ModelSpec]) -> PyResult<ThrusterLayout> {
     ThrusterLayout::new(&ts).map_err(to_py)
 }
 
+/// A residual detector (`hauv.ResidualDetector._spec()`).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct DetectorSpec {
+    threshold: f64,
+    hold: f64,
+}
+
+impl DetectorSpec {
+    fn to_core(&self) -> ResidualDetector {
+        ResidualDetector { threshold: self.threshold, hold: self.hold }
+    }
+}
+
 /// A thruster failure (`hauv.ThrusterFault._spec()`).
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
@@ -95,6 +110,7 @@ pub struct FaultSpec {
     known_after: Option<f64>,
     kind: String,
     value: Option<f64>,
+    detector: Option<DetectorSpec>,
 }
 
 impl FaultSpec {
@@ -102,27 +118,44 @@ impl FaultSpec {
         let kind = self.kind.parse::<FaultKind>().map_err(to_py)?;
         let (thruster, at, remaining, known_after) =
             (self.thruster, self.at, self.remaining, self.known_after);
-        Ok(ThrusterFault { thruster, at, remaining, known_after, kind, value: self.value.unwrap_or(0.0) })
+        let detector = self.detector.as_ref().map(DetectorSpec::to_core);
+        Ok(ThrusterFault { thruster, at, remaining, known_after, kind, value: self.value.unwrap_or(0.0), detector })
     }
 }
 
-/// A failure drawn per Monte Carlo run (`hauv.RandomFault._spec()`).
+/// A failure drawn per Monte Carlo run (`hauv.RandomFault._spec()`): `kinds` lists each
+/// kind drawn among with its value's range (lo, hi).
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 pub struct RandomFaultSpec {
     at: (f64, f64),
     remaining: f64,
-    known_after: Option<f64>,
-    kind: String,
-    value: Option<f64>,
+    known_after: Option<(f64, f64)>,
+    kinds: Vec<(String, f64, f64)>,
+    detector: Option<DetectorSpec>,
 }
 
 impl RandomFaultSpec {
     pub fn to_core(&self) -> PyResult<RandomFault> {
-        let kind = self.kind.parse::<FaultKind>().map_err(to_py)?;
-        let (at, remaining, known_after, value) =
-            (self.at, self.remaining, self.known_after, self.value.unwrap_or(0.0));
-        Ok(RandomFault { at, remaining, known_after, kind, value })
+        if !(1..=MAX_KINDS).contains(&self.kinds.len()) {
+            return Err(to_py(HauvError::Parameter {
+                name: "kind",
+                value: format!("{} kinds", self.kinds.len()),
+                allowed: "a random fault draws among 1 to 4 kinds",
+            }));
+        }
+        let mut kinds = [(FaultKind::Loss, (0.0, 0.0)); MAX_KINDS];
+        for (slot, (kind, lo, hi)) in kinds.iter_mut().zip(&self.kinds) {
+            *slot = (kind.parse::<FaultKind>().map_err(to_py)?, (*lo, *hi));
+        }
+        Ok(RandomFault {
+            at: self.at,
+            remaining: self.remaining,
+            known_after: self.known_after,
+            kinds,
+            kinds_len: self.kinds.len(),
+            detector: self.detector.as_ref().map(DetectorSpec::to_core),
+        })
     }
 }
 

@@ -152,6 +152,10 @@ def add_scenario_options(parser: argparse.ArgumentParser, several_controllers: b
                    help="seconds after the failure from which the allocator knows of it (default 0.5)")
     g.add_argument("--fault-never-known", action="store_true",
                    help="the allocator never learns of failures")
+    g.add_argument("--fault-detection", choices=("delay", "residual"),
+                   help="how the allocator learns of a failure: 'delay' = --fault-known-after s after it "
+                        "(default), 'residual' = when a residual detector sees the thruster give other than "
+                        "it is asked (hauv.ResidualDetector: 10 %% of its larger limit for 0.1 s)")
     g = parser.add_argument_group("allocation")
     g.add_argument("--allocation", choices=ALLOCATION_METHODS, default="exact",
                    help="thrust allocation: 'pinv' = pseudo-inverse ignoring limits, 'clip' = pseudo-inverse "
@@ -221,12 +225,16 @@ def _build_measured(path: str):
 def _check_fault_options(args: argparse.Namespace, given: bool) -> None:
     """The failure's options describe a --fault or --random-fault; alone they would be ignored."""
     if not given:
-        for option in ("fault_remaining", "fault_known_after", "fault_never_known", "fault_kind", "fault_value"):
+        for option in ("fault_remaining", "fault_known_after", "fault_never_known", "fault_kind", "fault_value",
+                       "fault_detection"):
             if getattr(args, option) not in (None, False):
                 raise UsageError(f"--{option.replace('_', '-')} describes a failure: give --fault "
                                  "(or, for hauv montecarlo, --random-fault) with it")
     if args.fault_never_known and args.fault_known_after is not None:
         raise UsageError("--fault-never-known and --fault-known-after contradict each other")
+    if args.fault_detection == "residual" and (args.fault_never_known or args.fault_known_after is not None):
+        raise UsageError("--fault-detection residual learns when its detector says: it takes no "
+                         "--fault-known-after or --fault-never-known")
 
 
 def _remaining(args: argparse.Namespace) -> float:
@@ -242,7 +250,8 @@ def _kind(args: argparse.Namespace) -> dict:
         raise UsageError(f"--fault-kind {kind} needs --fault-value")
     if kind != "loss" and args.fault_remaining is not None:
         raise UsageError(f"--fault-remaining is for a loss, not --fault-kind {kind}")
-    return {} if kind == "loss" else {"kind": kind, "value": args.fault_value}
+    detection = {} if args.fault_detection in (None, "delay") else {"detection": args.fault_detection}
+    return detection if kind == "loss" else {"kind": kind, "value": args.fault_value, **detection}
 
 
 def _known_after(args: argparse.Namespace) -> Optional[float]:

@@ -24,7 +24,7 @@ from ..model.metrics import ESTIMATION_METRIC_NAMES, METRIC_NAMES, WRENCH_METRIC
 from ..model.measured_current import MeasuredCurrent
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
-from ..results.montecarlo import Comparison, MonteCarloResult
+from ..results.montecarlo import Comparison, MonteCarloResult, fault_draws
 from .simulation import run_spec
 # Per-run results take about 200 bytes; beyond this a single call would need tens of GB.
 MAX_RUNS = 50_000_000
@@ -133,7 +133,9 @@ def monte_carlo(
     are split into chunks of `chunk_size` that run on the workers, with identical results.
     keep_every: also keep every N-th state of each run. weights (N,) and priority (3,) are
     hauv.allocate's. random_fault: a hauv.RandomFault giving every run one failure, its
-    thruster and time drawn from the run's seed (recorded in `fault_thruster`, `fault_at`).
+    thruster and time (and kind, value and delay where it gives several or ranges) drawn
+    from the run's seed (recorded in `fault_thruster`, `fault_at`, `fault_kind`,
+    `fault_value`, `fault_known_after`, and when the allocator learnt, `fault_known_at`).
     A run that diverges is marked `diverged` with NaN metrics; the sweep goes on. Ctrl-C
     stops it within a second. Where the thrusters have curves (`hauv.ThrusterCurve`), the
     metrics also hold each run's energy (`hauv.ENERGY_METRIC_NAMES`, and each thruster's);
@@ -206,6 +208,7 @@ def monte_carlo(
         fault_thruster=out["fault_thruster"] if random_fault is not None else None,
         fault_at=out["fault_at"] if random_fault is not None else None,
         random_fault=random_fault,
+        fault_draws=None if random_fault is None else fault_draws(out),
         elapsed_s=time.perf_counter() - t0,
         failures=failures,
         designed=design_factors is not None or given_seeds is not None,

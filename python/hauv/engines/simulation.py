@@ -102,6 +102,7 @@ def simulate(
         estimate=out.get("estimate"),
         measurement=out.get("measurement"),
         nees=out.get("nees"),
+        fault_known_at=out.get("known_at"),
     )
     if run.diverged:
         warnings.warn(

@@ -31,6 +31,7 @@ at = 10.0
 known_after = 0.5          # or "never"
 # kind = "stuck"           # "loss" (default: remaining), "stuck", "drive_off", "intermittent"
 # value = 0.5              # stuck/drive_off: signed fraction of full thrust; intermittent: period, s
+# detection = "residual"   # "delay" (default: known_after) or "residual" or {threshold = 0.1, hold = 0.1}
 
 [current]                  # hauv.Current fields
 speed = 0.4
@@ -216,6 +217,15 @@ def check(data: Any, source: str) -> dict:
                 for k, v in t.items():
                     if name == "thruster" and k == "curve":
                         continue  # a table: read when the thruster is built
+                    if name == "fault" and k == "detection":
+                        if not isinstance(v, (str, dict)):
+                            raise ConfigError(f"{source}: [[fault]] number {i + 1}: detection must be 'delay', "
+                                              "'residual' or a table {threshold = ..., hold = ...}")
+                        if isinstance(v, dict):
+                            _check_keys(v, ("threshold", "hold"), f"[[fault]] number {i + 1}: detection", source)
+                            for dk, dv in v.items():
+                                _check_numbers(dv, f"[[fault]] number {i + 1}: detection.{dk}", source)
+                        continue
                     if name == "fault" and k == "kind":
                         if not isinstance(v, str):
                             raise ConfigError(f"{source}: [[fault]] number {i + 1}: kind must be a string, one of "
@@ -386,9 +396,11 @@ def scenario_table(scenario: Scenario) -> dict:
                           **({} if t.curve is None else {"curve": t.curve._file_table()})}
                          for t in scenario.thrusters.thrusters]
     if scenario.faults:
-        # A loss writes no kind (the default), so its table is what it always was.
-        table["fault"] = [{**{k: v for k, v in drop_none(dataclasses.asdict(f)).items() if (k, v) != ("kind", "loss")},
-                           **({"known_after": "never"} if f.known_after is None else {})}
+        # A loss known after a delay writes no kind and no detection (the defaults), so its
+        # table is what it always was.
+        table["fault"] = [{**{k: v for k, v in drop_none(dataclasses.asdict(f)).items()
+                              if (k, v) not in (("kind", "loss"), ("detection", "delay"))},
+                           **({"known_after": "never"} if f.known_after is None and f.detection == "delay" else {})}
                           for f in scenario.faults]
     if not scenario.sensors.is_perfect:
         table["sensors"] = _sensors_table(scenario.sensors)

@@ -1,11 +1,12 @@
 """Thruster failures (docs/model.md §6): a fixed failure of a scenario, or one drawn
 per Monte Carlo run. A failure is of a kind: "loss" (dead or weakened, the default),
-"stuck", "drive_off" or "intermittent" (docs/guides/failures.md)."""
+"stuck", "drive_off" or "intermittent" (docs/guides/failures.md). The allocator learns of
+it after a fixed delay, or when a residual detector sees it (`ResidualDetector`)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import Optional, Tuple, Union
 
 import numpy as np
 
@@ -14,6 +15,70 @@ from .._validate import HauvTypeError, ParameterError, choice, index, optional_r
 
 #: The kinds of failure, as `ThrusterFault(kind=...)` and `RandomFault(kind=...)` take them.
 FAULT_KINDS = ("loss", "stuck", "drive_off", "intermittent")
+
+#: How the allocator learns of a failure: after its `known_after` delay, or from a residual.
+DETECTIONS = ("delay", "residual")
+
+
+@keywords_checked
+@dataclass(frozen=True)
+class ResidualDetector:
+    """A fault detector on each thruster's residual: the force it was commanded (clamped to
+    the limits the allocator believes, through the thruster's lag) less the force it gives,
+    as its telemetry reports it (taken as exact: an ESC's current or RPM through the
+    thruster's curve). Where the residual's magnitude has exceeded `threshold` times the
+    thruster's larger limit at every step for `hold` s (at least one step), the allocator
+    knows the thruster's state from the next step on. docs/model.md §6 bounds the time this
+    takes; a failure that never makes the thruster give other than it is asked (stuck at
+    what it is asked, a loss never asked beyond what it has left) is never seen.
+
+    Parameters
+    ----------
+    threshold : float, default 0.1
+        A fraction of the thruster's larger limit, in (0, 1].
+    hold : float, default 0.1
+        For how long the residual must stay above it, in s, in [0, 1e6].
+
+    Examples
+    --------
+    >>> import hauv
+    >>> fault = hauv.ThrusterFault(0, at=1.0, detection="residual")
+    >>> fault.detection
+    ResidualDetector(threshold=0.1, hold=0.1)
+    """
+
+    threshold: float = 0.1
+    hold: float = 0.1
+
+    def __post_init__(self) -> None:
+        threshold, hold = real("threshold", self.threshold), real("hold", self.hold)
+        if not 0.0 < threshold <= 1.0:
+            raise ParameterError(f"threshold = {threshold!r} is invalid: a fraction of the thruster's larger "
+                                 "limit, in (0, 1]")
+        if not 0.0 <= hold <= 1e6:
+            raise ParameterError(f"hold = {hold!r} is invalid: a time in [0, 1e6] s")
+        object.__setattr__(self, "threshold", threshold)
+        object.__setattr__(self, "hold", hold)
+
+    def _spec(self) -> dict:
+        return {"threshold": self.threshold, "hold": self.hold}
+
+
+def _detection(detection, known_after):
+    """`detection` ("delay", "residual" or a ResidualDetector) as stored, "residual" as
+    ResidualDetector(), and the `known_after` that goes with it (None under a detector)."""
+    if isinstance(detection, ResidualDetector):
+        return detection, None
+    if isinstance(detection, dict):  # as a scenario or result file writes it
+        return ResidualDetector(**detection), None
+    detection = choice("detection", detection, DETECTIONS)
+    if detection == "residual":
+        return ResidualDetector(), None
+    return detection, optional_real("known_after", known_after)
+
+
+def _detector_spec(detection) -> Optional[dict]:
+    return detection._spec() if isinstance(detection, ResidualDetector) else None
 
 
 def _kind_and_value(kind, value) -> tuple:
@@ -44,11 +109,14 @@ class ThrusterFault:
     * ``"intermittent"``: dead for `value` / 2 s, then working (at its full limits) for
       `value` / 2 s, and so on (period `value` s, duty 50 %).
 
-    `remaining` counts for a loss only, `value` for the other kinds only. From the first step
-    with k dt >= at + `known_after` the allocator knows: it allocates within a loss's reduced
-    limits, plans with a stuck or drive-off thruster's force as a known constant (its box is
-    that force) and treats an intermittent one as dead; `known_after=None`: it never learns
-    (exact allocation then keeps asking for thrust the thruster cannot give).
+    `remaining` counts for a loss only, `value` for the other kinds only. With
+    `detection="delay"` (the default), from the first step with k dt >= at + `known_after`
+    the allocator knows: it allocates within a loss's reduced limits, plans with a stuck or
+    drive-off thruster's force as a known constant (its box is that force) and treats an
+    intermittent one as dead; `known_after=None`: it never learns (exact allocation then
+    keeps asking for thrust the thruster cannot give). With `detection="residual"` (or a
+    `ResidualDetector` of one's own thresholds) it learns when the detector sees the
+    failure, and `known_after` is None. `Run.fault_known_at` says when it learnt.
 
     Examples
     --------
@@ -65,12 +133,15 @@ class ThrusterFault:
     known_after: Optional[float] = 0.5
     kind: str = "loss"
     value: Optional[float] = None
+    detection: Union[str, ResidualDetector] = "delay"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "thruster", index("thruster", self.thruster))
         object.__setattr__(self, "at", real("at", self.at))
         object.__setattr__(self, "remaining", real("remaining", self.remaining))
-        object.__setattr__(self, "known_after", optional_real("known_after", self.known_after))
+        detection, known_after = _detection(self.detection, self.known_after)
+        object.__setattr__(self, "known_after", known_after)
+        object.__setattr__(self, "detection", detection)
         kind, value = _kind_and_value(self.kind, self.value)
         object.__setattr__(self, "kind", kind)
         object.__setattr__(self, "value", value)
@@ -78,17 +149,94 @@ class ThrusterFault:
 
     def _spec(self) -> dict:
         return {"thruster": self.thruster, "at": self.at, "remaining": self.remaining, "known_after": self.known_after,
-                "kind": self.kind, "value": self.value}
+                "kind": self.kind, "value": self.value, "detector": _detector_spec(self.detection)}
+
+
+def _pair(name: str, value, what: str) -> Tuple[float, float]:
+    """A (lo, hi) pair of real numbers (a list or array of two as well)."""
+    try:
+        if not isinstance(value, (tuple, list, np.ndarray)):
+            raise TypeError
+        lo, hi = value
+    except (TypeError, ValueError) as exc:
+        raise HauvTypeError(f"{name} = {value!r} is invalid: must be {what}") from exc
+    lo, hi = real(name, lo), real(name, hi)
+    if not lo <= hi:
+        raise ParameterError(f"{name} = ({lo!r}, {hi!r}) is invalid: must be {what} with lo <= hi")
+    return lo, hi
+
+
+def _number_or_range(name: str, value):
+    """A real number, or a (lo, hi) range of them drawn uniformly."""
+    if isinstance(value, (tuple, list, np.ndarray)):
+        return _pair(name, value, "a number or a range (lo, hi) to draw from")
+    return real(name, value)
+
+
+def _kinds(kind) -> Tuple[str, ...]:
+    """One kind, or several (a tuple or list of distinct kinds) drawn among."""
+    kinds = tuple(kind) if isinstance(kind, (tuple, list)) else (kind,)
+    if not kinds:
+        raise ParameterError("kind = () is invalid: name at least one of " + ", ".join(map(repr, FAULT_KINDS)))
+    kinds = tuple(choice("kind", k, FAULT_KINDS) for k in kinds)
+    if len(set(kinds)) != len(kinds):
+        raise ParameterError(f"kind = {kind!r} is invalid: each kind at most once")
+    return kinds
+
+
+def _random_values(kinds: Tuple[str, ...], value) -> dict:
+    """Each kind's value: None for a loss, else a number or a (lo, hi) range. One value (or
+    range) serves every kind that takes one, unless they take different things (a fraction
+    of thrust and a period): then `value` maps each such kind to its own."""
+    valued = [k for k in kinds if k != "loss"]
+    if isinstance(value, dict):
+        if set(value) != set(valued):
+            raise ParameterError(f"value = {value!r} is invalid: as a table it maps each kind that takes a "
+                                 f"value to its own, here {valued!r}")
+        return {k: (None if k == "loss" else _number_or_range("value", value[k])) for k in kinds}
+    if value is None:
+        if valued:
+            _kind_and_value(valued[0], None)  # raises: that kind needs a value
+        return {k: None for k in kinds}
+    if not valued:
+        raise ParameterError(f"value = {value!r} is invalid: a loss takes no value (its fraction left is "
+                             "`remaining`); value is for kind 'stuck', 'drive_off' or 'intermittent'")
+    if "intermittent" in valued and len(valued) > 1:
+        raise ParameterError(f"value = {value!r} is invalid: an intermittent failure's value is a period in s and "
+                             f"the others' a fraction of thrust; give value as a table, one per kind of {valued!r}")
+    v = _number_or_range("value", value)
+    return {k: (None if k == "loss" else v) for k in kinds}
 
 
 @keywords_checked
 @dataclass(frozen=True)
 class RandomFault:
-    """One failure per Monte Carlo run: the thruster uniform over the layout and the time
-    uniform over `at` = (lo, hi) s, both drawn from the run's seed (an independent stream, so
-    the run's plant and current are those it has without a failure). Every run's failure is
-    of `kind` with `value`, as in `ThrusterFault` (a sweep over failure types is one sweep
-    per kind, on the same seeds).
+    """One failure per Monte Carlo run, drawn from the run's seed (an independent stream,
+    so the run's plant and current are those it has without a failure): the thruster
+    uniform over the layout, the time uniform over `at` = (lo, hi) s, and, where given as
+    several or as ranges, the kind uniform over `kind`, the value uniform over its range and
+    the delay uniform over `known_after` = (lo, hi). A run's thruster and time do not depend
+    on what else is drawn. Each field means what it means in `ThrusterFault`.
+
+    Parameters
+    ----------
+    at : (float, float)
+        The interval the failure's time is drawn from, s.
+    remaining : float, default 0.0
+        A loss's fraction of its limits left.
+    known_after : float, (float, float) or None, default 0.5
+        The delay before the allocator knows, or a range to draw it from; None: never.
+    kind : str or tuple of str, default "loss"
+        A kind of `FAULT_KINDS`, or several to draw among.
+    value : float, (float, float), dict or None
+        The value of the kinds that take one (stuck, drive-off: a signed fraction of full
+        thrust; intermittent: a period in s), or a range to draw it from; a dict
+        ``{kind: value or range}`` when the kinds drawn among take different things.
+    detection : str or ResidualDetector, default "delay"
+        As in `ThrusterFault`.
+
+    Each run's draw is in the result: `fault_thruster`, `fault_at`, `fault_kind`,
+    `fault_value`, `fault_known_after`, and when the allocator learnt, `fault_known_at`.
 
     Examples
     --------
@@ -97,29 +245,58 @@ class RandomFault:
     ...                        random_fault=hauv.RandomFault(at=(0.5, 1.5)))
     >>> bool(((res.fault_at >= 0.5) & (res.fault_at <= 1.5)).all())
     True
+    >>> mixed = hauv.RandomFault(at=(0.5, 1.5), kind=("loss", "stuck", "drive_off"), value=(-1.0, 1.0),
+    ...                          known_after=(0.1, 0.5))
+    >>> res = hauv.monte_carlo(hauv.Scenario(duration=2.0), runs=8, progress=False, random_fault=mixed)
+    >>> set(res.fault_kind) <= {"loss", "stuck", "drive_off"}
+    True
     """
 
     at: Tuple[float, float]
     remaining: float = 0.0
-    known_after: Optional[float] = 0.5
-    kind: str = "loss"
-    value: Optional[float] = None
+    known_after: Union[None, float, Tuple[float, float]] = 0.5
+    kind: Union[str, Tuple[str, ...]] = "loss"
+    value: Union[None, float, Tuple[float, float], dict] = None
+    detection: Union[str, ResidualDetector] = "delay"
 
     def __post_init__(self) -> None:
-        try:
-            if not isinstance(self.at, (tuple, list, np.ndarray)):
-                raise TypeError
-            lo, hi = self.at
-        except (TypeError, ValueError) as exc:
-            raise HauvTypeError(f"at = {self.at!r} is invalid: must be a pair (lo, hi) of times in s") from exc
-        object.__setattr__(self, "at", (real("at", lo), real("at", hi)))
+        object.__setattr__(self, "at", _pair("at", self.at, "a pair (lo, hi) of times in s"))
         object.__setattr__(self, "remaining", real("remaining", self.remaining))
-        object.__setattr__(self, "known_after", optional_real("known_after", self.known_after))
-        kind, value = _kind_and_value(self.kind, self.value)
-        object.__setattr__(self, "kind", kind)
-        object.__setattr__(self, "value", value)
+        detection, _ = _detection(self.detection, None)
+        known_after = None if isinstance(detection, ResidualDetector) or self.known_after is None else (
+            _number_or_range("known_after", self.known_after))
+        object.__setattr__(self, "detection", detection)
+        object.__setattr__(self, "known_after", known_after)
+        kinds = _kinds(self.kind)
+        values = _random_values(kinds, self.value)
+        object.__setattr__(self, "kind", kinds[0] if len(kinds) == 1 else kinds)
+        valued = {k: v for k, v in values.items() if v is not None}
+        # As given: a table stays a table (of the kinds that take a value), else one value.
+        object.__setattr__(self, "value", valued if isinstance(self.value, dict) else next(iter(valued.values()), None))
         _hauv.check_random_fault(self._spec())
 
+    @property
+    def kinds(self) -> Tuple[str, ...]:
+        """The kinds drawn among."""
+        return (self.kind,) if isinstance(self.kind, str) else self.kind
+
+    def value_of(self, kind: str):
+        """The value (a number or a (lo, hi) range) of `kind`, None for a loss."""
+        choice("kind", kind, self.kinds)
+        if kind == "loss":
+            return None
+        return self.value[kind] if isinstance(self.value, dict) else self.value
+
     def _spec(self) -> dict:
-        return {"at": self.at, "remaining": self.remaining, "known_after": self.known_after,
-                "kind": self.kind, "value": self.value}
+        def span(v):
+            return (0.0, 0.0) if v is None else (v if isinstance(v, tuple) else (v, v))
+
+        k = self.known_after
+        return {"at": self.at, "remaining": self.remaining,
+                "known_after": None if k is None else span(k),
+                "kinds": [(kind, *span(self.value_of(kind))) for kind in self.kinds],
+                "detector": _detector_spec(self.detection)}
+
+    def __hash__(self) -> int:
+        value = tuple(sorted(self.value.items())) if isinstance(self.value, dict) else self.value
+        return hash((self.at, self.remaining, self.known_after, self.kind, value, self.detection))

@@ -16,7 +16,7 @@ from .._validate import HauvError, ParameterError, choice, count, instance
 from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Law
-from ..model.faults import RandomFault
+from ..model.faults import FAULT_KINDS, RandomFault
 from ..model.metrics import METRIC_NAMES, headline, metric_label, metric_names, optional_names, summary_html
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
@@ -53,7 +53,10 @@ class MonteCarloResult:
     """Per-run metrics (dict of (runs,) arrays, plus "diverged"), the run seeds (uint64), the
     plant's uncertainty factors (runs, 13) in FACTOR_NAMES order, kept states
     (runs, samples, 6) when `keep_every` was given, and with a `random_fault` each run's
-    failed thruster (`fault_thruster`, -1 without) and failure time (`fault_at`, NaN without).
+    failed thruster (`fault_thruster`, -1 without), failure time (`fault_at`, NaN without),
+    kind (`fault_kind`, names of FAULT_KINDS), value (`fault_value`, NaN for a loss), delay
+    (`fault_known_after`, NaN where none) and the time from which the allocator knew of it
+    (`fault_known_at`, NaN: never).
     A sweep of a design records that its factors or run seeds were given (`designed`: they
     are not those `seed` derives) and each run's mean
     current speed (m/s) and direction (deg) when those were (`current_factors`, (runs, 2)).
@@ -79,6 +82,8 @@ class MonteCarloResult:
     fault_thruster: Optional[np.ndarray] = None
     fault_at: Optional[np.ndarray] = None
     random_fault: Optional[RandomFault] = None
+    #: With a random_fault: "kind", "value", "known_after", "known_at" per run (see the properties).
+    fault_draws: Optional[dict] = None
     elapsed_s: float = math.nan
     weights: Optional[np.ndarray] = None
     priority: Optional[np.ndarray] = None
@@ -94,6 +99,31 @@ class MonteCarloResult:
     @property
     def runs(self) -> int:
         return len(self.run_seeds)
+
+    def _draw(self, key: str) -> Optional[np.ndarray]:
+        return None if self.fault_draws is None else self.fault_draws[key]
+
+    @property
+    def fault_kind(self) -> Optional[np.ndarray]:
+        """Each run's drawn failure kind (a name of FAULT_KINDS), with a random_fault."""
+        return self._draw("kind")
+
+    @property
+    def fault_value(self) -> Optional[np.ndarray]:
+        """Each run's drawn failure value (NaN for a loss), with a random_fault."""
+        return self._draw("value")
+
+    @property
+    def fault_known_after(self) -> Optional[np.ndarray]:
+        """Each run's drawn delay before the allocator knew (NaN: never, or a detector),
+        with a random_fault."""
+        return self._draw("known_after")
+
+    @property
+    def fault_known_at(self) -> Optional[np.ndarray]:
+        """The time (s) from which the allocator knew of each run's drawn failure (NaN: it
+        never did within the run), with a random_fault."""
+        return self._draw("known_at")
 
     @property
     def completed(self) -> np.ndarray:
@@ -197,6 +227,11 @@ class MonteCarloResult:
         if self.random_fault is not None:
             cols["fault_thruster"] = self.fault_thruster
             cols["fault_at_s"] = self.fault_at
+            if self.fault_draws is not None:
+                cols["fault_kind"] = self.fault_kind
+                cols["fault_value"] = self.fault_value
+                cols["fault_known_after_s"] = self.fault_known_after
+                cols["fault_known_at_s"] = self.fault_known_at
         if self.current_factors is not None:
             cols["current_speed"] = self.current_factors[:, 0]
             cols["current_direction_deg"] = self.current_factors[:, 1]
@@ -263,7 +298,8 @@ class MonteCarloResult:
             keep_every = None if s.get("keep_every") is None else count("keep_every", s.get("keep_every"), 1,
                                                                         2**63 - 1)
             rf = s.get("random_fault")
-            random_fault = None if rf is None else RandomFault(**instance("random_fault", rf, dict, "a table"))
+            random_fault = None if rf is None else RandomFault(**_random_fault_fields(
+                instance("random_fault", rf, dict, "a table")))
             designed = instance("designed", s.get("designed", False), bool, "true or false")
         except HauvError as exc:
             raise ConfigError(f"{stored.source}: its settings: {exc}") from exc
@@ -284,6 +320,7 @@ class MonteCarloResult:
                    keep_every=keep_every,
                    fault_thruster=None if random_fault is None else col("fault_thruster", np.int64),
                    fault_at=None if random_fault is None else col("fault_at_s"), random_fault=random_fault,
+                   fault_draws=None if random_fault is None else _stored_draws(stored, col, random_fault),
                    elapsed_s=float(stored.value("elapsed_s", (int, float), "a number")),
                    weights=given["weights"], priority=given["priority"], designed=designed,
                    current_factors=(np.column_stack([col("current_speed"), col("current_direction_deg")])
@@ -436,9 +473,46 @@ class Comparison(dict):
 
 
 def _random_fault_settings(rf: RandomFault) -> dict:
-    """A random fault as a result file records it; a loss's without kind and value, so that
-    earlier files read and hash as they did."""
-    out = {"at": list(rf.at), "remaining": rf.remaining, "known_after": rf.known_after}
+    """A random fault as a result file records it; a loss's known after a fixed delay
+    without kind, value and detection, so that earlier files read and hash as they did."""
+    plain = lambda v: list(v) if isinstance(v, tuple) else v  # noqa: E731
+    out = {"at": list(rf.at), "remaining": rf.remaining, "known_after": plain(rf.known_after)}
     if rf.kind != "loss":
-        out.update(kind=rf.kind, value=rf.value)
+        value = {k: plain(v) for k, v in rf.value.items()} if isinstance(rf.value, dict) else plain(rf.value)
+        out.update(kind=plain(rf.kind), value=value)
+    if rf.detection != "delay":
+        out["detection"] = rf.detection._spec()
     return out
+
+
+def _random_fault_fields(table: dict) -> dict:
+    """A result file's random fault as RandomFault takes it (its lists as the tuples they were)."""
+    tuples = lambda v: tuple(v) if isinstance(v, list) else v  # noqa: E731
+    out = {k: tuples(v) for k, v in table.items()}
+    if isinstance(out.get("value"), dict):
+        out["value"] = {k: tuples(v) for k, v in out["value"].items()}
+    return out
+
+
+def fault_draws(out: dict) -> dict:
+    """A sweep's drawn failures as the kernel reports them (kinds as indices in FAULT_KINDS'
+    order), as MonteCarloResult.fault_draws holds them."""
+    kind = np.asarray(FAULT_KINDS)[out["fault_kind"]]
+    return {"kind": kind, "value": np.where(kind == "loss", math.nan, out["fault_value"]),
+            "known_after": out["fault_known_after"], "known_at": out["fault_known_at"]}
+
+
+def _stored_draws(stored: Stored, col, rf: RandomFault) -> dict:
+    """The drawn failures of a result file; a file from before they were kept has what its
+    random fault fixes (one kind, one value, one delay) and no time of knowledge (NaN)."""
+    if "fault_kind" in stored.names:
+        kinds = col("fault_kind", object)
+        if not all(k in rf.kinds for k in kinds):
+            raise ConfigError(f"{stored.source}: column 'fault_kind' must hold kinds of {rf.kinds!r}")
+        return {"kind": kinds.astype(str), "value": col("fault_value"), "known_after": col("fault_known_after_s"),
+                "known_at": col("fault_known_at_s")}
+    n = len(col("fault_at_s"))
+    value = rf.value_of(rf.kinds[0])
+    return {"kind": np.full(n, rf.kinds[0]), "value": np.full(n, math.nan if value is None else float(value)),
+            "known_after": np.full(n, math.nan if rf.known_after is None else float(rf.known_after)),
+            "known_at": np.full(n, math.nan)}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -38,7 +39,9 @@ class Run:
     measurement (n, 8) what the sensors gave ([x, y, psi, u, v, r, V_x, V_y], NaN where a
     channel gave nothing that step) and nees (n,) the EKF's normalised estimation error
     squared over the 6 states (NaN for other estimators); the metrics then add
-    hauv.ESTIMATION_METRIC_NAMES.
+    hauv.ESTIMATION_METRIC_NAMES. fault_known_at (one per scenario fault, in its order): the
+    time in s from which the allocator knew of the failure, NaN where it never did (None
+    for a scenario with no faults).
 
     Examples
     --------
@@ -69,6 +72,7 @@ class Run:
     estimate: Optional[np.ndarray] = None
     measurement: Optional[np.ndarray] = None
     nees: Optional[np.ndarray] = None
+    fault_known_at: Optional[np.ndarray] = None
 
     def _title(self) -> str:
         sc = self.scenario
@@ -151,8 +155,10 @@ class Run:
         """
         made_by = {"config": scenario_table(self.scenario), "controller": controller_table(self.controller),
                    "settings": settings(self.allocation, self.seed, self.weights, self.priority)}
+        known = {} if self.fault_known_at is None else {
+            "fault_known_at": [None if math.isnan(t) else float(t) for t in self.fault_known_at]}
         return write_result(path, KIND, self._columns(), made_by, metrics=self.metrics, diverged=self.diverged,
-                            factors=self.factors)
+                            factors=self.factors, **known)
 
     @classmethod
     @documented("Run")
@@ -190,6 +196,11 @@ class Run:
             setattr(run, prefix, np.column_stack([stored.column(f"{prefix}_{n}", rows)[:-1] for n in names]))
         if run.nees is not None:
             run.nees = run.nees[:, 0]
+        if scenario.faults and "fault_known_at" in stored.doc:  # files of hauv 0.1 before it have none
+            known = stored.value("fault_known_at", list, "a list of times (null: never)")
+            if len(known) != len(scenario.faults) or not all(t is None or (isinstance(t, (int, float)) and not isinstance(t, bool)) for t in known):
+                raise ConfigError(f"{stored.source}: fault_known_at must hold a time or null per fault")
+            run.fault_known_at = np.array([math.nan if t is None else float(t) for t in known])
         return run
 
     def plot(self, *, fig=None, ax=None, **kwargs):
