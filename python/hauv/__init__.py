@@ -21,10 +21,10 @@ from .model.curves import ThrusterCurve
 from .model.scenario import Scenario
 from .model.thrusters import ALLOCATION_METHODS, Thruster, ThrusterLayout, allocate
 from .model.vehicle import FACTOR_NAMES, PARAM_NAMES, Vehicle, VehicleParams
-from .results import Capability, Comparison, MonteCarloResult, Run, load
+from .results import Capability, Comparison, HoldingPower, MonteCarloResult, Run, load
 from .engines.simulation import simulate
 from .engines.montecarlo import compare, monte_carlo, run_seed
-from .engines.capability import capability
+from .engines.capability import capability, holding_power
 from .engines.plant import DivergedWarning, Plant, PlantRollout
 from .engines import design
 from . import study
@@ -48,6 +48,7 @@ __all__ = [
     "FACTOR_NAMES",
     "HauvError",
     "HauvTypeError",
+    "HoldingPower",
     "METRIC_NAMES",
     "MeasuredCurrent",
     "ModelError",
@@ -77,6 +78,7 @@ __all__ = [
     "allocate",
     "capability",
     "compare",
+    "holding_power",
     "load",
     "monte_carlo",
     "read_controller",

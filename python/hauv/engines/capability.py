@@ -28,7 +28,7 @@ from ..model.faults import ThrusterFault
 from ..model.scenario import Scenario
 from ..model.thrusters import ThrusterLayout, allocate
 from ..model.vehicle import Vehicle, VehicleParams
-from ..results.capability import Capability
+from ..results.capability import Capability, HoldingPower
 from .montecarlo import monte_carlo
 
 METHODS = ("static", "simulate")
@@ -85,24 +85,142 @@ def clip_thrusts(layout: ThrusterLayout, tau: np.ndarray, dead: np.ndarray, weig
     return keep @ pinv @ command
 
 
+def steady_thrusts(layout: ThrusterLayout, tau: np.ndarray, lo: np.ndarray, hi: np.ndarray, allocation: str,
+                   weights=None, dead=None) -> Optional[np.ndarray]:
+    """The thrusts (N,) with which the thrusters within [lo, hi] deliver tau in steady state
+    under the `allocation`'s rule, or None where they do not. "exact": the exact allocator's
+    U within the box (the least U^T W U with T U = tau), where T U = tau. "clip": the thrusts
+    clipping settles on (`clip_thrusts`; `dead` marks failed thrusters, default those with
+    lo = hi = 0), where they already lie in the box, since clipping them further bends the
+    force away from tau."""
+    choice("allocation", allocation, ALLOCATIONS)
+    if allocation == "clip":
+        dead = (np.asarray(lo) == 0.0) & (np.asarray(hi) == 0.0) if dead is None else dead
+        u = clip_thrusts(layout, tau, dead, weights)
+        if u is None:
+            return np.zeros(len(layout)) if np.all(tau == 0.0) else None
+        slack = FEASIBILITY_RTOL * max(1.0, float(np.max(np.abs(u))))
+        return u if np.all(u >= lo - slack) and np.all(u <= hi + slack) else None
+    u = allocate(tau, layout, method="exact", weights=weights, bounds=(lo, hi))
+    miss = np.max(np.abs(layout.matrix() @ u - tau))
+    return u if miss <= FEASIBILITY_RTOL * max(1.0, float(np.max(np.abs(tau)))) else None
+
+
 def can_deliver(layout: ThrusterLayout, tau: np.ndarray, lo: np.ndarray, hi: np.ndarray, allocation: str,
                 weights=None, dead=None) -> bool:
     """Whether the thrusters within [lo, hi] deliver tau in steady state. "exact": some U in
     the box has T U = tau (the exact allocator returns tau itself whenever one exists).
     "clip": the thrusts clipping settles on (`clip_thrusts`; `dead` marks failed
     thrusters, default those with lo = hi = 0) already lie in the box, since clipping
-    them further bends the force away from tau."""
+    them further bends the force away from tau (see `steady_thrusts`)."""
+    return steady_thrusts(layout, tau, lo, hi, allocation, weights, dead) is not None
+
+
+def _electric(layout: ThrusterLayout, thrust: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each thruster's command, current (A) and electrical power (W) delivering `thrust`:
+    the curve's inverse (`ThrusterCurve.command_for`, the rule of the kernel's energy
+    metrics), then its current and power there. NaN for a thruster without a curve."""
+    n = len(layout)
+    command, amps, watts = np.full(n, math.nan), np.full(n, math.nan), np.full(n, math.nan)
+    for i, t in enumerate(layout.thrusters):
+        if t.curve is None:
+            continue
+        # Within the curve's limits: an allocator's answer at a limit may pass it by rounding.
+        f = min(max(float(thrust[i]), -t.curve.reverse_max), t.curve.forward_max)
+        command[i] = t.curve.command_for(f)
+        amps[i], watts[i] = t.curve.current(command[i]), t.curve.power(command[i])
+    return command, amps, watts
+
+
+def _total_power(layout: ThrusterLayout, watts: np.ndarray) -> float:
+    """The power of the thrusters with curves together, W (NaN without any)."""
+    return float(np.sum(watts[~np.isnan(watts)])) if layout.has_curves else math.nan
+
+
+def holding_power(vehicle: VehicleParams, thrusters: ThrusterLayout, speed: float, direction_deg: float, *,
+                  allocation: str = "exact", margin: float = 0.0, failed: Optional[int] = None,
+                  weights=None) -> HoldingPower:
+    """The electrical power it costs to hold station in a steady current (docs/model.md §11,
+    "Holding power").
+
+    The holding force of `speed` m/s toward `direction_deg` (`holding_force`: the vehicle
+    at rest, heading 0) goes to the thrusters as the capability envelope's static balance
+    has it (`allocation` "exact": the exact allocator's thrusts, the least U^T W U within
+    the limits less `margin`; "clip": the thrusts clipping settles on). Each thruster with
+    a `hauv.ThrusterCurve` then runs at the command of least magnitude that gives its
+    thrust (`ThrusterCurve.command_for`, flat in the dead band) and draws volts x current
+    there: the rule of the runs' energy metrics (`energy_wh`, `mean_power_w`).
+
+    Parameters
+    ----------
+    vehicle : hauv.VehicleParams
+        The vehicle.
+    thrusters : hauv.ThrusterLayout
+        Its thrusters; those with curves count (a layout without any gives NaN power).
+    speed : float
+        The current's speed, m/s, finite and >= 0.
+    direction_deg : float
+        Where the current flows toward, relative to the bow, toward starboard, deg.
+    allocation : {"exact", "clip"}, default "exact"
+        How the holding force is shared, as in `hauv.capability`.
+    margin : float, default 0.0
+        The fraction in [0, 1) of every thruster's limits held in reserve.
+    failed : int, optional
+        A thruster dead from the start (delivering 0 N), known to the allocator.
+    weights : sequence of float, optional
+        The allocator's thruster weights (as `hauv.allocate`'s).
+
+    Returns
+    -------
+    hauv.HoldingPower
+        The holding force, each thruster's thrust, command, current and power, and the
+        total power `power_w` (W) and `energy_wh_per_hour` (Wh).
+
+    Raises
+    ------
+    hauv.HauvTypeError
+        A value of the wrong kind (a string for a speed, a bool for a thruster index, ...).
+    hauv.ParameterError
+        A value out of range, or a current the thrusters cannot hold (`speed`: beyond the
+        envelope in that direction).
+
+    Examples
+    --------
+    >>> import hauv
+    >>> rov = hauv.ThrusterLayout.bluerov2_heavy(curve=hauv.ThrusterCurve.t200(16.0))
+    >>> hold = hauv.holding_power(hauv.VehicleParams.bluerov2_heavy(), rov, 0.3, 180.0)
+    >>> round(hold.power_w, 1), hold.energy_wh_per_hour == hold.power_w
+    (59.8, True)
+    """
+    vehicle = instance("vehicle", vehicle, VehicleParams, "a hauv.VehicleParams")
+    thrusters = instance("thrusters", thrusters, ThrusterLayout, "a hauv.ThrusterLayout")
+    speed = real("speed", speed)
+    direction = real("direction_deg", direction_deg)
     choice("allocation", allocation, ALLOCATIONS)
-    if allocation == "clip":
-        dead = (np.asarray(lo) == 0.0) & (np.asarray(hi) == 0.0) if dead is None else dead
-        u = clip_thrusts(layout, tau, dead, weights)
-        if u is None:
-            return bool(np.all(tau == 0.0))
-        slack = FEASIBILITY_RTOL * max(1.0, float(np.max(np.abs(u))))
-        return bool(np.all(u >= lo - slack) and np.all(u <= hi + slack))
-    u = allocate(tau, layout, method="exact", weights=weights, bounds=(lo, hi))
-    miss = np.max(np.abs(layout.matrix() @ u - tau))
-    return bool(miss <= FEASIBILITY_RTOL * max(1.0, float(np.max(np.abs(tau)))))
+    margin = _margin(margin)
+    if failed is not None:
+        failed = count("failed", failed, 0, len(thrusters) - 1)
+    plant = Vehicle(vehicle)
+    tau = holding_force(plant, speed, direction)
+    lo, hi = _box(thrusters, failed, margin)
+    dead = np.arange(len(thrusters)) == failed
+    u = steady_thrusts(thrusters, tau, lo, hi, allocation, weights, dead)
+    if u is None:
+        raise ParameterError(f"speed = {speed!r} m/s is invalid toward {direction:g} deg: the thrusters cannot hold it "
+                             f"(allocation {allocation!r}, margin {margin:g}"
+                             + ("" if failed is None else f", thruster {failed} failed")
+                             + "; hauv.capability gives the strongest current held)")
+    command, amps, watts = _electric(thrusters, u)
+    return HoldingPower(speed=speed, direction_deg=direction, force=tau, thrust=u, command=command, current_a=amps,
+                        thruster_power_w=watts, power_w=_total_power(thrusters, watts), allocation=allocation,
+                        margin=margin, failed=failed)
+
+
+def _margin(margin) -> float:
+    margin = real("margin", margin)
+    if not 0.0 <= margin < 1.0:
+        raise ParameterError(f"margin = {margin!r} is invalid: must be a fraction in [0, 1)")
+    return margin
 
 
 def _largest_speed(holds, max_speed: float, tolerance: float, scan: int) -> float:
@@ -229,9 +347,7 @@ def capability(
     directions = check_directions(directions_deg)
     choice("method", method, METHODS)
     choice("allocation", allocation, ALLOCATIONS)
-    margin = real("margin", margin)
-    if not 0.0 <= margin < 1.0:
-        raise ParameterError(f"margin = {margin!r} is invalid: must be a fraction in [0, 1)")
+    margin = _margin(margin)
     max_speed = real("max_speed", max_speed)
     if not (0.0 < max_speed <= 100.0):
         raise ParameterError(f"max_speed = {max_speed!r} is invalid: must be in (0, 100] m/s")
@@ -260,14 +376,14 @@ def capability(
         if given:
             raise ParameterError(f"{given[0]} = {simulate_only[given[0]]!r} is invalid with method='static': "
                                  f"{', '.join(given)} belong to method='simulate'")
-        holds_at = _static_probe(vehicle, thrusters, allocation, margin, weights)
+        holds_at, power_at = _static_probe(vehicle, thrusters, allocation, margin, weights)
         options, law, template = {}, None, None
         scan = 64
     else:
         defaults = dict(runs=100, radius=1.0, duration=60.0, dt=0.01, uncertainty=0.35, seed=0)
         chosen = {k: (defaults[k] if simulate_only[k] is None else simulate_only[k]) for k in defaults}
-        holds_at, options, law, template = _simulated_probe(vehicle, thrusters, allocation, margin, weights,
-                                                            controller, current=current, threads=threads, **chosen)
+        holds_at, power_at, options, law, template = _simulated_probe(
+            vehicle, thrusters, allocation, margin, weights, controller, current=current, threads=threads, **chosen)
         scan = 8
 
     configurations = [None, *failures]
@@ -276,26 +392,30 @@ def capability(
         tqdm = require("tqdm.auto", "a progress bar (progress=True)").tqdm
 
         bar = tqdm(total=len(configurations) * len(directions), unit="direction", desc=f"capability {method}")
-    speeds = {}
+    speeds, powers = {}, {}
     try:
         for fail in configurations:
-            row = []
+            row, watts = [], []
             for d in directions:
                 row.append(_largest_speed(lambda v: holds_at(v, float(d), fail), max_speed, tolerance, scan))
+                # What holding that current costs; nothing where no current is held.
+                held = thrusters.has_curves and row[-1] > 0.0
+                watts.append(power_at(row[-1], float(d), fail) if held else math.nan)
                 if bar:
                     bar.update()
-            speeds[fail] = np.array(row)
+            speeds[fail], powers[fail] = np.array(row), np.array(watts)
     finally:
         if bar:
             bar.close()
     failed_rows = np.full((len(thrusters), len(directions)), np.nan)
+    failed_power = np.full((len(thrusters), len(directions)), np.nan)
     for i in failures:
-        failed_rows[i] = speeds[i]
+        failed_rows[i], failed_power[i] = speeds[i], powers[i]
     return Capability(directions_deg=directions, speed=speeds[None], speed_failed=failed_rows, method=method,
                       allocation=allocation, margin=margin, max_speed=max_speed, tolerance=tolerance,
                       vehicle=vehicle, thrusters=thrusters, options=options,
                       weights=None if weights is None else np.asarray(weights, dtype=float), controller=law,
-                      current=template)
+                      current=template, power_w=powers[None], power_failed_w=failed_power)
 
 
 def _static_probe(vehicle, thrusters, allocation, margin, weights):
@@ -307,7 +427,14 @@ def _static_probe(vehicle, thrusters, allocation, margin, weights):
         dead = np.arange(len(thrusters)) == fail
         return can_deliver(thrusters, holding_force(plant, v, d), lo, hi, allocation, weights, dead)
 
-    return holds_at
+    def power_at(v: float, d: float, fail: Optional[int]) -> float:
+        """The power of holding v toward d (a current holds_at found held), W."""
+        lo, hi = boxes[fail]
+        dead = np.arange(len(thrusters)) == fail
+        u = steady_thrusts(thrusters, holding_force(plant, v, d), lo, hi, allocation, weights, dead)
+        return _total_power(thrusters, _electric(thrusters, u)[2])
+
+    return holds_at, power_at
 
 
 def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller, runs, radius, duration, dt,
@@ -321,6 +448,9 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
         raise ParameterError(f"radius = {radius!r} is invalid: must be finite and > 0 m")
     template = Current.gauss_markov() if current is None else instance(
         "current", current, (Current, MeasuredCurrent), "a hauv.Current or a hauv.MeasuredCurrent")
+    if margin and thrusters.has_curves:
+        raise ParameterError(f"margin = {margin!r} is invalid with method='simulate' and thrusters with curves: a "
+                             "curve sets its thruster's limits, which a margin cannot derate in the time domain")
     if margin:
         # The margin derates every thruster in the time domain too.
         keep = 1.0 - margin
@@ -330,6 +460,10 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
                     current=template, uncertainty=uncertainty, vehicle=vehicle, thrusters=thrusters)
     if isinstance(template, MeasuredCurrent):
         template.scaled(1.0, 0.0, over=base.duration)  # refused here, before any probe, if it cannot be scaled
+
+    # Each holding probe's median mean power (energy_wh x 3600 / duration over its completed
+    # runs), W, for power_at: the held speed is always one that was probed.
+    held_power: dict = {}
 
     def holds_at(v: float, d: float, fail: Optional[int]) -> bool:
         if isinstance(template, MeasuredCurrent):
@@ -345,11 +479,18 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
         # A run that diverged (or whose law failed) holds nothing: the largest double, not inf,
         # so that the percentile's interpolation never meets inf * 0.
         err = np.where(res.completed, res.metrics["max_position_error_m"], np.finfo(float).max)
-        return bool(np.percentile(err, 95) <= radius)
+        holds = bool(np.percentile(err, 95) <= radius)
+        if holds and "energy_wh" in res.metrics:
+            held_power[(v, d, fail)] = float(np.median(res.metrics["energy_wh"][res.completed]) * 3600.0 / base.duration)
+        return holds
+
+    def power_at(v: float, d: float, fail: Optional[int]) -> float:
+        return held_power.get((v, d, fail), math.nan)
 
     options = {"runs": runs, "radius_m": radius, "duration_s": base.duration, "dt_s": base.dt,
                "uncertainty": base.uncertainty, "seed": seed, "controller": type(controller).__name__}
-    return holds_at, options, controller, template
+    return holds_at, power_at, options, controller, template
 
 
-__all__ = ["Capability", "capability", "holding_force", "can_deliver", "clip_thrusts", "METHODS"]
+__all__ = ["Capability", "HoldingPower", "capability", "holding_force", "holding_power", "can_deliver",
+           "clip_thrusts", "steady_thrusts", "METHODS"]

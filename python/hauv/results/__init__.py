@@ -3,7 +3,7 @@ their tables, a `.plot(...)` that calls into hauv.plotting, and `.save(path)`; `
 reads any of them back."""
 
 from ..io import read_result
-from .capability import Capability
+from .capability import Capability, HoldingPower
 from .montecarlo import Comparison, MonteCarloResult
 from .recovery import Recovery
 from .run import Run
@@ -53,4 +53,4 @@ def load(path):
     return _BY_KIND[stored.kind]._from(stored)
 
 
-__all__ = ["Capability", "Comparison", "MonteCarloResult", "Run", "load"]
+__all__ = ["Capability", "Comparison", "HoldingPower", "MonteCarloResult", "Run", "load"]

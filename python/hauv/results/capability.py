@@ -1,4 +1,5 @@
-"""The result of a capability study: `Capability`, its DNV-ST-0111 numbers, table and figure."""
+"""The result of a capability study: `Capability`, its DNV-ST-0111 numbers, table and figure;
+`HoldingPower`, what holding station in one current costs."""
 
 from __future__ import annotations
 
@@ -25,6 +26,52 @@ KIND = "hauv.Capability"
 
 # DNV-ST-0111's capability numbers: A and C look within this of the bow.
 BOW_SECTOR_DEG = 30.0
+#: Hours in the energy per hour: a mean power of P W for this long draws P Wh.
+_HOURS = 1.0
+
+
+def _per_hour(power_w):
+    """The energy, Wh, that a mean power of `power_w` W draws in one hour."""
+    return power_w * _HOURS
+
+
+@dataclass(frozen=True)
+class HoldingPower:
+    """What holding station in a steady current costs (`hauv.holding_power`): the holding
+    force, how the thrusters share it in steady state, and the electrical power they draw.
+
+    `speed` (m/s) and `direction_deg` (toward, from the bow to starboard) are the current's;
+    `force` (3,) the holding force [X N, Y N, N N m]; per thruster (N,): `thrust` (N along
+    its direction), `command` (the ESC's, in [-1, 1]), `current_a` (A) and
+    `thruster_power_w` (W), NaN for a thruster without a `hauv.ThrusterCurve` (its thrust
+    is still given); `power_w` the power of the thrusters with curves together (NaN where
+    none has one); `allocation`, `margin` and `failed` as asked.
+
+    Examples
+    --------
+    >>> import hauv
+    >>> rov = hauv.ThrusterLayout.bluerov2_heavy(curve=hauv.ThrusterCurve.t200(16.0))
+    >>> hold = hauv.holding_power(hauv.VehicleParams.bluerov2_heavy(), rov, 0.3, 90.0)
+    >>> hold.thrust.shape, bool(hold.power_w > 0)
+    ((4,), True)
+    """
+
+    speed: float
+    direction_deg: float
+    force: np.ndarray
+    thrust: np.ndarray
+    command: np.ndarray
+    current_a: np.ndarray
+    thruster_power_w: np.ndarray
+    power_w: float
+    allocation: str = "exact"
+    margin: float = 0.0
+    failed: Optional[int] = None
+
+    @property
+    def energy_wh_per_hour(self) -> float:
+        """The energy holding station for one hour draws, Wh: `power_w` x 1 h."""
+        return _per_hour(self.power_w)
 
 
 @dataclass(frozen=True)
@@ -35,6 +82,14 @@ class Capability:
     (K,) the least over the computed failures. Speeds in m/s; a value equal to `max_speed`
     means "at least this". With method "simulate", `controller` and `current` are the law and
     the current statistics it ran (and `options` its other settings).
+
+    Where the thrusters have curves (`hauv.ThrusterCurve`), `power_w` (K,) is the electrical
+    power it costs to hold each direction's envelope speed, W, and `power_failed_w` (N, K)
+    the same with thruster i dead; `energy_wh_per_hour` (K,) is `power_w` x 1 h, Wh.
+    Static: the thrusters' steady thrusts through their curves (`hauv.holding_power`);
+    simulate: the median over the completed runs at the held speed of each run's
+    energy_wh x 3600 / duration. NaN without curves, where no current is held (speed 0) or
+    where the failure was not computed.
 
     Examples
     --------
@@ -58,6 +113,21 @@ class Capability:
     weights: Optional[np.ndarray] = None
     controller: Optional[Law] = None
     current: Optional[Union[Current, MeasuredCurrent]] = None
+    power_w: Optional[np.ndarray] = None
+    power_failed_w: Optional[np.ndarray] = None
+
+    def __post_init__(self):
+        # None: not computed (an envelope made before the power was), NaN throughout.
+        if self.power_w is None:
+            object.__setattr__(self, "power_w", np.full(np.shape(self.speed), np.nan))
+        if self.power_failed_w is None:
+            object.__setattr__(self, "power_failed_w", np.full(np.shape(self.speed_failed), np.nan))
+
+    @property
+    def energy_wh_per_hour(self) -> np.ndarray:
+        """The energy holding each direction's envelope speed for one hour draws, Wh:
+        `power_w` x 1 h (NaN where `power_w` is)."""
+        return _per_hour(self.power_w)
 
     @property
     def worst_failure(self) -> np.ndarray:
@@ -93,7 +163,9 @@ class Capability:
                 f"[{self.method}, {self.allocation}, margin {self.margin:g}{failures}]")
 
     def to_pandas(self):
-        """One row per direction: intact, each thruster failed, worst failure (m/s)."""
+        """One row per direction: intact, each thruster failed, worst failure (m/s); where
+        the thrusters have curves, also the holding power intact (W), its energy per hour
+        (Wh) and the holding power with each thruster failed (W)."""
         pd = require("pandas", "to_pandas")
 
         return pd.DataFrame(self._columns(), index=pd.Index(self.directions_deg, name="direction_deg"))
@@ -106,6 +178,8 @@ class Capability:
             "numbers_mps": self.numbers, "directions_deg": self.directions_deg.tolist(),
             "speed_mps": self.speed.tolist(), "speed_failed_mps": self.speed_failed.tolist(),
             "worst_failure_mps": self.worst_failure.tolist(),
+            **({"power_w": self.power_w.tolist(), "energy_wh_per_hour": self.energy_wh_per_hour.tolist(),
+                "power_failed_w": self.power_failed_w.tolist()} if self.thrusters.has_curves else {}),
         }
 
     @documented("Capability")
@@ -133,10 +207,15 @@ class Capability:
 
     def _columns(self) -> dict:
         """The envelope's table as arrays: intact, each thruster failed (NaN where not
-        computed), worst failure, m/s, one entry per direction."""
+        computed), worst failure, m/s, one entry per direction; with curves, the holding
+        power intact (W), its energy per hour (Wh) and with each thruster failed (W)."""
         cols = {"speed_mps": self.speed}
         cols.update({f"speed_failed_{i}_mps": row for i, row in enumerate(self.speed_failed)})
         cols["worst_failure_mps"] = self.worst_failure
+        if self.thrusters.has_curves:
+            cols["power_w"] = self.power_w
+            cols["energy_wh_per_hour"] = self.energy_wh_per_hour
+            cols.update({f"power_failed_{i}_w": row for i, row in enumerate(self.power_failed_w)})
         return cols
 
     @classmethod
@@ -161,9 +240,14 @@ class Capability:
         options = stored.value("options", dict, "a table", where=s)
         n = stored.rows
         simulated = method == "simulate"
+        k = len(scenario.thrusters)
+        # A file without the power columns (no curves, or written before they were) reads as NaN.
+        powered = "power_w" in stored.names
         return cls(directions_deg=stored.column("direction_deg", n), speed=stored.column("speed_mps", n),
-                   speed_failed=np.array([stored.column(f"speed_failed_{i}_mps", n)
-                                          for i in range(len(scenario.thrusters))]).reshape(-1, n),
+                   speed_failed=np.array([stored.column(f"speed_failed_{i}_mps", n) for i in range(k)]).reshape(-1, n),
+                   power_w=stored.column("power_w", n) if powered else None,
+                   power_failed_w=np.array([stored.column(f"power_failed_{i}_w", n)
+                                            for i in range(k)]).reshape(-1, n) if powered else None,
                    method=method, allocation=given["allocation"], vehicle=scenario.vehicle,
                    thrusters=scenario.thrusters, options=options, weights=given["weights"],
                    controller=stored.controller() if simulated else None,
