@@ -1231,6 +1231,52 @@ def capability_args(draw):
             "progress": False}
 
 
+def check_holding_power(hold, kw, caught) -> None:
+    """What holding station costs: thrusts within the box that give the holding force, the
+    power of the thrusters with curves (NaN without any), and the direction an angle."""
+    assert isinstance(hold, hauv.HoldingPower)
+    lay, n = kw["thrusters"], len(kw["thrusters"])
+    assert hold.thrust.shape == hold.command.shape == hold.thruster_power_w.shape == (n,)
+    assert finite(hold.force) and finite(hold.thrust)
+    assert np.allclose(lay.matrix() @ hold.thrust, hold.force, rtol=1e-6, atol=1e-6), "thrusts miss the force"
+    keep = 1.0 - float(kw["margin"])
+    slack = 1e-6 * max(1.0, float(np.max(np.abs(hold.thrust))))
+    assert np.all(hold.thrust <= keep * lay.forward_max + slack) and np.all(hold.thrust >= -keep * lay.reverse_max - slack)
+    if kw["failed"] is not None:
+        assert hold.thrust[int(kw["failed"])] == 0.0
+    curved = np.array([t.curve is not None for t in lay.thrusters])
+    assert np.all(np.isnan(hold.thruster_power_w[~curved])) and np.all(hold.thruster_power_w[curved] >= 0.0)
+    assert (math.isnan(hold.power_w) and not curved.any()) or hold.power_w >= 0.0
+    assert hold.energy_wh_per_hour == hold.power_w or math.isnan(hold.power_w)
+    d = float(kw["direction_deg"])
+    if abs(d) >= 360.0:
+        ref = hauv.holding_power(**{**kw, "direction_deg": reduced(d)})
+        assert np.allclose(hold.force, ref.force, rtol=1e-6, atol=1e-6), f"{d} deg and {reduced(d)} deg differ"
+
+
+T200_LAYOUTS = [hauv.ThrusterLayout.bluerov2_heavy(curve=hauv.ThrusterCurve.t200(14.8)),
+                hauv.ThrusterLayout.from_thrusters(
+                    [hauv.Thruster(0.3, 0.0, 90.0), hauv.Thruster(-0.3, 0.0, 90.0, curve=hauv.ThrusterCurve.t200(12.0)),
+                     hauv.Thruster(0.0, 0.1, 0.0, curve=hauv.ThrusterCurve.t200(20.0).mirrored())])]
+
+
+@st.composite
+def holding_power_args(draw):
+    layout = draw(st.sampled_from(LAYOUTS + T200_LAYOUTS))
+    n = len(layout)
+    # Slow currents, every thruster: what every layout here holds.
+    return {"vehicle": draw(st.sampled_from(VEHICLES)), "thrusters": layout, "speed": draw(fl(0, 0.05)),
+            "direction_deg": draw(fl(-720, 720)), "allocation": draw(st.sampled_from(["exact", "clip"])),
+            "margin": draw(fl(0, 0.3)), "failed": None, "weights": draw(st.none() | vec_of(fl(0.5, 2), n))}
+
+
+def holding_power_kinds(kw):
+    n = len(kw["thrusters"]) if isinstance(kw.get("thrusters"), hauv.ThrusterLayout) else 4
+    return {"vehicle": INST(hauv.VehicleParams), "thrusters": INST(hauv.ThrusterLayout), "speed": REAL,
+            "direction_deg": REAL, "allocation": K("choice", choices=("exact", "clip")), "margin": REAL,
+            "failed": INT(0, n - 1, optional=True), "weights": VEC(n, optional=True)}
+
+
 def _replace_args(t):
     """A valid Scenario.replace call: one field (thrusters and faults together) from another
     scenario. A failure must come before the run ends, so faults that a shorter duration
@@ -1258,6 +1304,12 @@ ENTRIES: dict[str, Entry] = {
                         aliases={"thrusters": ("weights", "failed"), "max_speed": ("tolerance",),
                                  "tolerance": ("max_speed",)},
                         skip=expensive_capability),
+    # A current the thrusters cannot hold is refused naming the speed (and what else it was asked with).
+    "holding_power": Entry(lambda kw: hauv.holding_power(**kw), holding_power_args(), holding_power_kinds,
+                           check_holding_power,
+                           aliases={name: ("speed",) for name in ("vehicle", "margin", "failed", "weights", "allocation",
+                                                                  "direction_deg", "thrusters")}
+                           | {"thrusters": ("speed", "weights")}),
     "VehicleParams": Entry(lambda kw: hauv.VehicleParams(**kw), vehicle_param_args(),
                            _lift({n: REAL for n in hauv.PARAM_NAMES}), check_vehicle_params,
                            aliases={n: ("mass matrix",) for n in hauv.PARAM_NAMES}),

@@ -38,6 +38,8 @@ ALLOCATIONS = ("exact", "clip")
 FEASIBILITY_RTOL = 1e-9
 # More directions than this is a typo (0.1 deg steps give 3600).
 MAX_DIRECTIONS = 3600
+# The strongest current asked about, m/s (max_speed, holding_power's speed).
+MAX_SPEED = 100.0
 
 
 def holding_force(vehicle: Vehicle, speed: float, direction_deg: float) -> np.ndarray:
@@ -158,7 +160,7 @@ def holding_power(vehicle: VehicleParams, thrusters: ThrusterLayout, speed: floa
     thrusters : hauv.ThrusterLayout
         Its thrusters; those with curves count (a layout without any gives NaN power).
     speed : float
-        The current's speed, m/s, finite and >= 0.
+        The current's speed, m/s, in [0, 100].
     direction_deg : float
         Where the current flows toward, relative to the bow, toward starboard, deg.
     allocation : {"exact", "clip"}, default "exact"
@@ -195,6 +197,8 @@ def holding_power(vehicle: VehicleParams, thrusters: ThrusterLayout, speed: floa
     vehicle = instance("vehicle", vehicle, VehicleParams, "a hauv.VehicleParams")
     thrusters = instance("thrusters", thrusters, ThrusterLayout, "a hauv.ThrusterLayout")
     speed = real("speed", speed)
+    if not 0.0 <= speed <= MAX_SPEED:
+        raise ParameterError(f"speed = {speed!r} is invalid: must be in [0, {MAX_SPEED:g}] m/s")
     direction = real("direction_deg", direction_deg)
     choice("allocation", allocation, ALLOCATIONS)
     margin = _margin(margin)
@@ -349,8 +353,8 @@ def capability(
     choice("allocation", allocation, ALLOCATIONS)
     margin = _margin(margin)
     max_speed = real("max_speed", max_speed)
-    if not (0.0 < max_speed <= 100.0):
-        raise ParameterError(f"max_speed = {max_speed!r} is invalid: must be in (0, 100] m/s")
+    if not (0.0 < max_speed <= MAX_SPEED):
+        raise ParameterError(f"max_speed = {max_speed!r} is invalid: must be in (0, {MAX_SPEED:g}] m/s")
     default_tol = 1e-4 if method == "static" else 0.01
     tolerance = default_tol if tolerance is None else real("tolerance", tolerance)
     if not (1e-9 <= tolerance <= max_speed / 2):
