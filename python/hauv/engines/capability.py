@@ -436,6 +436,7 @@ def _static_probe(vehicle, thrusters, allocation, margin, weights):
         lo, hi = boxes[fail]
         dead = np.arange(len(thrusters)) == fail
         u = steady_thrusts(thrusters, holding_force(plant, v, d), lo, hi, allocation, weights, dead)
+        assert u is not None, "power_at is asked only at a speed that holds"
         return _total_power(thrusters, _electric(thrusters, u)[2])
 
     return holds_at, power_at
@@ -485,7 +486,8 @@ def _simulated_probe(vehicle, thrusters, allocation, margin, weights, controller
         err = np.where(res.completed, res.metrics["max_position_error_m"], np.finfo(float).max)
         holds = bool(np.percentile(err, 95) <= radius)
         if holds and "energy_wh" in res.metrics:
-            held_power[(v, d, fail)] = float(np.median(res.metrics["energy_wh"][res.completed]) * 3600.0 / base.duration)
+            per_run = res.metrics["energy_wh"][res.completed] * 3600.0 / base.duration
+            held_power[(v, d, fail)] = float(np.median(per_run))
         return holds
 
     def power_at(v: float, d: float, fail: Optional[int]) -> float:

@@ -113,14 +113,14 @@ class Capability:
     weights: Optional[np.ndarray] = None
     controller: Optional[Law] = None
     current: Optional[Union[Current, MeasuredCurrent]] = None
-    power_w: Optional[np.ndarray] = None
-    power_failed_w: Optional[np.ndarray] = None
+    power_w: np.ndarray = field(default_factory=lambda: np.empty(0))
+    power_failed_w: np.ndarray = field(default_factory=lambda: np.empty(0))
 
     def __post_init__(self):
-        # None: not computed (an envelope made before the power was), NaN throughout.
-        if self.power_w is None:
+        # Not given (empty): not computed, as in a file written before the power was: NaN.
+        if np.size(self.power_w) == 0:
             object.__setattr__(self, "power_w", np.full(np.shape(self.speed), np.nan))
-        if self.power_failed_w is None:
+        if np.size(self.power_failed_w) == 0:
             object.__setattr__(self, "power_failed_w", np.full(np.shape(self.speed_failed), np.nan))
 
     @property
@@ -245,9 +245,9 @@ class Capability:
         powered = "power_w" in stored.names
         return cls(directions_deg=stored.column("direction_deg", n), speed=stored.column("speed_mps", n),
                    speed_failed=np.array([stored.column(f"speed_failed_{i}_mps", n) for i in range(k)]).reshape(-1, n),
-                   power_w=stored.column("power_w", n) if powered else None,
+                   power_w=stored.column("power_w", n) if powered else np.empty(0),
                    power_failed_w=np.array([stored.column(f"power_failed_{i}_w", n)
-                                            for i in range(k)]).reshape(-1, n) if powered else None,
+                                            for i in range(k)]).reshape(-1, n) if powered else np.empty(0),
                    method=method, allocation=given["allocation"], vehicle=scenario.vehicle,
                    thrusters=scenario.thrusters, options=options, weights=given["weights"],
                    controller=stored.controller() if simulated else None,
