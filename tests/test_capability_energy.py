@@ -264,3 +264,29 @@ def test_simulate_refuses_a_margin_it_cannot_apply_to_curves():
     with pytest.raises(ValueError, match="margin") as info:
         hauv.capability(ROV, T200_16, [0.0], method="simulate", margin=0.1, runs=2, duration=1.0, failed=None)
     assert isinstance(info.value, hauv.HauvError)
+
+
+def test_the_command_line_writes_the_power_of_a_vehicle_with_curves(tmp_path, capsys):
+    """`hauv capability` on a file whose thrusters have curves: the power in its table and
+    its JSON (which records each curve as the file names it)."""
+    import json
+
+    import pandas as pd
+
+    from hauv.cli import main
+
+    rows = "".join(f"[[thruster]]\nx = {x}\ny = {y}\nangle_deg = {a}\n"
+                   'curve = { preset = "t200", volts = 16.0, mirrored = true }\n' for x, y, a in BLUEROV2_GEOMETRY)
+    vehicle = tmp_path / "rov.toml"
+    vehicle.write_text('[vehicle]\npreset = "bluerov2_heavy"\n' + rows)
+    assert main(["capability", "--vehicle", str(vehicle), "--out", str(tmp_path / "o"), "--direction-step", "90",
+                 "--no-progress"]) == 0
+    lay = hauv.ThrusterLayout.from_thrusters(
+        hauv.Thruster(x, y, a, curve=hauv.ThrusterCurve.t200(16.0).mirrored()) for x, y, a in BLUEROV2_GEOMETRY)
+    exact = hauv.capability(ROV, lay, np.arange(0, 360, 90.0))
+    saved = json.loads((tmp_path / "o" / "capability.json").read_text())
+    assert saved["envelopes"]["exact"]["power_w"] == exact.power_w.tolist()
+    assert saved["thrusters"][0]["curve"] == {"preset": "t200", "volts": 16.0, "mirrored": True}
+    table = pd.read_csv(tmp_path / "o" / "capability.csv", index_col=[0, 1])
+    np.testing.assert_allclose(table.loc["exact", "energy_wh_per_hour"].to_numpy(), exact.energy_wh_per_hour,
+                               rtol=1e-15)

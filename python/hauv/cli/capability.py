@@ -79,7 +79,9 @@ def cmd_capability(args: argparse.Namespace) -> int:
     write_json(out / "capability.json", json_safe({
         "envelopes": {alloc: cap.to_dict() for alloc, cap in caps.items()},
         "vehicle": dataclasses.asdict(sc.vehicle),
-        "thrusters": [dataclasses.asdict(t) for t in sc.thrusters.thrusters],
+        # A curve as a scenario file writes it (a preset by name, or its table).
+        "thrusters": [{**dataclasses.asdict(t), "curve": None if t.curve is None else t.curve._file_table()}
+                      for t in sc.thrusters.thrusters],
         "source": args.vehicle or f"preset {args.preset}", "elapsed_s": elapsed, "hauv_version": __version__,
     }))
     figures = {"capability.png": plot_capability({next(iter(caps)): next(iter(caps.values()))})}
