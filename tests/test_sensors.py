@@ -282,7 +282,6 @@ def test_a_scenario_file_reads_sensors_and_an_estimator(tmp_path):
     (lambda: hauv.Scenario(sensors=Sensors(position=Sensor(rate_hz=500.0)), estimator=Estimator.ekf()),
      ValueError, "rate_hz"),
     (lambda: hauv.Scenario(estimator="ekf"), TypeError, "estimator"),
-    (lambda: hauv.Plant(hauv.Scenario(sensors=Sensors(), estimator=Estimator.ekf()), vehicles=2), ValueError, "sensors"),
 ])
 def test_bad_input_is_refused_by_name(make, error, words):
     with pytest.raises(error, match=words) as info:
@@ -357,3 +356,31 @@ def test_a_failure_with_sensors_reports_both_the_wrench_and_the_estimation_and_k
     back = hauv.load(mc.save(tmp_path / "both.parquet"))
     for name in (*hauv.WRENCH_METRIC_NAMES, *hauv.ESTIMATION_METRIC_NAMES):
         assert np.array_equal(back.metrics[name], mc.metrics[name]) and np.isfinite(mc.metrics[name]).all()
+
+
+@pytest.mark.parametrize("estimator", [Estimator.ekf(), Estimator.passive()], ids=["ekf", "passive"])
+def test_a_plant_with_sensors_stepped_on_its_estimate_is_simulates_run(estimator):
+    # The kit with a current meter (so the law is given a measured current), and a failure
+    # the residual detector learns of: each vehicle stepped with the SMC's force on what the
+    # plant says a law is given follows simulate's run to the bit, as does a rollout.
+    kit = Sensors(current=Sensor(rate_hz=2.0, sigma=0.02), current_known=False)
+    sc = hauv.Scenario(duration=3.0, sensors=kit, estimator=estimator,
+                       faults=(hauv.ThrusterFault(1, at=1.0, kind="drive_off", value=0.8, detection="residual"),))
+    law = hauv.SlidingMode()
+    plant = hauv.Plant(sc, vehicles=3, seed=4, threads=2)
+    runs = [hauv.simulate(sc, law, seed=hauv.run_seed(4, i)) for i in range(3)]
+    for k in range(sc.steps):
+        for i, run in enumerate(runs):
+            np.testing.assert_array_equal(plant.estimate[i], run.estimate[k])
+            np.testing.assert_array_equal(plant.measurement[i], run.measurement[k])
+        plant.step(law.force(plant.estimate, target=sc.target, current=plant.current_given))
+        for i, run in enumerate(runs):
+            np.testing.assert_array_equal(plant.state[i], run.state[k + 1])
+    # The current given is the measured one: not the truth.
+    assert not np.array_equal(plant.current_given, plant.current)
+    plant.reset()
+    out = plant.rollout(sc.steps, law)
+    for i, run in enumerate(runs):
+        np.testing.assert_array_equal(out.state[:, i], run.state)
+    plain = hauv.Plant(hauv.Scenario(duration=1.0), vehicles=2)
+    assert plain.estimate is None and plain.measurement is None and plain.current_given is None

@@ -20,6 +20,7 @@ use crate::control::{ControlStep, ControllerSpec};
 use crate::error::{HauvError, Result};
 use crate::lanes::{LaneKernel, Simd, Wide};
 use crate::simulation::{BatchLaw, ClosedLoop, Law, LawFailure, PackRun, Silent, StepInput};
+use crate::sensors::MEASURED;
 use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
 use std::cell::UnsafeCell;
 use std::ops::Range;
@@ -94,10 +95,21 @@ pub struct PlantBuffers {
     pub diverged: SharedBuf<bool>,
     /// The step it diverged at; -1 while it has not.
     pub diverged_at: SharedBuf<i64>,
+    /// Whether the scenario has sensors or an estimator (else the three below are empty).
+    pub sensing: bool,
+    /// What the estimator makes of the sensors at this step: the state a law is given (n x 6).
+    pub estimate: SharedBuf<f64>,
+    /// What the sensors gave at this step, `[x, y, psi, u, v, r, V_x, V_y]`, NaN where a
+    /// channel gave nothing (n x 8).
+    pub measurement: SharedBuf<f64>,
+    /// The current a law is given at this step: measured, or the true one where the
+    /// scenario says it is known, else zeros (n x 2).
+    pub current_given: SharedBuf<f64>,
 }
 
 impl PlantBuffers {
-    fn new(n: usize, thrusters: usize) -> Self {
+    fn new(n: usize, thrusters: usize, sensing: bool) -> Self {
+        let sensed = if sensing { n } else { 0 };
         Self {
             vehicles: n,
             thrusters,
@@ -109,6 +121,10 @@ impl PlantBuffers {
             thrust: SharedBuf::new(thrusters * n, 0.0),
             diverged: SharedBuf::new(n, false),
             diverged_at: SharedBuf::new(n, -1),
+            sensing,
+            estimate: SharedBuf::new(6 * sensed, 0.0),
+            measurement: SharedBuf::new(MEASURED * sensed, f64::NAN),
+            current_given: SharedBuf::new(2 * sensed, 0.0),
         }
     }
 
@@ -186,7 +202,7 @@ impl PlantRunner {
         let lanes = simd.lanes();
         let per = n.div_ceil(threads.max(1)).div_ceil(lanes) * lanes;
         let cl = Arc::new(cl);
-        let buffers = Arc::new(PlantBuffers::new(n, cl.scenario.thrusters.len()));
+        let buffers = Arc::new(PlantBuffers::new(n, cl.scenario.thrusters.len(), cl.estimation.is_some()));
         let mut workers = Vec::new();
         for start in (0..n).step_by(per) {
             let rows = start..(start + per).min(n);
@@ -433,6 +449,10 @@ struct RowViews<'b> {
     thrust: &'b mut [f64],
     diverged: &'b mut [bool],
     diverged_at: &'b mut [i64],
+    /// Empty without sensors.
+    estimate: &'b mut [f64],
+    measurement: &'b mut [f64],
+    current_given: &'b mut [f64],
 }
 
 impl<'b> RowViews<'b> {
@@ -453,8 +473,20 @@ impl<'b> RowViews<'b> {
                 thrust: PlantBuffers::rows(&b.thrust, rows, n),
                 diverged: PlantBuffers::rows(&b.diverged, rows, 1),
                 diverged_at: PlantBuffers::rows(&b.diverged_at, rows, 1),
+                estimate: PlantBuffers::rows(&b.estimate, &sensed(rows, b.sensing), 6),
+                measurement: PlantBuffers::rows(&b.measurement, &sensed(rows, b.sensing), MEASURED),
+                current_given: PlantBuffers::rows(&b.current_given, &sensed(rows, b.sensing), 2),
             }
         }
+    }
+}
+
+/// The rows of the sensed buffers: `rows`, or none without sensors (the buffers are empty).
+fn sensed(rows: &Range<usize>, sensing: bool) -> Range<usize> {
+    if sensing {
+        rows.clone()
+    } else {
+        0..0
     }
 }
 
@@ -506,17 +538,21 @@ fn add_slots<'a, const N: usize, const L: usize, T: Wide<L>>(
     for (r, s) in rows.chunks(L).zip(seeds.chunks(L)) {
         let (mut run, x) = PackRun::<N, L, T>::new(cl, crate::simulation::Runs::drawn(s), &mut Silent, 0);
         let vc = run.begin();
+        let given = sensed_current(&mut run, &x, &vc);
         let mut lanes = [0; L];
         lanes[..r.len()].copy_from_slice(r);
         let slot = Slot { run, x, vc, rows: lanes, owned: std::array::from_fn(|i| i < r.len()) };
         for i in 0..r.len() {
             let row = r[i] - v.first;
-            let dead = !slot.run.plant_ok[i];
+            let dead = !slot.run.plant_ok[i] || slot.run.blew_up[i];
             v.diverged[row] = dead;
             v.diverged_at[row] = if dead { 0 } else { -1 };
             v.thrust[row * slot.run.thrusters..(row + 1) * slot.run.thrusters].fill(0.0);
         }
         publish(&slot, v, true);
+        if let Some(given) = given {
+            publish_sensed(&slot, &given, v);
+        }
         slots.push(slot);
     }
 }
@@ -542,10 +578,14 @@ fn rows_to_lanes<const N: usize, const L: usize, T: Wide<L>, const D: usize>(
     SVector::from_fn(|j, _| T::from_array(cols[j]))
 }
 
-/// After a step: the commands the thrusters got, newly diverged vehicles, the next step's
-/// current (`begin`), and the rows published.
+/// After a step: the estimators move on (with sensors), the next step's current (`begin`)
+/// and what the sensors give then, the commands the thrusters got, newly diverged
+/// vehicles, and the rows published.
 #[inline(always)]
 fn after_step<const N: usize, const L: usize, T: Wide<L>>(s: &mut Slot<'_, N, L, T>, applied: &SVector<T, N>, v: &mut RowViews<'_>) {
+    s.run.predict(applied);
+    s.vc = s.run.begin();
+    let given = sensed_current(&mut s.run, &s.x, &s.vc);
     let u: [[f64; L]; N] = std::array::from_fn(|j| applied[j].to_array());
     let first = v.first;
     for i in 0..s.run.runs {
@@ -565,8 +605,45 @@ fn after_step<const N: usize, const L: usize, T: Wide<L>>(s: &mut Slot<'_, N, L,
             v.diverged_at[row] = s.run.steps[i] as i64;
         }
     }
-    s.vc = s.run.begin();
     publish(s, v, false);
+    if let Some(given) = given {
+        publish_sensed(s, &given, v);
+    }
+}
+
+/// The sensors and estimators at this step (with sensors): the current a law is given,
+/// lane by lane (plain loops: a closure may be compiled out of the width's copy).
+#[inline(always)]
+fn sensed_current<const N: usize, const L: usize, T: Wide<L>>(
+    run: &mut PackRun<'_, N, L, T>,
+    x: &Vector6<T>,
+    vc: &Vector2<T>,
+) -> Option<[[f64; L]; 2]> {
+    let (_, g) = run.sense(x, vc)?;
+    let mut out = [[0.0; L]; 2];
+    for j in 0..2 {
+        out[j] = g[j].to_array();
+    }
+    Some(out)
+}
+
+/// What a pack's sensors and estimators give at this step into its rows (not those of
+/// vehicles that diverged).
+#[inline(never)]
+#[cold]
+fn publish_sensed<const N: usize, const L: usize, T: Wide<L>>(s: &Slot<'_, N, L, T>, given: &[[f64; L]; 2], v: &mut RowViews<'_>) {
+    for i in 0..s.run.runs {
+        let row = s.rows[i] - v.first;
+        if !s.owned[i] || v.diverged[row] {
+            continue;
+        }
+        if let Some((estimate, measured, _)) = s.run.sensed(i) {
+            v.estimate[6 * row..6 * row + 6].copy_from_slice(&estimate);
+            v.measurement[MEASURED * row..MEASURED * (row + 1)].copy_from_slice(&measured);
+            v.current_given[2 * row] = given[0][i];
+            v.current_given[2 * row + 1] = given[1][i];
+        }
+    }
 }
 
 /// A pack's state, current and time into its rows (not those of vehicles that diverged:
@@ -622,6 +699,7 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
     // The layout's thrusters: the plant's buffers have this many columns, the kernel N slots.
     let n = cl.scenario.thrusters.len();
     let records = law.is_some();
+    let sensing = cl.estimation.is_some();
     let mut out = Rollout { rows: rows.clone(), ..Rollout::default() };
     if records {
         out.state.reserve((steps + 1) * m * 6);
@@ -657,9 +735,11 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
             RolloutLaw::Caller => {}
             RolloutLaw::Rows { spec, memory, states } => {
                 let nominal = cl.nominal.plant();
+                // With sensors the law sees the estimate and the current it is given.
+                let (seen, water) = if sensing { (&*v.estimate, &*v.current_given) } else { (&*v.state, &*v.current) };
                 for r in 0..m {
-                    states[r] = Vector6::from_column_slice(&v.state[6 * r..6 * r + 6]);
-                    let vc = Vector2::new(v.current[2 * r], v.current[2 * r + 1]);
+                    states[r] = Vector6::from_column_slice(&seen[6 * r..6 * r + 6]);
+                    let vc = Vector2::new(water[2 * r], water[2 * r + 1]);
                     let tau = spec.force_with(nominal, &memory[r], &states[r], &cl.scenario.target, &vc);
                     v.tau[3 * r..3 * r + 3].copy_from_slice(tau.as_slice());
                 }
@@ -670,7 +750,8 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
                 if factory.is_some_and(|f| f.cancelled()) {
                     answer = Err("interrupted".into());
                 } else if !failed.iter().all(|f| f.is_some()) {
-                    answer = l.force(t, v.state, &target, v.current, v.tau);
+                    let (seen, water) = if sensing { (&*v.estimate, &*v.current_given) } else { (&*v.state, &*v.current) };
+                    answer = l.force(t, seen, &target, water, v.tau);
                 }
             }
             RolloutLaw::Refused(message) => answer = Err(message.clone()),

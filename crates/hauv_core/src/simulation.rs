@@ -1035,6 +1035,12 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         Some((state, water))
     }
 
+    /// Lane i's estimate, measurement (NaN where no sample) and NEES at this step, when the
+    /// loop has sensors (after [`Self::sense`]).
+    pub(crate) fn sensed(&self, i: usize) -> Option<([f64; 6], [f64; crate::sensors::MEASURED], f64)> {
+        self.sensing.as_deref().map(|b| b.record(i))
+    }
+
     /// After [`Self::step`] with the thrusters' commands `thrust`: the estimators move on to
     /// the next step (when the loop has sensors).
     #[inline(always)]

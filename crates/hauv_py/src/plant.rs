@@ -37,15 +37,6 @@ impl PlantCore {
     #[new]
     fn new(py: Python<'_>, spec: spec::RunSpec, seeds: Vec<u64>, threads: usize) -> PyResult<Self> {
         let cl: ClosedLoop = spec::closed_loop(&spec)?;
-        if cl.estimation.is_some() {
-            // The plant hands its caller the true state; sensors in its loop are the caller's.
-            return Err(to_py(hauv_core::HauvError::Parameter {
-                name: "scenario.sensors",
-                value: "sensors or an estimator".into(),
-                allowed: "hauv.Plant gives its caller the true state: make the scenario with the default \
-                          hauv.Sensors.perfect() and no estimator (measure in your own loop)",
-            }));
-        }
         let runner = py.detach(|| PlantRunner::new(cl, &seeds, threads, Simd::current())).map_err(to_py)?;
         Ok(Self { runner: Mutex::new(runner) })
     }
@@ -66,6 +57,11 @@ impl PlantCore {
         out.set_item("thrust", view2(&b.thrust, n, k, &owner))?;
         out.set_item("diverged", view1(&b.diverged, &owner))?;
         out.set_item("diverged_at", view1(&b.diverged_at, &owner))?;
+        if b.sensing {
+            out.set_item("estimate", view2(&b.estimate, n, 6, &owner))?;
+            out.set_item("measurement", view2(&b.measurement, n, hauv_core::sensors::MEASURED, &owner))?;
+            out.set_item("current_given", view2(&b.current_given, n, 2, &owner))?;
+        }
         Ok(out)
     }
 

@@ -78,7 +78,13 @@ class Plant:
     `threads`; a law with memory (an integral) does so through `rollout`. Each `step` advances every vehicle by one control step
     (`scenario.dt`) in the Rust core, the vehicles split over `threads` worker threads.
 
-    `state`, `time`, `current`, `thrust`, `diverged` and `diverged_at` are read-only numpy
+    With sensors or an estimator in the scenario, each vehicle's sensors and estimator run
+    in the core as in `simulate` (each on its run's own streams): `estimate`, `measurement`
+    and `current_given` say what a law is given at this step; a law stepped on them (and
+    `rollout`, whose law sees them) follows the run of `simulate` to the bit.
+
+    `state`, `time`, `current`, `thrust`, `diverged` and `diverged_at` (and with sensors
+    `estimate`, `measurement` and `current_given`) are read-only numpy
     views of the core's own buffers, updated in place by every step (no copy per step):
     keep a reference, or copy them to keep a value. One plant may be stepped from several
     threads (the calls take turns); do not read its views while another thread steps it.
@@ -137,9 +143,11 @@ class Plant:
         self._core = _hauv.PlantCore(self._spec, self._run_seeds(self._seed), self._threads)
         views = self._core.views()
         self._tau_in, self._thrust_in = views["tau"], views["thrust_command"]
-        for name in ("state", "current", "time", "thrust", "diverged", "diverged_at"):
-            a = views[name]
-            a.flags.writeable = False
+        for name in ("state", "current", "time", "thrust", "diverged", "diverged_at", "estimate", "measurement",
+                     "current_given"):
+            a = views.get(name)  # the last three only with sensors
+            if a is not None:
+                a.flags.writeable = False
             setattr(self, "_" + name, a)
         self._reset_bookkeeping()
 
@@ -192,6 +200,27 @@ class Plant:
         """(n, 2) the true earth-frame current (vx, vy) m/s the next step is held at, a
         read-only view."""
         return self._current
+
+    @property
+    def estimate(self) -> Optional[np.ndarray]:
+        """(n, 6) what the scenario's estimator makes of its sensors at this step: the state a
+        law is given, as `Run.estimate` (a read-only view; None without sensors or an
+        estimator, where a law is given `state`)."""
+        return self._estimate
+
+    @property
+    def measurement(self) -> Optional[np.ndarray]:
+        """(n, 8) what the sensors gave at this step, `[x, y, psi, u, v, r, V_x, V_y]`, NaN
+        where a channel gave nothing, as `Run.measurement` (a read-only view; None without
+        sensors or an estimator)."""
+        return self._measurement
+
+    @property
+    def current_given(self) -> Optional[np.ndarray]:
+        """(n, 2) the current a law is given at this step: the measured one where the sensors
+        measure it, the true one where the scenario says it is known, zeros otherwise (a
+        read-only view; None without sensors or an estimator, where it is `current`)."""
+        return self._current_given
 
     @property
     def thrust(self) -> np.ndarray:
