@@ -40,6 +40,23 @@ def parser(doc: str, quick: str, json: bool = False) -> argparse.ArgumentParser:
     return ap
 
 
+def write_markdown(path: str, what: str, lines, version: bool = True) -> None:
+    """The performance page's table in `path`: a sentence naming the command that wrote it
+    (this script and its arguments), the date, the machine (and hauv's version, unless
+    `version` is False: a build has none yet) and `what` it measured, then `lines`."""
+    import time
+
+    machine = describe()
+    if version:
+        import hauv
+
+        machine += f"; hauv {hauv.__version__}"
+    command = " ".join([f"benches/{os.path.basename(sys.argv[0])}", *sys.argv[1:]])
+    with open(path, "w") as f:
+        f.write(f"Written by `python {command}` on {time.strftime('%Y-%m-%d')} ({machine}): {what}.\n\n"
+                + "\n".join(lines) + "\n")
+
+
 def describe() -> str:
     """The CPU model, its CPU count and the widest lane type it has (and a forced HAUV_SIMD)."""
     try:

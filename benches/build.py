@@ -23,7 +23,7 @@ import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
-from _machine import describe, parser  # noqa: E402
+from _machine import parser, write_markdown  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GOAL_S = 120.0
@@ -70,12 +70,9 @@ def main() -> int:
         print(f"{r[0].ljust(width)}  {r[1]:>6}  {r[2]:>9}  {r[3]}")
     if args.markdown:
         table = ["| | wall | goal | |", "|---|---:|---:|---|"] + [f"| {' | '.join(r)} |" for r in rows]
-        with open(args.markdown, "w") as f:
-            f.write(f"Written by `python benches/build.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
-                    f"({describe()}): `cargo build --release -p hauv_py` into an empty target directory, what "
-                    f"`pip install .` compiles, best of {args.repeat}"
-                    + (", the dev build of hauv_core (--quick)" if args.quick else "") + ".\n\n"
-                    + "\n".join(table) + "\n")
+        write_markdown(args.markdown, "`cargo build --release -p hauv_py` into an empty target directory, what "
+                       f"`pip install .` compiles, best of {args.repeat}"
+                       + (", the dev build of hauv_core (--quick)" if args.quick else ""), table, version=False)
     return 0
 
 

@@ -26,7 +26,7 @@ import time
 import hauv
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
-from _machine import describe, parser  # noqa: E402
+from _machine import parser, write_markdown  # noqa: E402
 
 # (the command as the goal states it, its arguments but --out, the goal in s)
 COMMANDS = (
@@ -70,11 +70,9 @@ def main() -> int:
         print(f"{shown.ljust(width)}  {best[shown]:5.2f} s   goal <= {goal:g} s   {verdict}")
         lines.append(f"| `{shown}` | {best[shown]:.2f} s | <= {goal:g} s | {verdict} |")
     if args.markdown:
-        with open(args.markdown, "w") as f:
-            f.write(f"Written by `python benches/cli.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
-                    f"({describe()}; hauv {hauv.__version__}): each command in a fresh interpreter "
-                    f"(`python -m hauv ...`), wall time to exit, best of {args.repeat} interleaved rounds"
-                    + (", short runs (--quick)" if args.quick else "") + ".\n\n" + "\n".join(lines) + "\n")
+        write_markdown(args.markdown, "each command in a fresh interpreter (`python -m hauv ...`), wall time to "
+                       f"exit, best of {args.repeat} interleaved rounds" + (", short runs (--quick)" if args.quick else ""),
+                       lines)
     return 0
 
 

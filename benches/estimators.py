@@ -15,7 +15,7 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
-from _machine import describe, parser  # noqa: E402
+from _machine import parser, write_markdown  # noqa: E402
 
 import hauv  # noqa: E402
 
@@ -44,10 +44,8 @@ def main() -> int:
         lines.append(f"| {name} | {s:.3f} | {steps / s / 1e6:.2f} | {s / ref:.1f} | {(s - ref) / steps * 1e6:.2f} us |")
     print("\n".join(lines))
     if args.markdown:
-        with open(args.markdown, "w") as f:
-            f.write(f"Written by `python benches/estimators.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
-                    f"({describe()}; hauv {hauv.__version__}): {runs} runs of {duration:g} s, exact allocation, "
-                    f"1 thread, best of {args.repeat} interleaved rounds.\n\n" + "\n".join(lines) + "\n")
+        write_markdown(args.markdown, f"{runs} runs of {duration:g} s, exact allocation, 1 thread, best of "
+                       f"{args.repeat} interleaved rounds", lines)
     return 0
 
 

@@ -29,7 +29,7 @@ import numpy as np
 import hauv
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
-from _machine import describe, parser  # noqa: E402
+from _machine import parser, write_markdown  # noqa: E402
 from hauv.testing import reference
 
 
@@ -87,11 +87,8 @@ def main() -> int:
         with open(args.json, "w") as f:
             json.dump({"duration": duration, "runs": runs, "repeat": args.repeat, "rows": rows}, f, indent=2)
     if args.markdown:
-        with open(args.markdown, "w") as f:
-            f.write(f"Written by `python benches/own_law.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
-                    f"({describe()}; hauv {hauv.__version__}): Scenario(duration={duration:g}), exact allocation, "
-                    f"best of {args.repeat} interleaved rounds. Mvs/s: million vehicle-steps per second.\n\n"
-                    + "\n".join(lines) + "\n")
+        write_markdown(args.markdown, f"Scenario(duration={duration:g}), exact allocation, best of {args.repeat} "
+                       "interleaved rounds. Mvs/s: million vehicle-steps per second", lines)
     return 0
 
 

@@ -29,7 +29,7 @@ import numpy as np
 import hauv
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
-from _machine import describe, parser  # noqa: E402
+from _machine import parser, write_markdown  # noqa: E402
 
 
 def kernel(sc, n, threads) -> float:
@@ -89,10 +89,8 @@ def main() -> int:
           f"best of {args.repeat}")
     print("\n".join(lines))
     if args.markdown:
-        with open(args.markdown, "w") as f:
-            f.write(f"Written by `python benches/plant.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
-                    f"({describe()}; hauv {hauv.__version__}): Scenario(duration={duration:g}), exact allocation, "
-                    f"best of {args.repeat} interleaved rounds.\n\n" + "\n".join(lines) + "\n")
+        write_markdown(args.markdown, f"Scenario(duration={duration:g}), exact allocation, best of {args.repeat} "
+                       "interleaved rounds", lines)
     return 0
 
 

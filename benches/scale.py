@@ -22,12 +22,11 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 
 import hauv
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # this folder: its shared helper
-from _machine import describe, in_child, parser  # noqa: E402
+from _machine import in_child, parser, write_markdown  # noqa: E402
 
 RUNS = 1_000_000
 WALL_GOAL_S, MEMORY_GOAL_MB, DASK_GOAL = 80.0, 300.0, 1.10
@@ -84,11 +83,9 @@ def main() -> int:
         table = ["| child process | wall | of which the sweep | peak memory |", "|---|---:|---:|---:|"]
         table += [f"| {' | '.join(r)} |" for r in rows]
         table += ["", "| goal | measured | goal | |", "|---|---:|---:|---|"] + [f"| {' | '.join(g)} |" for g in goals]
-        with open(args.markdown, "w") as f:
-            f.write(f"Written by `python benches/scale.py {' '.join(sys.argv[1:])}` on {time.strftime('%Y-%m-%d')} "
-                    f"({describe()}; hauv {hauv.__version__}): paper scenario of 30 s, clip allocation, SMC, each "
-                    "sweep in a child interpreter (start-up included), peak resident memory from "
-                    f"getrusage, best of {args.repeat}.\n\n" + "\n".join(table) + "\n")
+        write_markdown(args.markdown, "paper scenario of 30 s, clip allocation, SMC, each sweep in a child "
+                       "interpreter (start-up included), peak resident memory from getrusage, "
+                       f"best of {args.repeat}", table)
     return 0
 
 

@@ -28,10 +28,10 @@ def first_step_at(t: float, dt: float) -> int:
 def bound(at, dt, lag, delta, threshold_n, hold):
     """docs/model.md §6's bound on when a residual detector knows a failure that acts from
     `at` with a mismatch of at least `delta` N (one sign) between what the thruster is asked
-    and what it gives: at + dt (the step it acts) + T ln(delta / (delta - threshold)) + (H + 1) dt."""
+    and what it gives: at + T ln(delta / (delta - threshold)) + (H + 1) dt."""
     hold_steps = max(first_step_at(hold, dt), 1)
     rise = 0.0 if lag == 0.0 else lag * math.log(delta / (delta - threshold_n))
-    return at + dt + rise + (hold_steps + 1) * dt
+    return at + rise + (hold_steps + 1) * dt
 
 
 def _bluerov2(duration=12.0):
@@ -111,10 +111,10 @@ def test_a_failure_the_allocator_is_not_asked_to_see_stays_unseen():
     assert np.isnan(run.fault_known_at[0])
 
 
-def _mixture(**kw):
+def _mixture(known_after=(0.1, 0.6), **kw):
     return hauv.RandomFault(at=(1.0, 5.0), kind=("loss", "stuck", "drive_off", "intermittent"),
                             value={"stuck": (-1.0, 1.0), "drive_off": (0.5, 1.0), "intermittent": (0.5, 2.0)},
-                            known_after=(0.1, 0.6), **kw)
+                            known_after=known_after, **kw)
 
 
 def test_monte_carlo_draws_kind_value_and_delay_and_each_run_is_its_simulate():
@@ -150,7 +150,7 @@ def test_monte_carlo_draws_kind_value_and_delay_and_each_run_is_its_simulate():
 
 def test_a_drawn_failure_with_a_detector_is_bit_identical_on_any_thread_count():
     sc = hauv.Scenario(duration=6.0)
-    rf = _mixture(detection=hauv.ResidualDetector(threshold=0.05, hold=0.05))
+    rf = _mixture(known_after=None, detection=hauv.ResidualDetector(threshold=0.05, hold=0.05))
     one = hauv.monte_carlo(sc, runs=24, seed=2, random_fault=rf, threads=1, progress=False)
     two = hauv.monte_carlo(sc, runs=24, seed=2, random_fault=rf, threads=2, progress=False)
     for name in (*hauv.METRIC_NAMES, *hauv.WRENCH_METRIC_NAMES):
@@ -238,3 +238,72 @@ def test_detection_and_draws_are_checked_and_named():
     rf = _mixture()
     assert hash(rf) == hash(_mixture()) and rf == _mixture()
     assert rf.value_of("loss") is None and rf.value_of("intermittent") == (0.5, 2.0)
+
+
+def test_two_failures_of_one_thruster_are_each_learnt_of_when_they_act():
+    # Dead at 1 s (known 0.5 s later), stuck at 50 N from 3 s (residual): the first
+    # failure's residual is not taken for the second, learnt of after it acts, as the
+    # thruster then is.
+    sc = hauv.Scenario(duration=4.0)
+    faults = (hauv.ThrusterFault(1, at=1.0), hauv.ThrusterFault(1, at=3.0, kind="stuck", value=0.5,
+                                                                  detection="residual"))
+    run = hauv.simulate(sc.replace(faults=faults), seed=0)
+    assert run.fault_known_at[0] == 1.5 and 3.0 < run.fault_known_at[1] < 3.2
+    k = int(round(run.fault_known_at[1] / sc.dt))
+    np.testing.assert_array_equal(run.thrust[k:, 1], 50.0)
+    np.testing.assert_array_equal(run.thrust[151:300, 1], 0.0)
+
+
+def test_a_delay_beside_a_detector_is_refused_and_old_files_know_when():
+    with pytest.raises(ParameterError, match="^known_after"):
+        hauv.ThrusterFault(0, at=1.0, detection="residual", known_after=2.0)
+    with pytest.raises(HauvTypeError, match="^known_after"):
+        hauv.ThrusterFault(0, at=1.0, detection="residual", known_after="x")
+    with pytest.raises(ParameterError, match="^known_after"):
+        hauv.RandomFault(at=(0.0, 1.0), detection="residual", known_after=(0.1, 0.2))
+    with pytest.raises(HauvTypeError, match="detection"):
+        hauv.ThrusterFault(0, at=1.0, detection={"threshold": 0.2})
+    # A range of one number is that number; a loss's empty table is no value.
+    assert hauv.RandomFault(at=(0.0, 1.0), known_after=(0.5, 0.5)) == hauv.RandomFault(at=(0.0, 1.0))
+    assert hauv.RandomFault(at=(0.0, 1.0), value={}).value is None
+
+
+def test_the_failure_figure_says_what_was_drawn():
+    import matplotlib
+    matplotlib.use("Agg")
+    from hauv import plotting
+
+    res = hauv.monte_carlo(hauv.Scenario(duration=6.0), runs=8, seed=1, progress=False, random_fault=_mixture())
+    title = plotting.plot_error_vs_fault(res)._suptitle.get_text()
+    assert "stuck at -1 to 1 of full thrust" in title and "intermittent, period 0.5 to 2 s" in title
+    assert "known 0.1 to 0.6 s later" in title
+    res = hauv.monte_carlo(hauv.Scenario(duration=3.0), runs=4, seed=1, progress=False,
+                           random_fault=hauv.RandomFault(at=(0.5, 1.5), detection="residual"))
+    assert "known by residual detection" in plotting.plot_error_vs_fault(res)._suptitle.get_text()
+
+
+def test_files_from_before_the_draws_were_kept_know_when_the_allocator_learnt(tmp_path):
+    import json
+
+    import pyarrow.parquet as pq
+    from hauv.io.result_files import KEY
+
+    rf = hauv.RandomFault(at=(1.0, 3.0), known_after=0.3)
+    res = hauv.monte_carlo(hauv.Scenario(duration=4.0), runs=6, seed=2, random_fault=rf, progress=False)
+    path = res.save(tmp_path / "mc.parquet")
+    table = pq.read_table(path)
+    pq.write_table(table.drop_columns(["fault_kind", "fault_value", "fault_known_after_s", "fault_known_at_s"])
+                   .replace_schema_metadata(table.schema.metadata), path)
+    back = hauv.load(path)
+    np.testing.assert_array_equal(back.fault_known_at, res.fault_known_at)
+    assert set(back.fault_kind) == {"loss"} and np.isnan(back.fault_value).all()
+    # A run's file without fault_known_at: the kernel's rule, NaN for a fault never known.
+    sc = hauv.Scenario(duration=3.0, faults=(hauv.ThrusterFault(1, at=0.7, known_after=0.3),
+                                             hauv.ThrusterFault(2, at=1.0, known_after=None)))
+    run = hauv.simulate(sc, seed=1)
+    path = run.save(tmp_path / "run.parquet")
+    table = pq.read_table(path)
+    doc = json.loads(table.schema.metadata[KEY])
+    del doc["fault_known_at"]
+    pq.write_table(table.replace_schema_metadata({KEY: json.dumps(doc)}), path)
+    np.testing.assert_array_equal(hauv.load(path).fault_known_at, run.fault_known_at)

@@ -190,6 +190,11 @@ pub(crate) struct EstimationBank<'a> {
     steps: usize,
     /// The passive observer's gains per axis: K2, K3, K4 (x, y, psi).
     gains: [[f64; 3]; 3],
+    /// Each run's truth, true current and force at this step, row by row: made once, so
+    /// that a step allocates nothing.
+    truth_rows: Vec<[f64; 6]>,
+    current_rows: Vec<[f64; 2]>,
+    force_rows: Vec<[f64; 3]>,
 }
 
 impl<'a> EstimationBank<'a> {
@@ -249,7 +254,20 @@ impl<'a> EstimationBank<'a> {
         let mass = [m_plane, m_plane, m_yaw];
         let gains = [[3.0 * w; 3], mass.map(|mi| 3.0 * mi * w * w), mass.map(|mi| mi * w * w * w)];
         let n = runs.len();
-        Self { spec, nominal, dt, periods, runs, seen: vec![[0.0; 6]; n], current: vec![[0.0; 2]; n], steps: 0, gains }
+        Self {
+            spec,
+            nominal,
+            dt,
+            periods,
+            runs,
+            seen: vec![[0.0; 6]; n],
+            current: vec![[0.0; 2]; n],
+            steps: 0,
+            gains,
+            truth_rows: vec![[0.0; 6]; n],
+            current_rows: vec![[0.0; 2]; n],
+            force_rows: vec![[0.0; 3]; n],
+        }
     }
 
     /// [`Self::observe`] on a pack's lanes (component-major, as the kernel's registers hold
@@ -266,9 +284,13 @@ impl<'a> EstimationBank<'a> {
         handed: &mut [[f64; L]; 2],
     ) {
         let n = self.runs.len();
-        let truth: Vec<[f64; 6]> = (0..n).map(|i| std::array::from_fn(|r| truth[r][i])).collect();
-        let current: Vec<[f64; 2]> = (0..n).map(|i| std::array::from_fn(|r| vc[r][i])).collect();
-        self.observe(k, &truth, &current);
+        let (mut rows, mut water) = (std::mem::take(&mut self.truth_rows), std::mem::take(&mut self.current_rows));
+        for i in 0..n {
+            rows[i] = std::array::from_fn(|r| truth[r][i]);
+            water[i] = std::array::from_fn(|r| vc[r][i]);
+        }
+        self.observe(k, &rows, &water);
+        (self.truth_rows, self.current_rows) = (rows, water);
         for i in 0..L {
             let run = if i < n { i } else { 0 };
             for r in 0..6 {
@@ -293,13 +315,13 @@ impl<'a> EstimationBank<'a> {
         lo: &[[f64; L]; N],
         hi: &[[f64; L]; N],
     ) {
-        let forces: Vec<[f64; 3]> = (0..self.runs.len())
-            .map(|i| {
-                let asked = SVector::<f64, N>::from_fn(|j, _| u[j][i].max(lo[j][i]).min(hi[j][i]));
-                (t * asked).into()
-            })
-            .collect();
+        let mut forces = std::mem::take(&mut self.force_rows);
+        for (i, f) in forces.iter_mut().enumerate() {
+            let asked = SVector::<f64, N>::from_fn(|j, _| u[j][i].max(lo[j][i]).min(hi[j][i]));
+            *f = (t * asked).into();
+        }
         self.predict(k, &forces);
+        self.force_rows = forces;
     }
 
     /// Control step k: each run's sensors sample the truth (state and true current), its

@@ -121,8 +121,30 @@ impl Sensors {
         self.channels[q as usize].as_ref()
     }
 
+    /// Each channel's own checks; a rate beyond the control rate is named with its channel
+    /// (`sensors.position.rate_hz`), as a scenario gives it.
     pub fn validate(&self, dt: f64) -> Result<()> {
-        self.channels.iter().flatten().try_for_each(|c| c.validate(dt))
+        const RATES: [&str; 5] = [
+            "sensors.position.rate_hz",
+            "sensors.heading.rate_hz",
+            "sensors.velocity.rate_hz",
+            "sensors.yaw_rate.rate_hz",
+            "sensors.current.rate_hz",
+        ];
+        for (c, name) in self.channels.iter().zip(RATES) {
+            let Some(c) = c else { continue };
+            c.validate(dt).map_err(|e| match e {
+                HauvError::Parameter { name: "rate_hz", value, .. } if c.rate_hz.is_some_and(|r| r * dt > 1.0 + 1e-9) => {
+                    HauvError::Parameter {
+                        name,
+                        value: format!("{value} (the control rate 1/dt is {} Hz)", 1.0 / dt),
+                        allowed: "a sensor cannot sample faster than the control rate (give None for every step)",
+                    }
+                }
+                other => other,
+            })?;
+        }
+        Ok(())
     }
 
     /// Whether the state channels are all there (a law without an estimator reads them).

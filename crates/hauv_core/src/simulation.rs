@@ -526,7 +526,7 @@ impl ClosedLoop {
             }
             let vc = pack.begin();
             let tau = law.force(&pack.nominal, &memory, &x, &pack.target, &vc);
-            pack.step(&mut x, None, &vc, &tau, obs, |step| law.update(&mut memory, step));
+            pack.step(&mut x, &vc, &tau, obs, |step| law.update(&mut memory, step));
             if pack.done() {
                 break;
             }
@@ -597,7 +597,7 @@ impl ClosedLoop {
                 }
                 // Runs that are over (and spare lanes) get no force: only live rows are read.
                 let tau = io.scatter::<L, T>(p * L, pack.runs, &pack.alive);
-                let thrust = pack.step(x, seen[p].as_ref(), &vcs[p], &tau, obs, |_| {});
+                let thrust = pack.step(x, &vcs[p], &tau, obs, |_| {});
                 pack.predict(&thrust);
                 if remembers {
                     io.allocated::<N, L, T>(p * L, pack.runs, &pack.t_mat, &thrust);
@@ -1065,7 +1065,6 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     pub(crate) fn step(
         &mut self,
         x: &mut Vector6<T>,
-        seen: Option<&Vector6<T>>,
         vc: &Vector2<T>,
         tau: &Vector3<T>,
         obs: &mut dyn Observers,
@@ -1074,7 +1073,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         let method = self.cl.allocation.method;
         let (lo, hi) = self.bank.command_box();
         let thrust = self.alloc.allocate(tau, lo, hi, method);
-        self.apply(x, seen, vc, tau, thrust, method != AllocationMethod::Pinv, obs, after);
+        self.apply(x, vc, tau, thrust, method != AllocationMethod::Pinv, obs, after);
         thrust
     }
 
@@ -1095,7 +1094,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
                 (mat_vec(&self.t_mat, &thrust), thrust, true)
             }
         };
-        self.apply(x, None, vc, &tau, thrust, within_box, &mut Silent, |_| {});
+        self.apply(x, vc, &tau, thrust, within_box, &mut Silent, |_| {});
         thrust
     }
 
@@ -1106,7 +1105,6 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
     fn apply(
         &mut self,
         x: &mut Vector6<T>,
-        seen: Option<&Vector6<T>>,
         vc: &Vector2<T>,
         tau: &Vector3<T>,
         thrust: SVector<T, N>,
@@ -1137,7 +1135,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             }
             self.bank.check_residuals(k, &u, &f);
         }
-        after(&ControlStep { state: seen.unwrap_or(x), target: &self.target, commanded: tau, thrust: &thrust, t: t_mat, dt });
+        after(&ControlStep { state: x, target: &self.target, commanded: tau, thrust: &thrust, t: t_mat, dt });
         let t = (k + 1) as f64 * dt;
         // Lanes that diverge leave NaN or huge values in the accumulator; their metrics
         // are reported as NaN below, whatever the accumulator holds.

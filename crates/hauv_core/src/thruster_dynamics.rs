@@ -48,9 +48,10 @@ struct Watch {
     /// Its index among the lane's faults.
     fault: usize,
     thruster: usize,
-    remaining: f64,
+    /// The step it acts from: a residual before it is another failure's (of the same
+    /// thruster), not this one's to be learnt of.
+    acts: usize,
     kind: FaultKind,
-    value: f64,
     /// The threshold in N: the detector's fraction of the thruster's larger limit.
     threshold: f64,
     hold_steps: usize,
@@ -146,9 +147,8 @@ impl Schedule {
             watches: [Watch {
                 fault: 0,
                 thruster: 0,
-                remaining: 1.0,
+                acts: usize::MAX,
                 kind: FaultKind::Loss,
-                value: 0.0,
                 threshold: 0.0,
                 hold_steps: 1,
                 expected: 0.0,
@@ -167,9 +167,8 @@ impl Schedule {
                 s.watches[s.watches_len] = Watch {
                     fault: index,
                     thruster: f.thruster,
-                    remaining: f.remaining,
+                    acts,
                     kind: f.kind,
-                    value: f.value,
                     threshold: d.threshold * full_limit(f.thruster),
                     hold_steps: d.hold_steps(dt),
                     expected: 0.0,
@@ -403,11 +402,17 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
                 // residual is exactly 0.
                 let set = command[i][lane].max(lo).min(hi);
                 w.expected = set + (w.expected - set) * self.decay_full[i];
-                w.over = if (w.expected - delivered[i][lane]).abs() > w.threshold { w.over + 1 } else { 0 };
+                let over = k >= w.acts && (w.expected - delivered[i][lane]).abs() > w.threshold;
+                w.over = if over { w.over + 1 } else { 0 };
                 if w.over >= w.hold_steps {
                     w.done = true;
                     s.known_step[w.fault] = s.known_step[w.fault].min(k + 1);
-                    self.state_known[lane][i].fail(w.kind, w.remaining, w.value, self.full_lo[i], self.full_hi[i]);
+                    // What it sees is the thruster as it now is, whatever its failures: its
+                    // physical state (an intermittent one as dead from then on, and what was
+                    // known of it before kept).
+                    let (now, before) = (self.state[lane][i], self.state_known[lane][i]);
+                    let off = now.off || before.off || w.kind == FaultKind::Intermittent;
+                    self.state_known[lane][i] = State { off, ..now };
                     learnt = true;
                 }
             }
@@ -755,5 +760,17 @@ mod tests {
         // A delay and a detector side by side: each known when its rule says.
         let both = [kind(1, 0.2, Some(0.3), FaultKind::Loss, 0.0), mild[0]];
         assert_eq!(detect(&both, 0.0, 3, |_| 40.0, 30).0, [5, 6]);
+    }
+
+    #[test]
+    fn two_failures_of_one_thruster_are_each_learnt_of_from_their_own_residual() {
+        // Dead at step 2, known after 0.3 s (step 5); stuck at 50 N from step 10, detected:
+        // the residual of the first (steps 2-4) is not taken for the second, which is learnt
+        // of once it acts, as the thruster then is (pinned at 50 N).
+        let f = [kind(1, 0.2, Some(0.3), FaultKind::Loss, 0.0), residual(kind(1, 1.0, None, FaultKind::Stuck, 0.5), 0.1, 1)];
+        let (known, his) = detect(&f, 0.0, 1, |_| 40.0, 14);
+        assert_eq!(known, [5, 11]);
+        assert_eq!(his[5..11], [0.0; 6]);
+        assert_eq!(his[11..], [50.0; 3]);
     }
 }

@@ -85,7 +85,7 @@ from ..errors import ConfigError
 from ..model.control import LAW_NAMES, LAW_TYPES, LAWS, law_class
 from ..model.current import Current
 from ..model.measured_current import MeasuredCurrent
-from ..model.faults import ThrusterFault
+from ..model.faults import ResidualDetector, ThrusterFault
 from ..model.scenario import Scenario
 from ..model.sensors import Estimator, Sensor, Sensors
 from ..model.curves import ThrusterCurve
@@ -488,8 +488,15 @@ def apply(base: Scenario, config: Mapping, source: str, current: Mapping = (), *
         changes["thrusters"] = _build(ThrusterLayout.from_thrusters, {"thrusters": ts}, f"the [[thruster]] tables of {source}")
     if "fault" in config:
         never = {"known_after": None}
+
+        def detector(f: dict, where: str) -> dict:
+            # A table {threshold, hold} is a hauv.ResidualDetector.
+            d = f.get("detection")
+            return {"detection": _build(ResidualDetector, d, f"{where}: detection")} if isinstance(d, dict) else {}
+
         changes["faults"] = tuple(
-            _build(ThrusterFault, {**f, **(never if f.get("known_after") == "never" else {})},
+            _build(ThrusterFault, {**f, **(never if f.get("known_after") == "never" else {}),
+                                   **detector(f, f"[[fault]] number {i + 1} of {source}")},
                    f"[[fault]] number {i + 1} of {source}")
             for i, f in enumerate(config["fault"]))
     if "sensors" in config:

@@ -64,17 +64,25 @@ class ResidualDetector:
         return {"threshold": self.threshold, "hold": self.hold}
 
 
-def _detection(detection, known_after):
+#: `known_after`'s default; the only delay a fault with a residual detector may be given
+#: (it is then not used), so that `detection="residual"` alone needs no `known_after=None`.
+_DEFAULT_DELAY = 0.5
+
+
+def _detection(detection, known_after, check_delay=lambda v: optional_real("known_after", v)):
     """`detection` ("delay", "residual" or a ResidualDetector) as stored, "residual" as
-    ResidualDetector(), and the `known_after` that goes with it (None under a detector)."""
-    if isinstance(detection, ResidualDetector):
-        return detection, None
-    if isinstance(detection, dict):  # as a scenario or result file writes it
-        return ResidualDetector(**detection), None
-    detection = choice("detection", detection, DETECTIONS)
-    if detection == "residual":
-        return ResidualDetector(), None
-    return detection, optional_real("known_after", known_after)
+    ResidualDetector(), and the `known_after` that goes with it (`check_delay`'s; None
+    under a detector, which refuses a delay other than the default)."""
+    delay = None if known_after is None else check_delay(known_after)
+    if not isinstance(detection, ResidualDetector):
+        detection = choice("detection", detection, DETECTIONS)
+        if detection == "delay":
+            return detection, delay
+        detection = ResidualDetector()
+    if delay is not None and delay != _DEFAULT_DELAY:
+        raise ParameterError(f"known_after = {known_after!r} is invalid with a residual detector: the detector says "
+                             "when the allocator learns; a delay is for detection='delay'")
+    return detection, None
 
 
 def _detector_spec(detection) -> Optional[dict]:
@@ -169,8 +177,19 @@ def _pair(name: str, value, what: str) -> Tuple[float, float]:
 def _number_or_range(name: str, value):
     """A real number, or a (lo, hi) range of them drawn uniformly."""
     if isinstance(value, (tuple, list, np.ndarray)):
-        return _pair(name, value, "a number or a range (lo, hi) to draw from")
+        lo, hi = _pair(name, value, "a number or a range (lo, hi) to draw from")
+        return lo if lo == hi else (lo, hi)  # a range of one number draws that number
     return real(name, value)
+
+
+def known_steps(at, known_after, dt: float) -> np.ndarray:
+    """The first steps k with k dt >= at + known_after (arrays alike), in the arithmetic the
+    kernel states the rule in (ceil(t / dt) can be off by one where t / dt rounds across an
+    integer)."""
+    t = np.asarray(at, dtype=float) + np.asarray(known_after, dtype=float)
+    k = np.maximum(np.ceil(t / dt), 0.0)
+    k = np.where((k > 0) & ((k - 1) * dt >= t), k - 1, k)
+    return np.where(k * dt < t, k + 1, k)
 
 
 def _kinds(kind) -> Tuple[str, ...]:
@@ -262,17 +281,17 @@ class RandomFault:
     def __post_init__(self) -> None:
         object.__setattr__(self, "at", _pair("at", self.at, "a pair (lo, hi) of times in s"))
         object.__setattr__(self, "remaining", real("remaining", self.remaining))
-        detection, _ = _detection(self.detection, None)
-        known_after = None if isinstance(detection, ResidualDetector) or self.known_after is None else (
-            _number_or_range("known_after", self.known_after))
+        detection, known_after = _detection(self.detection, self.known_after,
+                                            lambda v: _number_or_range("known_after", v))
         object.__setattr__(self, "detection", detection)
         object.__setattr__(self, "known_after", known_after)
         kinds = _kinds(self.kind)
         values = _random_values(kinds, self.value)
         object.__setattr__(self, "kind", kinds[0] if len(kinds) == 1 else kinds)
         valued = {k: v for k, v in values.items() if v is not None}
-        # As given: a table stays a table (of the kinds that take a value), else one value.
-        object.__setattr__(self, "value", valued if isinstance(self.value, dict) else next(iter(valued.values()), None))
+        # As given: a table stays a table (of the kinds that take a value; none: None), else one value.
+        object.__setattr__(self, "value", (valued or None) if isinstance(self.value, dict)
+                           else next(iter(valued.values()), None))
         _hauv.check_random_fault(self._spec())
 
     @property
@@ -280,8 +299,46 @@ class RandomFault:
         """The kinds drawn among."""
         return (self.kind,) if isinstance(self.kind, str) else self.kind
 
+    def label(self) -> str:
+        """What fails and how it is learnt of, in words (a figure's title says it), e.g.
+        "stuck at -1 to 1 of full thrust, known 0.1-0.6 s later".
+
+        Returns
+        -------
+        str
+        """
+        def span(v, unit=""):
+            return f"{v[0]:g} to {v[1]:g}{unit}" if isinstance(v, tuple) else f"{v:g}{unit}"
+
+        def one(kind):
+            if kind == "loss":
+                return f"loss, remaining {self.remaining:g}"
+            v = self.value_of(kind)
+            if kind == "intermittent":
+                return f"intermittent, period {span(v, ' s')}"
+            return f"{kind.replace('_', '-')} at {span(v)} of full thrust"
+
+        if isinstance(self.detection, ResidualDetector):
+            known = "known by residual detection"
+        elif self.known_after is None:
+            known = "never known"
+        else:
+            known = f"known {span(self.known_after, ' s')} later"
+        return "; ".join(map(one, self.kinds)) + f", {known}"
+
     def value_of(self, kind: str):
-        """The value (a number or a (lo, hi) range) of `kind`, None for a loss."""
+        """The value `kind`'s failures are given or drawn from.
+
+        Parameters
+        ----------
+        kind : str
+            One of `kinds`.
+
+        Returns
+        -------
+        float, (float, float) or None
+            A number, a (lo, hi) range, or None for a loss.
+        """
         choice("kind", kind, self.kinds)
         if kind == "loss":
             return None

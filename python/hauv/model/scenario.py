@@ -125,11 +125,7 @@ class Scenario:
             raise ParameterError("estimator = None is invalid with these sensors: without an estimator the law reads "
                                  "the measurements themselves, so position, heading, velocity and yaw rate must all be "
                                  "measured; give an estimator (hauv.Estimator.passive() or .ekf())")
-        for name in ("position", "heading", "velocity", "yaw_rate", "current"):
-            channel = getattr(self.sensors, name)
-            if channel is not None and channel.rate_hz is not None and channel.rate_hz * self.dt > 1.0 + 1e-9:
-                raise ParameterError(f"sensors.{name}.rate_hz = {channel.rate_hz!r} is invalid: a sensor cannot sample "
-                                     f"faster than the control rate 1/dt = {1.0 / self.dt:g} Hz (give None for every step)")
+        # (A rate beyond the control rate is refused by the core's check below, naming its channel.)
         if self.factors is not None:
             instance("factors", self.factors, Mapping, "a mapping from factor name to multiplier "
                      "(e.g. {'x_uu': 1.3}), or None to draw them per run")

@@ -15,6 +15,7 @@ import os
 import signal
 import string
 import sys
+import textwrap
 from typing import Any, Iterable, Mapping, Optional, Sequence
 
 from .._optional import require
@@ -872,14 +873,11 @@ def plot_error_vs_fault(result: MonteCarloResult, metric: str = "max_position_er
     for ax in (ax_i, ax_t):
         ax.grid(alpha=0.3)
         ax.legend(fontsize="small", loc="upper right", markerscale=2)
-    rf = result.random_fault
-    known = "never known" if rf.known_after is None else f"known {rf.known_after:g} s later"
     kind = type(result.controller).__name__
-    what = (f"remaining {rf.remaining:g}" if getattr(rf, "kind", "loss") == "loss"
-            else f"{rf.kind} at {rf.value:g}" if rf.kind != "intermittent" else f"intermittent, period {rf.value:g} s")
-    fig.suptitle(title or f"{_metric_label(metric)} after one thruster failure per run ({what}, "
-                          f"{known}): {kind}, allocation {result.allocation!r}, "
-                          f"{result.runs} runs, seed {result.seed}", fontsize="large")
+    # What failed on a line (or more) of its own: a mixture of kinds and ranges is long.
+    what = textwrap.fill(result.random_fault.label(), 150)
+    fig.suptitle(title or f"{_metric_label(metric)} after one thruster failure per run: {kind}, allocation "
+                          f"{result.allocation!r}, {result.runs} runs, seed {result.seed}\n{what}", fontsize="large")
     return fig
 
 

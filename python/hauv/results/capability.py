@@ -39,13 +39,26 @@ def _per_hour(power_w):
 class HoldingPower:
     """What holding station in a steady current costs (`hauv.holding_power`): the holding
     force, how the thrusters share it in steady state, and the electrical power they draw.
+    Per-thruster values are NaN for a thruster without a `hauv.ThrusterCurve` (its thrust
+    is still given).
 
-    `speed` (m/s) and `direction_deg` (toward, from the bow to starboard) are the current's;
-    `force` (3,) the holding force [X N, Y N, N N m]; per thruster (N,): `thrust` (N along
-    its direction), `command` (the ESC's, in [-1, 1]), `current_a` (A) and
-    `thruster_power_w` (W), NaN for a thruster without a `hauv.ThrusterCurve` (its thrust
-    is still given); `power_w` the power of the thrusters with curves together (NaN where
-    none has one); `allocation`, `margin` and `failed` as asked.
+    Attributes
+    ----------
+    speed, direction_deg : float
+        The current's speed (m/s) and the direction it flows toward (deg, from the bow to
+        starboard).
+    force : ndarray, shape (3,)
+        The holding force [X N, Y N, N N m].
+    thrust : ndarray, shape (N,)
+        Each thruster's steady thrust, N along its direction.
+    command : ndarray, shape (N,)
+        Each thruster's ESC command, in [-1, 1].
+    current_a, thruster_power_w : ndarray, shape (N,)
+        Each thruster's current draw (A) and electrical power (W).
+    power_w : float
+        The power of the thrusters with curves together, W (NaN where none has one).
+    allocation, margin, failed
+        As asked of `hauv.holding_power`.
 
     Examples
     --------

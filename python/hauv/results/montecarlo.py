@@ -16,7 +16,7 @@ from .._validate import HauvError, ParameterError, choice, count, instance
 from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Law
-from ..model.faults import FAULT_KINDS, RandomFault
+from ..model.faults import FAULT_KINDS, RandomFault, ResidualDetector, known_steps
 from ..model.metrics import METRIC_NAMES, headline, metric_label, metric_names, optional_names, summary_html
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
@@ -491,6 +491,8 @@ def _random_fault_fields(table: dict) -> dict:
     out = {k: tuples(v) for k, v in table.items()}
     if isinstance(out.get("value"), dict):
         out["value"] = {k: tuples(v) for k, v in out["value"].items()}
+    if isinstance(out.get("detection"), dict):
+        out["detection"] = ResidualDetector(**out["detection"])
     return out
 
 
@@ -511,8 +513,20 @@ def _stored_draws(stored: Stored, col, rf: RandomFault) -> dict:
             raise ConfigError(f"{stored.source}: column 'fault_kind' must hold kinds of {rf.kinds!r}")
         return {"kind": kinds.astype(str), "value": col("fault_value"), "known_after": col("fault_known_after_s"),
                 "known_at": col("fault_known_at_s")}
-    n = len(col("fault_at_s"))
+    at = col("fault_at_s")
+    n = len(at)
     value = rf.value_of(rf.kinds[0])
+    if len(rf.kinds) > 1 or isinstance(value, tuple) or isinstance(rf.known_after, tuple):
+        raise ConfigError(f"{stored.source}: its random fault draws kinds, values or delays, but it holds no "
+                          "column 'fault_kind' of what was drawn")
+    # When the allocator knew, as the kernel's rule has it (NaN: never within the run, or
+    # a diverged run, whose last step the file does not keep).
+    dt, steps = stored.scenario().dt, stored.scenario().steps
+    if rf.known_after is None:
+        known_at = np.full(n, math.nan)
+    else:
+        k = known_steps(at, rf.known_after, dt)
+        known_at = np.where((k < steps) & ~col("diverged", np.bool_), k * dt, math.nan)
     return {"kind": np.full(n, rf.kinds[0]), "value": np.full(n, math.nan if value is None else float(value)),
             "known_after": np.full(n, math.nan if rf.known_after is None else float(rf.known_after)),
-            "known_at": np.full(n, math.nan)}
+            "known_at": known_at}

@@ -15,6 +15,7 @@ from ..errors import ConfigError
 from ..io import Stored, controller_table, read_result, scenario_table, write_result
 from ..model.control import Law
 from ..model.metrics import METRIC_NAMES, headline, metric_label, metric_names, optional_names, summary_html
+from ..model.faults import known_steps
 from ..model.scenario import Scenario
 from ..model.vehicle import FACTOR_NAMES
 from ._files import documented, metrics_of, read_settings, settings
@@ -196,11 +197,18 @@ class Run:
             setattr(run, prefix, np.column_stack([stored.column(f"{prefix}_{n}", rows)[:-1] for n in names]))
         if run.nees is not None:
             run.nees = run.nees[:, 0]
-        if scenario.faults and "fault_known_at" in stored.doc:  # files of hauv 0.1 before it have none
+        if scenario.faults and "fault_known_at" in stored.doc:
             known = stored.value("fault_known_at", list, "a list of times (null: never)")
-            if len(known) != len(scenario.faults) or not all(t is None or (isinstance(t, (int, float)) and not isinstance(t, bool)) for t in known):
+            if len(known) != len(scenario.faults) or not all(
+                    t is None or (isinstance(t, (int, float)) and not isinstance(t, bool)) for t in known):
                 raise ConfigError(f"{stored.source}: fault_known_at must hold a time or null per fault")
             run.fault_known_at = np.array([math.nan if t is None else float(t) for t in known])
+        elif scenario.faults:
+            # A file from before it was kept (its faults all known after a delay, or never):
+            # the kernel's rule, within the steps the run took.
+            delays = [math.nan if f.known_after is None else f.known_after for f in scenario.faults]
+            k = known_steps([f.at for f in scenario.faults], delays, scenario.dt)
+            run.fault_known_at = np.where(k < rows - 1, k * scenario.dt, math.nan)
         return run
 
     def plot(self, *, fig=None, ax=None, **kwargs):
