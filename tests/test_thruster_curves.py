@@ -465,3 +465,24 @@ def test_the_default_presets_numbers_are_unchanged_bit_for_bit():
     m = hauv.monte_carlo(sc, runs=16, seed=9, progress=False, threads=2)
     got["bluerov2_mc"] = _digest([m.metrics[n] for n in hauv.METRIC_NAMES])
     assert got == BEFORE
+
+
+def test_a_plant_with_curves_counts_the_energy_as_simulate_does():
+    # After k steps, each vehicle's energy is the energy_wh metric of its k-step run, to the
+    # bit, and its power the last step's, by an independent inverse of the curve.
+    sc = _t200_scenario(duration=2.0, speed=0.5, volts=16.0)
+    law = hauv.SlidingMode()
+    plant = hauv.Plant(sc, vehicles=3, seed=6, threads=2)
+    assert plant.energy_wh.shape == (3,) and (plant.energy_wh == 0.0).all()
+    for _ in range(sc.steps):
+        # The law on the scenario's vehicle, as simulate binds it.
+        plant.step(law.force(plant.state, target=sc.target, current=plant.current, vehicle=sc.vehicle))
+    curves = [t.curve for t in sc.thrusters.thrusters]
+    for i in range(3):
+        run = hauv.simulate(sc, law, seed=hauv.run_seed(6, i))
+        assert plant.energy_wh[i] == run.metrics["energy_wh"]
+        last = sum(_power_by_bisection(c, f) for c, f in zip(curves, run.thrust_actual[-1]))
+        assert plant.power_w[i] == pytest.approx(last, rel=1e-9)
+    plant.reset()
+    assert (plant.energy_wh == 0.0).all()
+    assert hauv.Plant(hauv.Scenario(duration=1.0)).energy_wh is None

@@ -211,6 +211,8 @@ pub struct EnergyAccumulator<'a, const L: usize> {
     peak: [[f64; MAX_THRUSTERS]; L],
     total_sum: [f64; L],
     total_peak: [f64; L],
+    /// Each lane's power at the last step, W.
+    last: [f64; L],
 }
 
 impl<'a, const L: usize> EnergyAccumulator<'a, L> {
@@ -222,6 +224,7 @@ impl<'a, const L: usize> EnergyAccumulator<'a, L> {
             peak: [[0.0; MAX_THRUSTERS]; L],
             total_sum: [0.0; L],
             total_peak: [0.0; L],
+            last: [0.0; L],
         }
     }
 
@@ -245,10 +248,17 @@ impl<'a, const L: usize> EnergyAccumulator<'a, L> {
                 }
             }
             self.total_sum[lane] += total;
+            self.last[lane] = total;
             if total > self.total_peak[lane] {
                 self.total_peak[lane] = total;
             }
         }
+    }
+
+    /// Lane `lane`'s energy so far (Wh, its steps `dt` s long) and its power at the last
+    /// step (W): what a plant shows after each step.
+    pub fn so_far(&self, lane: usize, dt: f64) -> (f64, f64) {
+        (self.total_sum[lane] * dt / 3600.0, self.last[lane])
     }
 
     /// Lane `lane`'s energy, its steps `dt` s long.

@@ -105,11 +105,18 @@ pub struct PlantBuffers {
     /// The current a law is given at this step: measured, or the true one where the
     /// scenario says it is known, else zeros (n x 2).
     pub current_given: SharedBuf<f64>,
+    /// Whether the layout has thruster curves (else the two below are empty).
+    pub curves: bool,
+    /// Each vehicle's electrical energy since its start, Wh (n), as `energy_wh` sums it.
+    pub energy_wh: SharedBuf<f64>,
+    /// Each vehicle's electrical power in the last step, W (n).
+    pub power_w: SharedBuf<f64>,
 }
 
 impl PlantBuffers {
-    fn new(n: usize, thrusters: usize, sensing: bool) -> Self {
+    fn new(n: usize, thrusters: usize, sensing: bool, curves: bool) -> Self {
         let sensed = if sensing { n } else { 0 };
+        let powered = if curves { n } else { 0 };
         Self {
             vehicles: n,
             thrusters,
@@ -125,6 +132,9 @@ impl PlantBuffers {
             estimate: SharedBuf::new(6 * sensed, 0.0),
             measurement: SharedBuf::new(MEASURED * sensed, f64::NAN),
             current_given: SharedBuf::new(2 * sensed, 0.0),
+            curves,
+            energy_wh: SharedBuf::new(powered, 0.0),
+            power_w: SharedBuf::new(powered, 0.0),
         }
     }
 
@@ -202,7 +212,12 @@ impl PlantRunner {
         let lanes = simd.lanes();
         let per = n.div_ceil(threads.max(1)).div_ceil(lanes) * lanes;
         let cl = Arc::new(cl);
-        let buffers = Arc::new(PlantBuffers::new(n, cl.scenario.thrusters.len(), cl.estimation.is_some()));
+        let buffers = Arc::new(PlantBuffers::new(
+            n,
+            cl.scenario.thrusters.len(),
+            cl.estimation.is_some(),
+            cl.power_curves.is_some(),
+        ));
         let mut workers = Vec::new();
         for start in (0..n).step_by(per) {
             let rows = start..(start + per).min(n);
@@ -453,6 +468,9 @@ struct RowViews<'b> {
     estimate: &'b mut [f64],
     measurement: &'b mut [f64],
     current_given: &'b mut [f64],
+    /// Empty without curves.
+    energy_wh: &'b mut [f64],
+    power_w: &'b mut [f64],
 }
 
 impl<'b> RowViews<'b> {
@@ -476,14 +494,17 @@ impl<'b> RowViews<'b> {
                 estimate: PlantBuffers::rows(&b.estimate, &sensed(rows, b.sensing), 6),
                 measurement: PlantBuffers::rows(&b.measurement, &sensed(rows, b.sensing), MEASURED),
                 current_given: PlantBuffers::rows(&b.current_given, &sensed(rows, b.sensing), 2),
+                energy_wh: PlantBuffers::rows(&b.energy_wh, &sensed(rows, b.curves), 1),
+                power_w: PlantBuffers::rows(&b.power_w, &sensed(rows, b.curves), 1),
             }
         }
     }
 }
 
-/// The rows of the sensed buffers: `rows`, or none without sensors (the buffers are empty).
-fn sensed(rows: &Range<usize>, sensing: bool) -> Range<usize> {
-    if sensing {
+/// The rows of an optional buffer (sensed, or powered): `rows`, or none where the loop has
+/// no such thing (the buffer is empty).
+fn sensed(rows: &Range<usize>, present: bool) -> Range<usize> {
+    if present {
         rows.clone()
     } else {
         0..0
@@ -548,6 +569,9 @@ fn add_slots<'a, const N: usize, const L: usize, T: Wide<L>>(
             v.diverged[row] = dead;
             v.diverged_at[row] = if dead { 0 } else { -1 };
             v.thrust[row * slot.run.thrusters..(row + 1) * slot.run.thrusters].fill(0.0);
+            if !v.energy_wh.is_empty() {
+                (v.energy_wh[row], v.power_w[row]) = (0.0, 0.0);
+            }
         }
         publish(&slot, v, true);
         if let Some(given) = given {
@@ -608,6 +632,25 @@ fn after_step<const N: usize, const L: usize, T: Wide<L>>(s: &mut Slot<'_, N, L,
     publish(s, v, false);
     if let Some(given) = given {
         publish_sensed(s, &given, v);
+    }
+    if !v.energy_wh.is_empty() {
+        publish_energy(s, v);
+    }
+}
+
+/// Each vehicle's energy so far and power in the last step into its rows (not those of
+/// vehicles that diverged), when the layout has curves.
+#[inline(never)]
+#[cold]
+fn publish_energy<const N: usize, const L: usize, T: Wide<L>>(s: &Slot<'_, N, L, T>, v: &mut RowViews<'_>) {
+    for i in 0..s.run.runs {
+        let row = s.rows[i] - v.first;
+        if !s.owned[i] || v.diverged[row] {
+            continue;
+        }
+        if let Some((wh, w)) = s.run.energy_so_far(i) {
+            (v.energy_wh[row], v.power_w[row]) = (wh, w);
+        }
     }
 }
 

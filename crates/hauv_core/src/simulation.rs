@@ -1035,6 +1035,12 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         Some((state, water))
     }
 
+    /// Lane i's electrical energy so far (Wh) and power at the last step (W), when the loop
+    /// has curves.
+    pub(crate) fn energy_so_far(&self, i: usize) -> Option<(f64, f64)> {
+        self.energy.as_deref().map(|e| e.so_far(i, self.cl.scenario.dt))
+    }
+
     /// Lane i's estimate, measurement (NaN where no sample) and NEES at this step, when the
     /// loop has sensors (after [`Self::sense`]).
     pub(crate) fn sensed(&self, i: usize) -> Option<([f64; 6], [f64; crate::sensors::MEASURED], f64)> {

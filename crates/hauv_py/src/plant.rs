@@ -62,6 +62,10 @@ impl PlantCore {
             out.set_item("measurement", view2(&b.measurement, n, hauv_core::sensors::MEASURED, &owner))?;
             out.set_item("current_given", view2(&b.current_given, n, 2, &owner))?;
         }
+        if b.curves {
+            out.set_item("energy_wh", view1(&b.energy_wh, &owner))?;
+            out.set_item("power_w", view1(&b.power_w, &owner))?;
+        }
         Ok(out)
     }
 

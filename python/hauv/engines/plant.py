@@ -84,7 +84,8 @@ class Plant:
     `rollout`, whose law sees them) follows the run of `simulate` to the bit.
 
     `state`, `time`, `current`, `thrust`, `diverged` and `diverged_at` (and with sensors
-    `estimate`, `measurement` and `current_given`) are read-only numpy
+    `estimate`, `measurement` and `current_given`, and with thruster curves `energy_wh` and
+    `power_w`) are read-only numpy
     views of the core's own buffers, updated in place by every step (no copy per step):
     keep a reference, or copy them to keep a value. One plant may be stepped from several
     threads (the calls take turns); do not read its views while another thread steps it.
@@ -144,8 +145,8 @@ class Plant:
         views = self._core.views()
         self._tau_in, self._thrust_in = views["tau"], views["thrust_command"]
         for name in ("state", "current", "time", "thrust", "diverged", "diverged_at", "estimate", "measurement",
-                     "current_given"):
-            a = views.get(name)  # the last three only with sensors
+                     "current_given", "energy_wh", "power_w"):
+            a = views.get(name)  # estimate to current_given only with sensors, the last two with curves
             if a is not None:
                 a.flags.writeable = False
             setattr(self, "_" + name, a)
@@ -221,6 +222,19 @@ class Plant:
         measure it, the true one where the scenario says it is known, zeros otherwise (a
         read-only view; None without sensors or an estimator, where it is `current`)."""
         return self._current_given
+
+    @property
+    def energy_wh(self) -> Optional[np.ndarray]:
+        """(n,) each vehicle's electrical energy since its start (or reset), Wh, summed as
+        `simulate`'s `energy_wh` metric is: after k steps, a run of k steps' metric (a
+        read-only view; None for a layout without `hauv.ThrusterCurve`s)."""
+        return self._energy_wh
+
+    @property
+    def power_w(self) -> Optional[np.ndarray]:
+        """(n,) each vehicle's electrical power in the last step, W, at the forces its
+        thrusters gave at the step's start (a read-only view; None without curves)."""
+        return self._power_w
 
     @property
     def thrust(self) -> np.ndarray:
