@@ -574,8 +574,8 @@ fn add_slots<'a, const N: usize, const L: usize, T: Wide<L>>(
             }
         }
         publish(&slot, v, true);
-        if let Some(given) = given {
-            publish_sensed(&slot, &given, v);
+        if given.is_some() || !v.energy_wh.is_empty() {
+            publish_extras(&slot, given.as_ref(), v);
         }
         slots.push(slot);
     }
@@ -630,27 +630,8 @@ fn after_step<const N: usize, const L: usize, T: Wide<L>>(s: &mut Slot<'_, N, L,
         }
     }
     publish(s, v, false);
-    if let Some(given) = given {
-        publish_sensed(s, &given, v);
-    }
-    if !v.energy_wh.is_empty() {
-        publish_energy(s, v);
-    }
-}
-
-/// Each vehicle's energy so far and power in the last step into its rows (not those of
-/// vehicles that diverged), when the layout has curves.
-#[inline(never)]
-#[cold]
-fn publish_energy<const N: usize, const L: usize, T: Wide<L>>(s: &Slot<'_, N, L, T>, v: &mut RowViews<'_>) {
-    for i in 0..s.run.runs {
-        let row = s.rows[i] - v.first;
-        if !s.owned[i] || v.diverged[row] {
-            continue;
-        }
-        if let Some((wh, w)) = s.run.energy_so_far(i) {
-            (v.energy_wh[row], v.power_w[row]) = (wh, w);
-        }
+    if given.is_some() || !v.energy_wh.is_empty() {
+        publish_extras(s, given.as_ref(), v);
     }
 }
 
@@ -670,21 +651,30 @@ fn sensed_current<const N: usize, const L: usize, T: Wide<L>>(
     Some(out)
 }
 
-/// What a pack's sensors and estimators give at this step into its rows (not those of
-/// vehicles that diverged).
+/// What a pack's sensors and estimators give at this step (`given`: the current a law is
+/// given, with sensors), and its energy so far and power in the last step (with curves),
+/// into its rows (not those of vehicles that diverged). Out of line: a plain loop has
+/// neither.
 #[inline(never)]
 #[cold]
-fn publish_sensed<const N: usize, const L: usize, T: Wide<L>>(s: &Slot<'_, N, L, T>, given: &[[f64; L]; 2], v: &mut RowViews<'_>) {
+fn publish_extras<const N: usize, const L: usize, T: Wide<L>>(
+    s: &Slot<'_, N, L, T>,
+    given: Option<&[[f64; L]; 2]>,
+    v: &mut RowViews<'_>,
+) {
     for i in 0..s.run.runs {
         let row = s.rows[i] - v.first;
         if !s.owned[i] || v.diverged[row] {
             continue;
         }
-        if let Some((estimate, measured, _)) = s.run.sensed(i) {
+        if let (Some(given), Some((estimate, measured, _))) = (given, s.run.sensed(i)) {
             v.estimate[6 * row..6 * row + 6].copy_from_slice(&estimate);
             v.measurement[MEASURED * row..MEASURED * (row + 1)].copy_from_slice(&measured);
             v.current_given[2 * row] = given[0][i];
             v.current_given[2 * row + 1] = given[1][i];
+        }
+        if let Some((wh, w)) = s.run.energy_so_far(i) {
+            (v.energy_wh[row], v.power_w[row]) = (wh, w);
         }
     }
 }
