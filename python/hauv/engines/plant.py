@@ -226,8 +226,8 @@ class Plant:
     @property
     def energy_wh(self) -> Optional[np.ndarray]:
         """(n,) each vehicle's electrical energy since its start (or reset), Wh, summed as
-        `simulate`'s `energy_wh` metric is: after k steps, a run of k steps' metric (a
-        read-only view; None for a layout without `hauv.ThrusterCurve`s)."""
+        the ``energy_wh`` metric of `simulate` is: after k steps, the metric of a run of k
+        steps (a read-only view; None for a layout without thruster curves)."""
         return self._energy_wh
 
     @property
