@@ -11,6 +11,7 @@ import numpy as np
 
 from .._version import __version__
 from ..io import write_json
+from ..io.tables import write_csv, write_parquet
 from ..model.faults import RandomFault
 from ..model.metrics import metric_names
 from ._common import (SCHEDULER_TIMEOUT_S, UsageError, _kind, _known_after, connect, _remaining, add_scenario_options, add_seed_option, is_builtin,
@@ -131,9 +132,11 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 
     def write_files() -> None:
         """The tables, the result file and summary.json, written while the figures are drawn."""
-        df = results.to_pandas().reset_index()  # columns controller and run, then run_seed, metrics, factors
-        df.to_parquet(out / "runs.parquet", index=False)
-        df.to_csv(out / "runs.csv", index=False)
+        # Columns controller and run, then run_seed, metrics, factors: to_pandas().reset_index()'s,
+        # written without importing pandas (hauv.io.tables says why).
+        table = results._long_columns(run=True)
+        write_parquet(out / "runs.parquet", table)
+        write_csv(out / "runs.csv", table)
         if saved:
             results.save(out / "result.parquet")  # hauv.load reads it back; --config runs its scenario again
         options = {

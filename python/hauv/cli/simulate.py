@@ -8,6 +8,7 @@ import functools
 
 from ..engines.simulation import simulate
 from ..io import write_json
+from ..io.tables import write_csv
 from ._common import (UsageError, add_scenario_options, add_seed_option, check_controller_options, controller_from_args,
                       controller_names, controller_spec, format_metrics, is_builtin, output_dir,
                       scenario_from_args)
@@ -32,11 +33,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     def write_files() -> str:
         """The table, the result file and metrics.json, written while the figure is drawn."""
-        df = run.to_pandas()
         if fmt == "csv":
-            df.to_csv(table)
+            # Without pandas, which would take longer to import than the run and the table
+            # (hauv.io.tables); to_pandas's columns, its index t_s first.
+            write_csv(table, run._columns())
         else:
-            df.to_parquet(table)
+            # Through pandas: the Parquet file records t_s as the frame's index, in
+            # metadata only pandas writes.
+            run.to_pandas().to_parquet(table)
         # The result file: hauv.load reads it back, --config runs what made it again. It
         # records built-in laws only.
         result = (run.save(out / "result.parquet") if is_builtin(controller)

@@ -26,6 +26,7 @@ from .._validate import HauvTypeError, instance
 from .._version import __version__
 from ..errors import ConfigError
 from ..model.scenario import Scenario
+from ._arrow import arrow_array
 from .scenario_files import apply, check, controller, load_toml
 
 #: The metadata key of the document, and the format version this hauv writes and reads.
@@ -89,8 +90,8 @@ def write_result(path, kind: str, columns: Mapping[str, np.ndarray], made_by: Ma
     arrays = {}
     for name, col in columns.items():
         col = np.asarray(col)
-        arrays[name] = (pa.FixedSizeListArray.from_arrays(pa.array(col.ravel()), col.shape[1]) if col.ndim == 2
-                        else pa.array(col))
+        arrays[name] = (pa.FixedSizeListArray.from_arrays(arrow_array(pa, col.ravel()), col.shape[1]) if col.ndim == 2
+                        else arrow_array(pa, col))
     doc = {"format": kind, "format_version": FORMAT_VERSION, "hauv_version": __version__, **made_by,
            "config_hash": config_hash({"format": kind, **made_by}), **extra}
     table = pa.table(arrays).replace_schema_metadata({KEY: json.dumps(_plain(doc), allow_nan=False)})

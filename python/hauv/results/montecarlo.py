@@ -349,6 +349,17 @@ class Comparison(dict):
 
         return pd.concat({name: res.to_pandas() for name, res in self.items()}, names=["controller"])
 
+    def _long_columns(self, columns=MonteCarloResult._columns, run: bool = False) -> dict:
+        """Every controller's table (`columns` of its result) one after the other, after a
+        `controller` column and, with `run`, the run's index in its sweep: the columns of
+        `to_pandas().reset_index()` (hauv montecarlo's runs.csv), without pandas."""
+        parts = [columns(res) for res in self.values()]
+        cols = {"controller": np.concatenate([np.full(r.runs, str(name), dtype=object) for name, r in self.items()])}
+        if run:
+            cols["run"] = np.concatenate([np.arange(r.runs) for r in self.values()])
+        cols.update({k: np.concatenate([p[k] for p in parts]) for k in parts[0]})
+        return cols
+
     def paired(self, a: str, b: str, metric: str = "max_position_error_m", tolerance: Optional[float] = None,
                level: float = 0.95, resamples: int = 9999, seed: int = 0, test: str = "wilcoxon") -> PairedDifference:
         """How controller `b` differs from controller `a` on the same runs: the differences
@@ -427,9 +438,7 @@ class Comparison(dict):
             if res.scenario != first.scenario or res._settings() != first._settings():
                 raise ParameterError(f"Comparison[{name!r}] was run on another scenario or with other settings "
                                      "than the first: a saved comparison shares them (as hauv.compare runs them)")
-        parts = [res._stored_columns() for res in self.values()]
-        cols = {"controller": np.concatenate([np.full(r.runs, str(name), dtype=object) for name, r in self.items()])}
-        cols.update({k: np.concatenate([p[k] for p in parts]) for k in parts[0]})
+        cols = self._long_columns(MonteCarloResult._stored_columns)
         made_by = {"config": scenario_table(first.scenario), "settings": first._settings(),
                    "controllers": {str(name): controller_table(r.controller) for name, r in self.items()}}
         return write_result(path, COMPARISON, cols, made_by,
