@@ -9,6 +9,7 @@ import functools
 from ..engines.simulation import simulate
 from ..io import write_json
 from ..io.tables import write_csv
+from . import _aside
 from ._common import (UsageError, add_scenario_options, add_seed_option, check_controller_options, controller_from_args,
                       controller_names, controller_spec, format_metrics, is_builtin, output_dir,
                       scenario_from_args)
@@ -26,13 +27,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print(format_metrics(run.metrics))
     if out is None:
         return 0
-    from ..plotting import plot_run, save_all
-
     fmt = args.format or "csv"
     table = out / f"run.{fmt}"
 
     def write_files() -> str:
-        """The table, the result file and metrics.json, written while the figure is drawn."""
+        """The table, the result file and metrics.json, written while matplotlib is
+        imported and the figure drawn."""
         if fmt == "csv":
             # Without pandas, which would take longer to import than the run and the table
             # (hauv.io.tables); to_pandas's columns, its index t_s first.
@@ -51,7 +51,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         })
         return result
 
-    result = save_all({out / "run.png": functools.partial(plot_run, run)}, alongside=write_files)
+    written = _aside.start(write_files)  # before matplotlib's import, which leaves a core idle
+    try:
+        from ..plotting import plot_run, save_all
+
+        save_all({out / "run.png": functools.partial(plot_run, run)})
+    finally:
+        result = written()
     print(f"wrote {table}, {result}, {out / 'metrics.json'}, {out / 'run.png'}")
     return 0
 

@@ -10,6 +10,7 @@ horizontal one.
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import signal
@@ -1065,6 +1066,16 @@ def _draw_part(part: int, parts: int):
         plt.close(fig)
 
 
+def _start_worker() -> None:
+    """A forked worker's set-up: Ctrl-C is for the command's process, which then ends the
+    workers (leaving the pool); and what the worker inherits (the results drawn, the
+    modules) is moved out of the garbage collector's sight. Drawing makes objects by the
+    thousand, and each full collection would otherwise walk the inherited ones too (and
+    copy their pages, which it writes to): 3-4 % of a figure's time."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    gc.freeze()
+
+
 def _fork_context():
     """The multiprocessing context to draw figures in parallel in, or None to draw them here:
     forked workers only, so that they inherit what they draw (results of any size, lambdas);
@@ -1100,9 +1111,7 @@ def save_all(figures: Mapping[Any, Any], alongside=None, done=None, processes: i
     parts = processes if len(jobs) == 1 else 1
     _JOBS[:] = jobs
     try:
-        # Ctrl-C is for this process, which then ends the workers (leaving the pool).
-        with context.Pool(min(processes, len(jobs) * parts), initializer=signal.signal,
-                          initargs=(signal.SIGINT, signal.SIG_IGN)) as pool:
+        with context.Pool(min(processes, len(jobs) * parts), initializer=_start_worker) as pool:
             if parts == 1:
                 pending = [pool.apply_async(_save_job, (i,), callback=done) for i in range(len(jobs))]
             else:
