@@ -993,6 +993,56 @@ def _write_png(pixels: np.ndarray, path) -> None:
     matplotlib.image.imsave(path, pixels, format="png", origin="upper", dpi=SAVE_DPI, pil_kwargs=PNG_OPTIONS)
 
 
+def _title_stays(ax) -> bool:
+    """Whether matplotlib's search for a place for the axes' title, above whatever sits on
+    top of the axes, can move it only for a y offset text ("1e6" above the y axis): a plain
+    axes with its x ticks and label below, no inset axes, only a centre title, at y = 1."""
+    return (ax.name == "rectilinear" and ax.xaxis.get_ticks_position() not in ("top", "unknown")
+            and ax.xaxis.get_label_position() != "top" and not ax.child_axes
+            and not ax.get_title("left") and not ax.get_title("right") and ax.title.get_position()[1] == 1.0)
+
+
+def _y_offset(ax) -> str:
+    """The offset text the axes' y ticks call for, at the axes' size before the layout."""
+    formatter = ax.yaxis.get_major_formatter()
+    formatter.set_locs(ax.yaxis.get_majorticklocs())  # the draw sets them again, as it finds them
+    return formatter.get_offset()
+
+
+def _offset_shown(axes) -> bool:
+    return any(ax.yaxis.offsetText.get_visible() and ax.yaxis.offsetText.get_text() for ax in axes)
+
+
+def _draw(fig) -> None:
+    """fig.canvas.draw(), to the same pixels, without matplotlib's search for a place for each
+    title where the search can only leave it where it is.
+
+    Why: the search runs at every layout pass and every draw of every axes, and measures the
+    axes' ticks and tick labels each time to place the y axis' offset text; it was a fifth of
+    every figure's time (0.3 s of `hauv simulate`'s figure, 2.5 s of `hauv reproduce`'s).
+    Where every axes of the figure is plain (`_title_stays`) and no y axis calls for an
+    offset text, its titles are held at y = 1 (matplotlib's own switch for a title placed
+    by hand) while it is drawn. Should an offset text show all the same (the ticks of the
+    laid-out axes asking for one where those before the layout did not), the figure is
+    drawn again with the search, which keeps the title clear of it."""
+    axes = fig.get_axes()
+    hold = (bool(axes) and all(hasattr(ax, "_autotitlepos") and _title_stays(ax) for ax in axes)
+            and not any(map(_y_offset, axes)))
+    if not hold:
+        fig.canvas.draw()
+        return
+    before = [ax._autotitlepos for ax in axes]
+    for ax in axes:
+        ax._autotitlepos = False
+    try:
+        fig.canvas.draw()
+    finally:
+        for ax, auto in zip(axes, before):
+            ax._autotitlepos = auto
+    if _offset_shown(axes):
+        fig.canvas.draw()
+
+
 def save(fig: plt.Figure, path) -> None:
     """Write the figure as a PNG (120 dpi) and close it."""
     png = _png(path)
@@ -1004,7 +1054,8 @@ def save(fig: plt.Figure, path) -> None:
             # canvas (the command line's): a window's canvas keeps savefig, which minds its
             # screen's pixel ratio.
             fig.set_dpi(SAVE_DPI)
-            fig.canvas.print_png(path, pil_kwargs=PNG_OPTIONS)
+            _draw(fig)
+            _write_png(np.asarray(fig.canvas.buffer_rgba()), path)
         else:
             fig.savefig(path, dpi=SAVE_DPI, **({"pil_kwargs": PNG_OPTIONS} if png else {}))
     finally:
@@ -1052,7 +1103,7 @@ def _draw_part(part: int, parts: int):
             if sf not in share:
                 _hide(sf)
         fig.set_dpi(SAVE_DPI)
-        fig.canvas.draw()
+        _draw(fig)
         pixels = np.asarray(fig.canvas.buffer_rgba())
         if part == 0:
             return pixels.copy()
