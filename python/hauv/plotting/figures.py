@@ -1019,7 +1019,8 @@ def _draw(fig) -> None:
 
     Why: the search runs at every layout pass and every draw of every axes, and measures the
     axes' ticks and tick labels each time to place the y axis' offset text; it was a fifth of
-    every figure's time (0.3 s of `hauv simulate`'s figure, 2.5 s of `hauv reproduce`'s).
+    a figure's draw (0.36 s of the 2.15 s of `hauv simulate`'s figure, 0.4 s of the 3.3 s of
+    `hauv reproduce`'s eight figures made and drawn).
     Where every axes of the figure is plain (`_title_stays`) and no y axis calls for an
     offset text, its titles are held at y = 1 (matplotlib's own switch for a title placed
     by hand) while it is drawn. Should an offset text show all the same (the ticks of the
