@@ -443,9 +443,12 @@ def test_a_thruster_without_a_curve_counts_nothing():
 # ---- today's numbers ------------------------------------------------------------------
 
 # Computed before curves existed (hauv at 7642ddd, the same seeds): sha256 of the states,
-# delivered thrusts and metrics.
-BEFORE = {"paper_simulate": "cb22110479ea2778", "bluerov2_simulate": "06a3912ff69aab6d",
-          "bluerov2_mc": "1284d5a17f045c55"}
+# delivered thrusts and metrics. The two exact-allocation digests were taken again when
+# forces beyond reach got their closed form (allocation/facets.rs), which rounds otherwise
+# than the scalar QP: against the build before it, a 60 s paper run's states differ by at
+# most 1.1e-16 m and its thrusts by 6.4e-14 N, 200 runs' metrics by 2.4e-16 relative.
+BEFORE = {"paper_simulate": "9f4010df0b50e8f0", "bluerov2_simulate": "06a3912ff69aab6d",
+          "bluerov2_mc": "f0b2cbb9523fdea4"}
 
 
 def _digest(arrays):

@@ -3,7 +3,10 @@
 
 mod common;
 use common::*;
-use hauv_core::allocation::QpStatus;
+use hauv_core::allocation::{Facets, QpStatus};
+use hauv_core::lanes::{Lanes, Mask, Real, Wide};
+use hauv_core::MAX_THRUSTERS;
+use nalgebra::{SVector, Vector3};
 use proptest::prelude::*;
 
 /// Relative agreement required with the oracle (of the box scale).
@@ -16,19 +19,25 @@ fn check(seed: u64, n: usize) -> Result<(), TestCaseError> {
     prop_assert!(
         info.stage1_status != QpStatus::IterationLimit && info.stage2_status != QpStatus::IterationLimit
     );
+    verify(&c, &u, &format!("{info:?}"))
+}
+
+/// U against the oracle: within the box, zero beyond n, the oracle's force and U, KKT.
+fn verify(c: &Case, u: &V8, info: &str) -> Result<(), TestCaseError> {
+    let n = c.n();
     for i in 0..n {
         prop_assert!(u[i] >= c.lo[i] && u[i] <= c.hi[i], "outside box at {i}: {u:?}");
     }
     for &x in u.iter().skip(n) {
         prop_assert_eq!(x, 0.0);
     }
-    let o = oracle(&c);
+    let o = oracle(c);
     let s = c.box_scale();
     // Rounding at tau's scale is all that can be asked once |tau| >> |Z|.
     let tau_mag = c.tau.iter().fold(0.0f64, |m, t| m.max(t.abs()));
     let tol_u = TOL * s + 1e-13 * tau_mag;
     // Stage 1: the delivered force (unique) and objective.
-    let (f, fo) = (c.force(&u), c.force(&o));
+    let (f, fo) = (c.force(u), c.force(&o));
     let fs = c.col_scale() * s;
     let df = (0..3).fold(0.0f64, |m, r| m.max((f[r] - fo[r]).abs()));
     prop_assert!(
@@ -36,11 +45,78 @@ fn check(seed: u64, n: usize) -> Result<(), TestCaseError> {
         "force {f:?} vs oracle {fo:?} (diff {df:e}) case {c:?} info {info:?}"
     );
     // Stage 2: U itself (unique).
-    let du = max_abs_diff(&u, &o, n);
+    let du = max_abs_diff(u, &o, n);
     prop_assert!(du <= tol_u, "U {u:?} vs oracle {o:?} (diff {du:e}) case {c:?} info {info:?}");
-    let (k1, k2) = kkt(&c, &u);
+    let (k1, k2) = kkt(c, u);
     prop_assert!(k1 <= 1e-9 && k2 <= 1e-8, "KKT {k1:e} {k2:e} for {u:?}, case {c:?}");
     Ok(())
+}
+
+/// The lane-parallel closed form for forces beyond reach (`Facets`) on one case: whether it
+/// served it, having checked its U against the oracle where it did.
+fn check_facets(seed: u64, n: usize) -> Result<bool, TestCaseError> {
+    let c = random_case(seed, n);
+    let Some(facets) = Facets::new(&c.alloc()) else { return Ok(false) };
+    let tau = Vector3::from(c.tau);
+    let (u, served) = facets.project::<f64, MAX_THRUSTERS>(&tau, &SVector::from(c.lo), &SVector::from(c.hi));
+    if served {
+        verify(&c, &u.into(), "facets")?;
+    }
+    Ok(served)
+}
+
+/// Wherever the closed form serves a case its answer is the oracle's; and it serves a good
+/// share of the cases (forces beyond reach on layouts in general position), so this test
+/// does exercise it.
+#[test]
+fn facets_agree_with_the_oracle() {
+    for n in 3..=8usize {
+        let cases = if n <= 6 { 400 } else { 120 } * cases(1) as u64;
+        let mut served = 0;
+        for seed in 0..cases {
+            if check_facets(seed * 7919 + n as u64, n).unwrap_or_else(|e| panic!("n = {n}, seed {seed}: {e}")) {
+                served += 1;
+            }
+        }
+        println!("n = {n}: the closed form served {served} of {cases} cases");
+        assert!(served * 5 >= cases, "n = {n}: the closed form served {served} of {cases} cases");
+    }
+}
+
+/// Each lane of a pack is its own vehicle: the closed form on 8 portable lanes gives each lane
+/// the bits it gives that lane's case alone, whatever the other lanes ask (which facets they
+/// make the pack look at). Layouts of 4 and 5 thrusters, 300 packs each.
+#[test]
+fn facets_lanes_are_independent() {
+    // The paper's layout, and the first random 5-thruster layout in general position.
+    let five = (0..).map(|seed| random_case(seed, 5)).find(|c| Facets::new(&c.alloc()).is_some()).map(|c| c.cols);
+    for (n, cols) in [(4, paper_cols()), (5, five.unwrap_or_default())] {
+        let base = Case { cols, w: vec![1.0; n], q: [1.0, 1.0, 4.0], ..random_case(11, n) };
+        let Some(facets) = Facets::new(&base.alloc()) else { panic!("the {n}-thruster layout is not in general position") };
+        let mut served_lanes = 0;
+        for pack in 0..300u64 {
+            // Each lane its own box and force (the columns, weights and priorities are the layout's).
+            let lanes: Vec<Case> = (0..8u64)
+                .map(|i| Case { cols: base.cols.clone(), w: base.w.clone(), q: base.q, ..random_case(1000 * pack + i, n) })
+                .collect();
+            let lane = |f: &dyn Fn(&Case) -> f64| Lanes::<8>::from_array(std::array::from_fn(|l| f(&lanes[l])));
+            let tau = Vector3::new(lane(&|c| c.tau[0]), lane(&|c| c.tau[1]), lane(&|c| c.tau[2]));
+            let lo = SVector::<Lanes<8>, 8>::from_fn(|i, _| lane(&|c| c.lo[i]));
+            let hi = SVector::<Lanes<8>, 8>::from_fn(|i, _| lane(&|c| c.hi[i]));
+            let (u, served) = facets.project(&tau, &lo, &hi);
+            for (l, c) in lanes.iter().enumerate() {
+                let (u1, s1) = facets.project(&Vector3::from(c.tau), &SVector::from(c.lo), &SVector::from(c.hi));
+                assert_eq!(served.bitmask() >> l & 1 == 1, s1, "n = {n}, pack {pack}, lane {l}");
+                if s1 {
+                    served_lanes += 1;
+                    for i in 0..n {
+                        assert_eq!(u[i].extract(l).to_bits(), u1[i].to_bits(), "n = {n}, pack {pack}, lane {l}, thruster {i}");
+                    }
+                }
+            }
+        }
+        assert!(served_lanes >= 300, "n = {n}: only {served_lanes} lanes were beyond reach");
+    }
 }
 
 /// `ORACLE_SCALE=k` multiplies the number of cases (for long runs).

@@ -40,7 +40,9 @@
 //! a U-space BVLS on the stage-1 objective must decide numerically whether gradient entries are
 //! zero to know which thrusters stage 2 may still move, whereas here that decision is the
 //! combinatorial face structure fixed once in `new`. Enumerating the 3^n faces is exact but far
-//! too slow for n = 8.
+//! too slow for n = 8. (Its facets alone, 2 C(n, 2) of them, are few: for `tau` outside the
+//! zonotope of a layout in general position, [`super::facets`] projects onto them for a pack
+//! of vehicles at once, and the kernel asks it before this solver.)
 //!
 //! # Numerics
 //!
@@ -161,17 +163,17 @@ pub struct ExactAllocator {
 }
 
 #[inline]
-fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+pub(super) fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 #[inline]
-fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+pub(super) fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
     [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 #[inline]
-fn norm3(a: &[f64; 3]) -> f64 {
+pub(super) fn norm3(a: &[f64; 3]) -> f64 {
     dot3(a, a).sqrt()
 }
 
@@ -379,6 +381,12 @@ impl ExactAllocator {
             }
         }
         a
+    }
+
+    /// n, `L = Q^(1/2)` (largest entry 1) and the L-space columns `L t_i` (zero beyond n),
+    /// for [`super::facets::Facets`].
+    pub(super) fn l_space(&self) -> (usize, [f64; 3], [[f64; 3]; MAX_THRUSTERS]) {
+        (self.n, self.l, self.lt)
     }
 
     /// Number of thrusters n.

@@ -12,9 +12,11 @@
 //! The box is passed per call: rate limits and failures change it from step to step.
 
 mod exact;
+mod facets;
 mod qp;
 
 pub use exact::{AllocatorError, ExactAllocator, SolveInfo};
+pub use facets::Facets;
 pub use qp::QpStatus;
 
 use crate::error::{check, HauvError, Result};
@@ -62,6 +64,9 @@ pub struct AllocationSpec {
     weights: [f64; MAX_THRUSTERS],
     priority: [f64; 3],
     exact: ExactAllocator,
+    /// The exact allocation of forces beyond reach, lane-parallel (None: the layout is not in
+    /// general position, and the scalar solver takes them).
+    facets: Option<Facets>,
 }
 
 impl AllocationSpec {
@@ -93,7 +98,8 @@ impl AllocationSpec {
             *slot = [c.x, c.y, c.z];
         }
         let exact = ExactAllocator::new(&columns[..n], &w[..n], q);
-        Ok(Self { method, columns, weights: w, priority: q, exact })
+        let facets = Facets::new(&exact);
+        Ok(Self { method, columns, weights: w, priority: q, exact, facets })
     }
 
     pub fn len(&self) -> usize {
@@ -204,9 +210,20 @@ impl<'a, const N: usize> Allocator<'a, N> {
                     Some(line) => on_null_line(&u, lo, hi, line),
                     None => (u, inside),
                 };
-                let mask = served.bitmask();
-                // Lanes that neither T_W^+ tau nor a shift along the null line serve, one
-                // by one: saturated steps only, and branchy, so scalar.
+                let mut mask = served.bitmask();
+                if let (Some(facets), true) = (&self.spec.facets, mask != (1 << T::LANES) - 1) {
+                    // Forces beyond reach, every lane at once (the null line serves only
+                    // forces within reach, so the two never both claim a lane).
+                    let (on_facet, outside) = facets.project(tau, lo, hi);
+                    let outside = outside & !served;
+                    for k in 0..N {
+                        u[k] = on_facet[k].select(outside, u[k]);
+                    }
+                    mask |= outside.bitmask();
+                }
+                // Lanes left, one by one: forces within reach that T_W^+ tau and the null line
+                // do not serve, and the cases the closed form leaves (see `facets`). Rare and
+                // branchy, so scalar.
                 for lane in (0..T::LANES).filter(|l| mask & (1 << l) == 0) {
                     let u_i = self.solve_lane(
                         [tau.x.extract(lane), tau.y.extract(lane), tau.z.extract(lane)],
