@@ -80,11 +80,16 @@ def main() -> int:
     for _ in range(args.repeat):
         for k, f in contenders.items():
             best[k] = min(best[k], f(sc, n, t))
+    # The fixed cost of one step, whatever the number of vehicles (the workers' round trip and
+    # the Python call): Plant.step at 8 vehicles, in microseconds per call.
+    fixed = min(plant_steps(sc, 8, t) for _ in range(args.repeat)) / sc.steps * 1e6
     base = n * sc.steps / best["monte_carlo (kernel)"]
     lines = ["| contender | vehicles | threads | M vehicle-steps/s | / kernel |", "|---|---:|---:|---:|---:|"]
     for k, s in best.items():
         v = n * sc.steps / s
         lines.append(f"| {k} | {n} | {t} | {v / 1e6:.2f} | {v / base:.2f} |")
+    lines += ["", f"Plant.step at 8 vehicles, the fixed cost of a step: {fixed:.0f} us per call "
+              f"({t} threads; at {n} vehicles a step takes {best['Plant.step'] / sc.steps * 1e6:.0f} us)."]
     print(f"hauv {hauv.__version__}; Scenario(duration={duration:g}) ({sc.steps} steps), exact allocation, "
           f"best of {args.repeat}")
     print("\n".join(lines))
