@@ -3,6 +3,7 @@ possible, its value or its exception (with the process's traceback as the cause)
 the command; run in place on one core."""
 
 import os
+import signal
 import sys
 
 import pytest
@@ -53,3 +54,16 @@ def test_on_one_core_the_work_runs_at_once_in_place(monkeypatch):
     wait = _aside.start(lambda: ran.append(os.getpid()) or "done")
     assert ran == [os.getpid()]  # before wait is called
     assert wait() == "done"
+
+
+@pytest.mark.skipif(not FORKS, reason="runs in place here")
+def test_the_work_ignores_ctrl_c_which_is_the_commands():
+    # The command gets Ctrl-C and waits for the files; the work is not cut off halfway.
+    assert _aside.start(lambda: signal.getsignal(signal.SIGINT))() == signal.SIG_IGN
+
+
+@pytest.mark.skipif(not FORKS, reason="runs in place here")
+def test_work_that_dies_without_a_word_is_an_os_error_naming_its_exit_code():
+    # An OSError, which the command line reports as "error: ..." with exit code 2.
+    with pytest.raises(OSError, match="exit code 3"):
+        _aside.start(lambda: os._exit(3))()

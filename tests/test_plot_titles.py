@@ -81,7 +81,15 @@ def _second_x_axis_on_top():
     return fig
 
 
-@pytest.mark.parametrize("make", [_offset_under_the_title, _second_x_axis_on_top], ids=["offset text", "twiny"])
+def _title_padded_into_the_axes():
+    fig, ax = plt.subplots(figsize=(4, 3))
+    ax.plot([0, 1], [0, 1])
+    ax.set_title("padded down", pad=-20)
+    return fig
+
+
+@pytest.mark.parametrize("make", [_offset_under_the_title, _second_x_axis_on_top, _title_padded_into_the_axes],
+                         ids=["offset text", "twiny", "negative pad"])
 def test_where_the_search_moves_a_title_it_still_runs(make):
     fig = make()
     fig.canvas.draw()

@@ -119,6 +119,41 @@ fn facets_lanes_are_independent() {
     }
 }
 
+/// Boxes and forces scaled by 1e-300 .. 1e300 (an exact symmetry of the problem): wherever the
+/// closed form serves a scaled case its U is the scalar solver's, scaled back; it serves none
+/// whose squared residuals would overflow or underflow (it answered 0 there before it refused
+/// them); and a non-finite force or bound is never served.
+#[test]
+fn facets_at_extreme_scales() {
+    let mut served = 0;
+    for seed in 0..300u64 {
+        let c = random_case(seed, 4);
+        let a = c.alloc();
+        let Some(facets) = Facets::new(&a) else { continue };
+        let reference = a.solve(&c.tau, &c.lo, &c.hi);
+        for e in [-300, -200, -160, -100, 100, 155, 200, 300] {
+            let s = 10f64.powi(e);
+            let (tau, lo, hi) = (c.tau.map(|x| x * s), c.lo.map(|x| x * s), c.hi.map(|x| x * s));
+            let (u, ok) = facets.project::<f64, MAX_THRUSTERS>(&Vector3::from(tau), &SVector::from(lo), &SVector::from(hi));
+            if ok {
+                served += 1;
+                let scale = c.box_scale() * s;
+                for i in 0..4 {
+                    assert!((u[i] - reference[i] * s).abs() <= 1e-9 * scale, "seed {seed}, 1e{e}: {u:?} vs {reference:?}");
+                }
+            }
+        }
+        for bad in [f64::NAN, f64::INFINITY, -f64::INFINITY] {
+            let tau = Vector3::new(bad, c.tau[1], c.tau[2]);
+            assert!(!facets.project::<f64, MAX_THRUSTERS>(&tau, &SVector::from(c.lo), &SVector::from(c.hi)).1);
+            let mut hi = c.hi;
+            hi[1] = bad;
+            assert!(!facets.project::<f64, MAX_THRUSTERS>(&Vector3::from(c.tau), &SVector::from(c.lo), &SVector::from(hi)).1);
+        }
+    }
+    assert!(served > 100, "served {served}");
+}
+
 /// `ORACLE_SCALE=k` multiplies the number of cases (for long runs).
 fn cases(base: u32) -> u32 {
     base * std::env::var("ORACLE_SCALE").ok().and_then(|s| s.parse().ok()).unwrap_or(1)

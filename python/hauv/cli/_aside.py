@@ -8,6 +8,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import pickle
+import signal
 import sys
 import traceback
 from typing import Any, Callable
@@ -17,7 +18,8 @@ class _Failed:
     """What the process raised, and its traceback as text (a traceback does not pickle)."""
 
     def __init__(self, exc: BaseException) -> None:
-        self.text = "".join(traceback.format_exception(exc))
+        # The three-argument form: Python 3.9 has no other.
+        self.text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
         try:
             pickle.dumps(exc)
             self.exc: BaseException = exc
@@ -47,6 +49,9 @@ def start(work: Callable[[], Any]) -> Callable[[], Any]:
     receive, send = context.Pipe(duplex=False)
 
     def run() -> None:
+        # Ctrl-C is for the command, which then waits for this work to end (it writes files:
+        # stopped halfway it would leave them torn, and tell the command nothing).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
             outcome: Any = (True, work())
         except BaseException as exc:  # noqa: BLE001 - all of it goes back to the command
@@ -60,9 +65,10 @@ def start(work: Callable[[], Any]) -> Callable[[], Any]:
     def wait() -> Any:
         try:
             ok, value = receive.recv()
-        except EOFError:  # it died without a word (killed, or out of memory)
+        except EOFError:  # it died without a word (killed, or out of memory): the system's doing
             process.join()
-            raise RuntimeError(f"the process writing the files ended with exit code {process.exitcode}") from None
+            raise OSError(f"the process writing the files ended with exit code {process.exitcode} "
+                          "before it was done") from None
         finally:
             receive.close()
         process.join()

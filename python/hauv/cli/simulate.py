@@ -56,8 +56,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from ..plotting import plot_run, save_all
 
         save_all({out / "run.png": functools.partial(plot_run, run)})
-    finally:
-        result = written()
+    except BaseException:
+        # The files are waited for (they are being written), but what stopped the figure
+        # (Ctrl-C, say) is what the command reports, not what the files then hit.
+        try:
+            written()
+        except Exception:  # noqa: BLE001 - the first failure is the one to report
+            pass
+        raise
+    result = written()
     print(f"wrote {table}, {result}, {out / 'metrics.json'}, {out / 'run.png'}")
     return 0
 

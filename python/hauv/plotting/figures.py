@@ -996,10 +996,14 @@ def _write_png(pixels: np.ndarray, path) -> None:
 def _title_stays(ax) -> bool:
     """Whether matplotlib's search for a place for the axes' title, above whatever sits on
     top of the axes, can move it only for a y offset text ("1e6" above the y axis): a plain
-    axes with its x ticks and label below, no inset axes, only a centre title, at y = 1."""
+    axes with its x ticks and label below, no inset axes, only a centre title, at y = 1 and
+    padded upward (a title padded down, into the axes, is one the search lifts above them).
+    The pad is read from matplotlib's offset transform; where that is not there, the search
+    runs."""
     return (ax.name == "rectilinear" and ax.xaxis.get_ticks_position() not in ("top", "unknown")
             and ax.xaxis.get_label_position() != "top" and not ax.child_axes
-            and not ax.get_title("left") and not ax.get_title("right") and ax.title.get_position()[1] == 1.0)
+            and not ax.get_title("left") and not ax.get_title("right") and ax.title.get_position()[1] == 1.0
+            and getattr(getattr(ax, "titleOffsetTrans", None), "_t", (0.0, -1.0))[1] >= 0)
 
 
 def _y_offset(ax) -> str:

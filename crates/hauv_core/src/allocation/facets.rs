@@ -24,9 +24,11 @@
 //!   those, and a facet no lane of the pack violates is skipped: a pack with one saturated
 //!   vehicle looks at a few facets.
 //!
-//! Lanes are left to [`ExactAllocator`] where `tau` is within `EXTERIOR_MARGIN` of `Z` or
-//! inside it, an input is not finite, or `|tau|` exceeds `MAX_REACH_RATIO` times `Z`'s extent
-//! (there the closed form's rounding, `eps |tau|`, would pass the solver's tolerance). A layout
+//! Lanes are left to [`ExactAllocator`] where `tau` is inside `Z` or within `EXTERIOR_MARGIN`
+//! of its boundary (relative to `Z`'s extent: its farthest reach from the origin), an input
+//! is not finite, `|tau|` exceeds `MAX_REACH_RATIO` times that extent (there the closed form's
+//! rounding, `eps |tau|`, would pass the solver's tolerance), or the extent lies outside
+//! `MIN_EXTENT..MAX_EXTENT` (the squared residuals would overflow or underflow). A layout
 //! not in general position (sines below `GENERAL_POSITION`) is left to it whole.
 
 use super::exact::{cross, dot3, norm3, ExactAllocator};
@@ -44,6 +46,10 @@ const GENERAL_POSITION: f64 = 1e-3;
 const EXTERIOR_MARGIN: f64 = 1e-9;
 /// The largest `|tau|` (L-space, relative to `Z`'s extent) for the closed form.
 const MAX_REACH_RATIO: f64 = 1e6;
+/// The range of extents (the farthest reach of `Z` from the origin, L-space, in N) for the
+/// closed form, which does not scale its inputs: kernels' limits lie well within it.
+const MIN_EXTENT: f64 = 1e-100;
+const MAX_EXTENT: f64 = 1e100;
 
 /// One facet class: the pair of columns spanning it and what is constant about it.
 #[derive(Clone, Copy, Debug, Default)]
@@ -115,6 +121,9 @@ impl Facets {
     /// outside the zonotope (see the module doc), and those lanes; the other lanes' entries
     /// mean nothing. Slots from the layout's count on are 0.
     ///
+    /// # Panics
+    /// If N is below the layout's thruster count (the kernel's slots are never fewer).
+    ///
     /// Inlined, though only saturated steps come here: the kernels are compiled per SIMD
     /// width with that width's target features, and a call out of line would lose them (each
     /// lane operation would become a call).
@@ -154,10 +163,13 @@ impl Facets {
             excess = excess.simd_max(height[q].simd_abs() - beta[q]);
         }
         let mag = x[0].simd_abs().simd_max(x[1].simd_abs()).simd_max(x[2].simd_abs());
-        // Each test is false for NaN, so a non-finite lane is never served.
+        // Each test is false for NaN, so a non-finite lane is never served. The extent's range
+        // keeps the squared residuals below (|x|^2, at most 1e212) from overflowing or
+        // underflowing, where every candidate would tie; the scalar solver scales such boxes.
         let served = excess.simd_gt(T::splat(EXTERIOR_MARGIN) * extent)
             & mag.simd_le(T::splat(MAX_REACH_RATIO) * extent)
-            & extent.simd_lt(T::splat(f64::INFINITY));
+            & extent.simd_gt(T::splat(MIN_EXTENT))
+            & extent.simd_lt(T::splat(MAX_EXTENT));
         let mut best_u = [T::zero(); N];
         if !served.any() {
             return (vector_of(best_u), served);
@@ -210,7 +222,8 @@ impl Facets {
                 }
             }
         }
-        (vector_of(best_u), served)
+        // A lane no candidate reached (its residuals not finite) is left to the scalar solver.
+        (vector_of(best_u), served & best.simd_lt(T::splat(f64::INFINITY)))
     }
 }
 
