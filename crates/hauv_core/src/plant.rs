@@ -491,11 +491,11 @@ impl<'b> RowViews<'b> {
                 thrust: PlantBuffers::rows(&b.thrust, rows, n),
                 diverged: PlantBuffers::rows(&b.diverged, rows, 1),
                 diverged_at: PlantBuffers::rows(&b.diverged_at, rows, 1),
-                estimate: PlantBuffers::rows(&b.estimate, &sensed(rows, b.sensing), 6),
-                measurement: PlantBuffers::rows(&b.measurement, &sensed(rows, b.sensing), MEASURED),
-                current_given: PlantBuffers::rows(&b.current_given, &sensed(rows, b.sensing), 2),
-                energy_wh: PlantBuffers::rows(&b.energy_wh, &sensed(rows, b.curves), 1),
-                power_w: PlantBuffers::rows(&b.power_w, &sensed(rows, b.curves), 1),
+                estimate: PlantBuffers::rows(&b.estimate, &rows_if(rows, b.sensing), 6),
+                measurement: PlantBuffers::rows(&b.measurement, &rows_if(rows, b.sensing), MEASURED),
+                current_given: PlantBuffers::rows(&b.current_given, &rows_if(rows, b.sensing), 2),
+                energy_wh: PlantBuffers::rows(&b.energy_wh, &rows_if(rows, b.curves), 1),
+                power_w: PlantBuffers::rows(&b.power_w, &rows_if(rows, b.curves), 1),
             }
         }
     }
@@ -503,7 +503,7 @@ impl<'b> RowViews<'b> {
 
 /// The rows of an optional buffer (sensed, or powered): `rows`, or none where the loop has
 /// no such thing (the buffer is empty).
-fn sensed(rows: &Range<usize>, present: bool) -> Range<usize> {
+fn rows_if(rows: &Range<usize>, present: bool) -> Range<usize> {
     if present {
         rows.clone()
     } else {

@@ -156,7 +156,7 @@ impl Facets {
         let mut height = [T::zero(); MAX_PAIRS];
         let mut beta = [T::zero(); MAX_PAIRS];
         for (q, p) in self.pairs[..self.n_pairs].iter().enumerate() {
-            height[q] = T::splat(p.normal[0]) * rel[0] + T::splat(p.normal[1]) * rel[1] + T::splat(p.normal[2]) * rel[2];
+            height[q] = dot(&p.normal, &rel);
             for i in 0..n {
                 beta[q] += h[i] * T::splat(p.reach[i].abs());
             }
@@ -197,8 +197,8 @@ impl Facets {
                         d[r] -= T::splat(self.g[i][r]) * u[i];
                     }
                 }
-                let rj = T::splat(gj[0]) * d[0] + T::splat(gj[1]) * d[1] + T::splat(gj[2]) * d[2];
-                let rk = T::splat(gk[0]) * d[0] + T::splat(gk[1]) * d[1] + T::splat(gk[2]) * d[2];
+                let rj = dot(gj, &d);
+                let rk = dot(gk, &d);
                 // The unconstrained optimum (a0, b0). The optimum in the box lies where a0 is
                 // clamped to (then b is the best for that a), or where b0 is (then a is):
                 // along the segment from the box's optimum to (a0, b0) the residual falls, so
@@ -227,7 +227,13 @@ impl Facets {
     }
 }
 
-/// `|d - a g_j - b g_k|^2`. A function, not a closure: a closure is compiled apart from the
+/// `c' v` of a constant vector and a lane one, summed in index order.
+#[inline(always)]
+fn dot<T: Real>(c: &[f64; 3], v: &[T; 3]) -> T {
+    T::splat(c[0]) * v[0] + T::splat(c[1]) * v[1] + T::splat(c[2]) * v[2]
+}
+
+/// `|d - a g_j - b g_k|^2`. Functions, not closures: a closure is compiled apart from the
 /// kernel's `#[target_feature]` copy, and its lane operations would become calls.
 #[inline(always)]
 fn residual<T: Real>(d: &[T; 3], gj: &[f64; 3], gk: &[f64; 3], a: T, b: T) -> T {
