@@ -155,7 +155,9 @@ def rows(name: str, value: Any, width: int, n: Optional[int] = None, *, repeat: 
     # Aligned too: the core reads it as a slice of f64 (an array unpickled from a Dask frame
     # may sit at any byte offset).
     a = np.require(a, dtype=np.float64, requirements=["C", "A"])
-    if finite and not np.isfinite(a).all():
+    # The sum first: it is finite whenever every entry is (unless it overflows, which the
+    # entrywise check then clears), and it reads the rows without a temporary per entry.
+    if finite and not math.isfinite(a.sum()) and not np.isfinite(a).all():
         bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
         raise ParameterError(f"{name} is invalid: rows {bad[:10].tolist()}{' ...' if bad.size > 10 else ''} "
                              "are not finite")

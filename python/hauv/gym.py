@@ -149,9 +149,9 @@ class _Task:
     # be coalesced into one flat loop runs n loops of 2 or N. So what follows works on
     # columns (one loop of n each) and on whole (n, N) arrays of one shape.
 
-    def errors(self):
-        x = self.plant.state
-        e_p = np.empty((self.plant.vehicles, 2))
+    def errors(self, rows=None):
+        x = self.plant.state if rows is None else self.plant.state[rows]
+        e_p = np.empty((x.shape[0], 2))
         np.subtract(self.target[0], x[:, 0], out=e_p[:, 0])
         np.subtract(self.target[1], x[:, 1], out=e_p[:, 1])
         d = self.target[2] - x[:, 2]
@@ -159,11 +159,13 @@ class _Task:
         e_psi = d - (2 * np.pi) * np.rint(d * (0.5 / np.pi))
         return e_p, e_psi
 
-    def observe(self, e_p=None, e_psi=None) -> np.ndarray:
+    def observe(self, e_p=None, e_psi=None, rows=None) -> np.ndarray:
+        """The observations of every vehicle (or of `rows` only)."""
         if e_p is None:
-            e_p, e_psi = self.errors()
-        x, n = self.plant.state, self.plant.vehicles
-        out = np.empty((n, self.single_observation.shape[0]))
+            e_p, e_psi = self.errors(rows)
+        x = self.plant.state if rows is None else self.plant.state[rows]
+        current = self.plant.current if rows is None else self.plant.current[rows]
+        out = np.empty((x.shape[0], self.single_observation.shape[0]))
         j = 0
         for part in self.parts:
             if part == "position_error":
@@ -173,7 +175,7 @@ class _Task:
             elif part == "velocity":
                 out[:, j], out[:, j + 1], out[:, j + 2] = x[:, 3], x[:, 4], x[:, 5]
             else:
-                out[:, j], out[:, j + 1] = self.plant.current[:, 0], self.plant.current[:, 1]
+                out[:, j], out[:, j + 1] = current[:, 0], current[:, 1]
             j += OBSERVATION_PARTS[part]
         return out
 
@@ -347,7 +349,7 @@ class StationKeepingVector(VectorEnv):
             seeds = [run_seed(self._base, int(i) + int(self._episodes[i]) * self.num_envs) for i in rows]
             self._episodes[rows] += 1
             self._task.plant.restart(rows, np.array(seeds, dtype=np.uint64))
-            obs = self._task.observe()
+            obs[rows] = self._task.observe(rows=rows)
             rewards[rows] = 0.0
             terminated[rows] = False
             truncated[rows] = False

@@ -4,17 +4,23 @@
 //! a plant made from run seeds `seeds` is, step for step and to the bit, the run of
 //! `ClosedLoop::run(seeds[i])` fed the same forces.
 //!
-//! Why worker threads that live as long as the plant: a pack's state is typed by its lane
-//! width and thruster slots, and its step must run inside the width's `#[target_feature]`
-//! copy of the kernel (`Simd::run`). Each worker enters that copy once and serves commands
-//! from it, keeping its packs on its own stack between calls, so a caller's step costs one
-//! hand-off per worker and no re-dispatch, and the packs need no type erasure.
+//! The rows are split into shares of whole packs. The calling thread serves the first share
+//! itself and a worker thread, living as long as the plant, each other one: a plant of one
+//! thread has no hand-off at all, and with more the workers' wake-up overlaps the caller's
+//! own share. A share's packs are typed by the lane width and thruster slots, and every
+//! command runs inside the width's `#[target_feature]` copy of the kernel (`Simd::run`, a
+//! match per command), so the packs are kept between commands erased (`Any`) and taken
+//! back at their type there; one function serves every command, so the kernel holds one
+//! copy of a pack's construction and step whoever serves it.
+//!
+//! The hand-off is a pair of counters per worker: the caller posts a command and the
+//! worker answers it. Each side spins a short while before it parks (thread wake-ups on a
+//! virtual machine cost tens of microseconds, a whole step of a few hundred vehicles).
 //!
 //! The caller's arrays (state, current, time, the force in, ...) are shared buffers the
-//! workers write in place, each worker its own rows, only while it serves a command: the
-//! caller touches them only between commands (`PlantRunner` methods take `&mut self` and
-//! return when every worker has answered). That protocol is what makes the one `unsafe`
-//! here sound.
+//! shares write in place, each its own rows, only while a command is served: the caller
+//! touches them only between commands (`PlantRunner` methods take `&mut self` and return
+//! when every worker has answered). That protocol is what makes the `unsafe` here sound.
 
 use crate::control::{ControlStep, ControllerSpec};
 use crate::error::{HauvError, Result};
@@ -22,10 +28,13 @@ use crate::lanes::{LaneKernel, Simd, Wide};
 use crate::simulation::{BatchLaw, ClosedLoop, Law, LawFailure, PackRun, Silent, StepInput};
 use crate::sensors::MEASURED;
 use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
+use std::any::Any;
 use std::cell::UnsafeCell;
 use std::ops::Range;
-use std::sync::mpsc::{channel, Receiver, Sender};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::Thread;
+use std::time::{Duration, Instant};
 
 /// A buffer the plant's workers and its caller share, never at the same time (see the
 /// module's documentation). `UnsafeCell` because its elements are written through a
@@ -184,18 +193,124 @@ enum Reply {
     Rollout(Rollout),
 }
 
+/// One share of the plant's rows and the packs its lanes are, served by the caller (the
+/// first share) or by a worker.
+struct Share {
+    rows: Range<usize>,
+    simd: Simd,
+    /// `Vec<Slot<'static, N, L, T>>` at the plant's width and thruster slots, from the
+    /// share's first command on. Erased so that the runner can hold the caller's share
+    /// whatever its type. Its packs borrow `cl`: this field is declared first so that it is
+    /// dropped first.
+    slots: Option<Box<dyn Any + Send>>,
+    cl: Arc<ClosedLoop>,
+    buffers: Arc<PlantBuffers>,
+}
+
+impl Share {
+    /// `command` on this share's rows, inside the width's copy of the kernel.
+    fn serve(&mut self, command: Command) -> Reply {
+        let simd = self.simd;
+        simd.run(Serve { share: self, command })
+    }
+}
+
+/// A share and a command, for [`Simd::run`].
+struct Serve<'s> {
+    share: &'s mut Share,
+    command: Command,
+}
+
+impl LaneKernel for Serve<'_> {
+    type Output = Reply;
+    #[inline(always)]
+    fn run<const L: usize, T: Wide<L>>(self) -> Reply {
+        crate::with_thruster_slots!(self.share.cl.scenario.thrusters.len(), N => serve::<N, L, T>(self.share, self.command))
+    }
+}
+
+/// A worker's side of the hand-off: the caller posts a command, the worker answers it.
+struct Mailbox {
+    command: Mutex<Option<Command>>,
+    reply: Mutex<Option<Reply>>,
+    /// Commands posted, and answered, so far.
+    posted: AtomicU64,
+    answered: AtomicU64,
+    /// The thread waiting for the answer (the plant's caller), to wake.
+    waiter: Mutex<Option<Thread>>,
+    /// The plant is gone: the worker's loop ends.
+    closed: AtomicBool,
+}
+
 struct Worker {
     rows: Range<usize>,
-    commands: Option<Sender<Command>>,
-    replies: Receiver<Reply>,
+    mailbox: Arc<Mailbox>,
     handle: Option<std::thread::JoinHandle<()>>,
+}
+
+/// How long a side of the hand-off spins for the other before it parks: about a step of a
+/// few hundred vehicles, so that a caller stepping in a loop does not wait for a wake-up.
+const SPIN: Duration = Duration::from_micros(50);
+
+/// Waits until `ready()`: spinning, then yielding, for [`SPIN`], then parked until the
+/// other side unparks this thread (with `gone`: parked a millisecond at a time, asking
+/// whether the other side is gone, and then answering whether it was ready).
+fn wait_for(ready: impl Fn() -> bool, gone: Option<&dyn Fn() -> bool>) -> bool {
+    let start = Instant::now();
+    let mut spins = 0u32;
+    while !ready() {
+        spins = spins.saturating_add(1);
+        if spins < 64 {
+            std::hint::spin_loop();
+        } else if start.elapsed() < SPIN {
+            std::thread::yield_now();
+        } else if let Some(gone) = gone {
+            if gone() {
+                return ready();
+            }
+            std::thread::park_timeout(Duration::from_millis(1));
+        } else {
+            std::thread::park();
+        }
+    }
+    true
+}
+
+/// A mutex's value, also after a panic while it was held (each value here is whole
+/// between the statements that set it).
+fn lock<E>(m: &Mutex<E>) -> std::sync::MutexGuard<'_, E> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// A worker's loop: each command posted, served on its share and answered, until the plant
+/// is dropped.
+fn work(mut share: Share, mailbox: &Mailbox) {
+    let mut seen = 0;
+    loop {
+        wait_for(|| mailbox.posted.load(Ordering::Acquire) > seen || mailbox.closed.load(Ordering::Acquire), None);
+        if mailbox.posted.load(Ordering::Acquire) <= seen {
+            return; // closed
+        }
+        seen += 1;
+        let Some(command) = lock(&mailbox.command).take() else { return };
+        let reply = share.serve(command);
+        *lock(&mailbox.reply) = Some(reply);
+        mailbox.answered.store(seen, Ordering::Release);
+        if let Some(caller) = lock(&mailbox.waiter).as_ref() {
+            caller.unpark();
+        }
+    }
 }
 
 /// n vehicles of a closed loop, stepped by their caller (see the module's documentation).
 pub struct PlantRunner {
     cl: Arc<ClosedLoop>,
     buffers: Arc<PlantBuffers>,
+    /// The first rows, served by the calling thread.
+    own: Share,
     workers: Vec<Worker>,
+    /// A share failed (a worker stopped, or a panic): every later call says so.
+    lost: bool,
     /// Every row has been at the same time since the last reset (no restart since).
     in_step: bool,
 }
@@ -218,25 +333,45 @@ impl PlantRunner {
             cl.estimation.is_some(),
             cl.power_curves.is_some(),
         ));
+        let share = |start: usize| Share {
+            rows: start..(start + per).min(n),
+            simd,
+            slots: None,
+            cl: cl.clone(),
+            buffers: buffers.clone(),
+        };
         let mut workers = Vec::new();
-        for start in (0..n).step_by(per) {
-            let rows = start..(start + per).min(n);
-            let (commands, inbox) = channel();
-            let (outbox, replies) = channel();
-            let kernel = PlantKernel { cl: cl.clone(), buffers: buffers.clone(), rows: rows.clone(), inbox, outbox };
+        for start in (per..n).step_by(per) {
+            let share = share(start);
+            let rows = share.rows.clone();
+            let mailbox = Arc::new(Mailbox {
+                command: Mutex::new(None),
+                reply: Mutex::new(None),
+                posted: AtomicU64::new(0),
+                answered: AtomicU64::new(0),
+                waiter: Mutex::new(None),
+                closed: AtomicBool::new(false),
+            });
+            let theirs = mailbox.clone();
             let handle = std::thread::Builder::new()
-                .name(format!("hauv-plant-{}", workers.len()))
-                .spawn(move || simd.run(kernel))
+                .name(format!("hauv-plant-{}", workers.len() + 1))
+                .spawn(move || work(share, &theirs))
                 .map_err(|e| HauvError::Parameter {
                     name: "threads",
                     value: format!("{threads} ({e})"),
                     allowed: "as many as this system can start",
                 })?;
-            workers.push(Worker { rows, commands: Some(commands), replies, handle: Some(handle) });
+            workers.push(Worker { rows, mailbox, handle: Some(handle) });
         }
-        let mut plant = Self { cl, buffers, workers, in_step: true };
+        let own = share(0);
+        let mut plant = Self { cl, buffers, own, workers, lost: false, in_step: true };
         plant.reset(seeds)?;
         Ok(plant)
+    }
+
+    /// Each share's rows: the caller's, then each worker's.
+    fn shares(&self) -> impl Iterator<Item = &Range<usize>> {
+        std::iter::once(&self.own.rows).chain(self.workers.iter().map(|w| &w.rows))
     }
 
     /// The shared buffers, for views that outlive a borrow (the bindings' numpy arrays);
@@ -301,7 +436,7 @@ impl PlantRunner {
         if seeds.len() != self.buffers.vehicles {
             return Err(HauvError::Parameter { name: "seeds", value: format!("{} seeds", seeds.len()), allowed: "one run seed per vehicle" });
         }
-        let commands: Vec<Command> = self.workers.iter().map(|w| Command::Reset(seeds[w.rows.clone()].to_vec())).collect();
+        let commands: Vec<Command> = self.shares().map(|r| Command::Reset(seeds[r.clone()].to_vec())).collect();
         self.in_step = true;
         self.serve(commands).map(drop)
     }
@@ -316,10 +451,9 @@ impl PlantRunner {
             return Err(HauvError::Parameter { name: "vehicles", value: r.to_string(), allowed: "indices below the plant's vehicle count" });
         }
         let commands: Vec<Command> = self
-            .workers
-            .iter()
-            .map(|w| {
-                Command::Restart(rows.iter().zip(seeds).filter(|(r, _)| w.rows.contains(r)).map(|(&r, &s)| (r, s)).collect())
+            .shares()
+            .map(|share| {
+                Command::Restart(rows.iter().zip(seeds).filter(|(r, _)| share.contains(r)).map(|(&r, &s)| (r, s)).collect())
             })
             .collect();
         self.in_step = false;
@@ -329,7 +463,7 @@ impl PlantRunner {
     /// One control step under the force in `buffers().tau` (or, with `thrust`, the commands
     /// in `buffers().thrust_command`), which the caller fills between steps.
     pub fn step(&mut self, thrust: bool) -> Result<()> {
-        let commands = self.workers.iter().map(|_| Command::Step { thrust }).collect();
+        let commands = self.shares().map(|_| Command::Step { thrust }).collect();
         self.serve(commands).map(drop)
     }
 
@@ -344,7 +478,7 @@ impl PlantRunner {
                 allowed: "a plant whose vehicles are all at the same time: reset it first",
             });
         }
-        let commands = self.workers.iter().map(|_| Command::Rollout { steps, law: law.clone() }).collect();
+        let commands = self.shares().map(|_| Command::Rollout { steps, law: law.clone() }).collect();
         let parts = self.serve(commands)?;
         let n = self.buffers.vehicles;
         let w = self.buffers.thrusters;
@@ -376,36 +510,52 @@ impl PlantRunner {
         Ok(out)
     }
 
-    /// Hands each worker its command and waits for every answer.
+    /// Hands each worker its command, serves the caller's share, and waits for every
+    /// answer. `commands`: one per share, the caller's first.
     fn serve(&mut self, commands: Vec<Command>) -> Result<Vec<Option<Rollout>>> {
         let lost = || HauvError::Parameter {
             name: "plant",
-            value: "a worker thread that stopped".into(),
-            allowed: "a plant whose workers are running (make a new one)",
+            value: "a share of its vehicles that stopped (a panic in the core or in a law: a bug)".into(),
+            allowed: "a plant whose shares are all running (make a new one)",
         };
-        let mut sent = Vec::with_capacity(self.workers.len());
-        for (w, c) in self.workers.iter().zip(commands) {
-            sent.push(w.commands.as_ref().is_some_and(|tx| tx.send(c).is_ok()));
+        if self.lost {
+            return Err(lost());
         }
-        // Every worker that got its command is waited for, even after one failed: until it
-        // answers it may be writing the shared buffers, and an unread answer would be taken
-        // for the next command's.
-        let mut out = Vec::with_capacity(self.workers.len());
-        let mut ok = sent.iter().all(|&s| s);
-        for (w, &s) in self.workers.iter().zip(&sent) {
-            if !s {
-                continue;
+        let mut commands = commands.into_iter();
+        let own = commands.next();
+        let me = std::thread::current();
+        for (w, c) in self.workers.iter().zip(commands) {
+            *lock(&w.mailbox.waiter) = Some(me.clone());
+            *lock(&w.mailbox.command) = Some(c);
+            w.mailbox.posted.fetch_add(1, Ordering::Release);
+            if let Some(h) = &w.handle {
+                h.thread().unpark();
             }
-            match w.replies.recv() {
-                Ok(Reply::Done) => out.push(None),
-                Ok(Reply::Rollout(r)) => out.push(Some(r)),
-                Err(_) => ok = false,
+        }
+        // The caller's share, meanwhile. A panic in it (a bug) is the plant's end, as a
+        // worker's is, not the caller's.
+        let share = &mut self.own;
+        let mine = own.map(|c| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| share.serve(c))));
+        let mut ok = matches!(mine, Some(Ok(_)));
+        let mut out = Vec::with_capacity(self.workers.len() + 1);
+        out.push(match mine {
+            Some(Ok(Reply::Rollout(r))) => Some(r),
+            _ => None,
+        });
+        // Every worker is waited for, even after a share failed: until it answers it may be
+        // writing the shared buffers.
+        for w in &self.workers {
+            let posted = w.mailbox.posted.load(Ordering::Relaxed);
+            let gone = || w.handle.as_ref().is_none_or(|h| h.is_finished());
+            let answered = wait_for(|| w.mailbox.answered.load(Ordering::Acquire) >= posted, Some(&gone));
+            match lock(&w.mailbox.reply).take() {
+                Some(Reply::Done) if answered => out.push(None),
+                Some(Reply::Rollout(r)) if answered => out.push(Some(r)),
+                _ => ok = false,
             }
         }
         if !ok {
-            for w in &mut self.workers {
-                w.commands = None; // the plant is unusable from here on: each later call says so
-            }
+            self.lost = true;
             return Err(lost());
         }
         Ok(out)
@@ -414,31 +564,17 @@ impl PlantRunner {
 
 impl Drop for PlantRunner {
     fn drop(&mut self) {
-        for w in &mut self.workers {
-            w.commands = None; // the worker's loop ends when its channel closes
+        for w in &self.workers {
+            w.mailbox.closed.store(true, Ordering::Release);
+            if let Some(h) = &w.handle {
+                h.thread().unpark();
+            }
         }
         for w in &mut self.workers {
             if let Some(h) = w.handle.take() {
                 let _ = h.join();
             }
         }
-    }
-}
-
-/// One worker, for [`Simd::run`]: it serves commands from inside the width's copy.
-struct PlantKernel {
-    cl: Arc<ClosedLoop>,
-    buffers: Arc<PlantBuffers>,
-    rows: Range<usize>,
-    inbox: Receiver<Command>,
-    outbox: Sender<Reply>,
-}
-
-impl LaneKernel for PlantKernel {
-    type Output = ();
-    #[inline(always)]
-    fn run<const L: usize, T: Wide<L>>(self) {
-        crate::with_thruster_slots!(self.cl.scenario.thrusters.len(), N => serve::<N, L, T>(&self))
     }
 }
 
@@ -511,39 +647,46 @@ fn rows_if(rows: &Range<usize>, present: bool) -> Range<usize> {
     }
 }
 
+/// `command` on a share's rows, at its type.
 #[inline(always)]
-fn serve<const N: usize, const L: usize, T: Wide<L>>(k: &PlantKernel) {
-    let cl = &*k.cl;
-    let mut slots: Vec<Slot<'_, N, L, T>> = Vec::new();
-    while let Ok(command) = k.inbox.recv() {
-        // SAFETY: the caller waits for this command's reply; these rows are this worker's.
-        #[allow(unsafe_code)]
-        let mut v = unsafe { RowViews::new(&k.buffers, &k.rows) };
-        // Each command comes down to new packs for some rows, then some steps: one call
-        // site each, so the kernel holds one copy of a pack's construction and of its step
-        // (each is inlined whole, and a copy per command would multiply the build's code).
-        let (fresh, steps, thrust, law): (Vec<(usize, u64)>, usize, bool, Option<Law>) = match command {
-            Command::Reset(seeds) => {
-                slots.clear();
-                (k.rows.clone().zip(seeds).collect(), 0, false, None)
-            }
-            Command::Restart(list) => {
-                for &(row, _) in &list {
-                    stop_row(&mut slots, row);
-                }
-                (list, 0, false, None)
-            }
-            Command::Step { thrust } => (Vec::new(), 1, thrust, None),
-            Command::Rollout { steps, law } => (Vec::new(), steps, false, Some(law)),
-        };
-        slots.retain(|s| s.owned[..s.run.runs].iter().any(|&o| o));
-        let (rows, seeds): (Vec<usize>, Vec<u64>) = fresh.into_iter().unzip();
-        add_slots(cl, &mut slots, &rows, &seeds, &mut v);
-        let out = run_steps(cl, &mut slots, steps, thrust, law.as_ref(), &k.rows, &mut v);
-        let reply = if law.is_some() { Reply::Rollout(out) } else { Reply::Done };
-        if k.outbox.send(reply).is_err() {
-            break;
+fn serve<const N: usize, const L: usize, T: Wide<L>>(share: &mut Share, command: Command) -> Reply {
+    // SAFETY: the share holds this Arc for as long as its packs live (its `slots` are
+    // dropped before its `cl`, and never leave it), and nothing mutates a ClosedLoop behind
+    // an Arc; so the borrow the packs keep is valid for all their life.
+    #[allow(unsafe_code)]
+    let cl: &'static ClosedLoop = unsafe { &*Arc::as_ptr(&share.cl) };
+    if !share.slots.as_ref().is_some_and(|s| s.is::<Vec<Slot<'static, N, L, T>>>()) {
+        share.slots = Some(Box::new(Vec::<Slot<'static, N, L, T>>::new()));
+    }
+    let Some(slots) = share.slots.as_mut().and_then(|s| s.downcast_mut::<Vec<Slot<'static, N, L, T>>>()) else {
+        return Reply::Done; // unreachable: set just above
+    };
+    // SAFETY: the caller waits for this command's reply; these rows are this share's.
+    #[allow(unsafe_code)]
+    let mut v = unsafe { RowViews::new(&share.buffers, &share.rows) };
+    // Each command comes down to new packs for some rows, then some steps: one call site
+    // each, so the kernel holds one copy of a pack's construction and of its step (each is
+    // inlined whole, and a copy per command would multiply the build's code).
+    let (fresh, steps, thrust, law): (Vec<(usize, u64)>, usize, bool, Option<Law>) = match command {
+        Command::Reset(seeds) => {
+            slots.clear();
+            (share.rows.clone().zip(seeds).collect(), 0, false, None)
         }
+        Command::Restart(list) => {
+            stop_rows(slots, list.iter().map(|&(row, _)| row), &share.rows);
+            (list, 0, false, None)
+        }
+        Command::Step { thrust } => (Vec::new(), 1, thrust, None),
+        Command::Rollout { steps, law } => (Vec::new(), steps, false, Some(law)),
+    };
+    slots.retain(|s| s.owned[..s.run.runs].iter().any(|&o| o));
+    let (rows, seeds): (Vec<usize>, Vec<u64>) = fresh.into_iter().unzip();
+    add_slots(cl, slots, &rows, &seeds, &mut v);
+    let out = run_steps(cl, slots, steps, thrust, law.as_ref(), &share.rows, &mut v);
+    if law.is_some() {
+        Reply::Rollout(out)
+    } else {
+        Reply::Done
     }
 }
 
@@ -806,7 +949,7 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
                 };
                 if let Some(message) = message {
                     failed[r] = Some(LawFailure { step: k, message, whole_batch: answer.is_err() });
-                    stop_row(slots, rows.start + r);
+                    stop_rows(slots, [rows.start + r], rows);
                     // Frozen from here on, as a diverged vehicle is (reported with it).
                     v.diverged[r] = true;
                     v.diverged_at[r] = (k0 + k) as i64;
@@ -842,12 +985,24 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
     out
 }
 
-/// The vehicle of plant row `row` stops where it is (its law failed).
+/// The vehicles of plant rows `stop` (rows of the share `share`) stop where they are: their
+/// law failed, or they start again in a new pack. One pass over the packs, whatever the
+/// number of rows (an environment restarts thousands at once when its episodes end).
 #[inline(always)]
-fn stop_row<const N: usize, const L: usize, T: Wide<L>>(slots: &mut [Slot<'_, N, L, T>], row: usize) {
+fn stop_rows<const N: usize, const L: usize, T: Wide<L>>(
+    slots: &mut [Slot<'_, N, L, T>],
+    stop: impl IntoIterator<Item = usize>,
+    share: &Range<usize>,
+) {
+    let mut stopping = vec![false; share.len()];
+    for row in stop {
+        if share.contains(&row) {
+            stopping[row - share.start] = true;
+        }
+    }
     for s in slots.iter_mut() {
         for i in 0..s.run.runs {
-            if s.owned[i] && s.rows[i] == row {
+            if s.owned[i] && stopping[s.rows[i] - share.start] {
                 s.owned[i] = false;
                 s.run.fail(&mut s.x, i);
             }
@@ -863,7 +1018,7 @@ mod tests {
     use crate::faults::{RandomFault, ThrusterFault};
     use crate::scenario::Scenario;
     use crate::seeds::run_seed;
-    use crate::simulation::Trajectory;
+    use crate::simulation::{BatchLaw, Trajectory};
 
     fn widths() -> Vec<Simd> {
         [Simd::Sse2, Simd::Avx2, Simd::Avx512].into_iter().filter(|s| s.available()).collect()
@@ -902,7 +1057,8 @@ mod tests {
         let steps = cl.scenario.steps();
         for simd in widths() {
             let want = runs(&cl, simd, &seeds);
-            for threads in [1, 2] {
+            // 3 threads: at 4 lanes the caller and two workers, at 8 the caller and one.
+            for threads in [1, 2, 3] {
                 let mut plant = PlantRunner::new(cl.clone(), &seeds, threads, simd).unwrap();
                 let r = plant.rollout(steps, &cl.controller).unwrap();
                 assert!(r.failures.is_empty());
@@ -1016,5 +1172,43 @@ mod tests {
         assert_eq!(&plant.state()[..6], &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
         assert!(r.state.iter().all(|x| x.is_finite()));
         assert_eq!(plant.time()[0], 0.0);
+    }
+
+    /// A batched law that panics (a bug) for a batch of `rows` rows: one share's.
+    struct PanicsOn(usize);
+
+    struct PanicLaw(bool);
+
+    impl BatchLaw for PanicLaw {
+        fn force(&mut self, _t: f64, _x: &[f64], _g: &[f64], _c: &[f64], tau: &mut [f64]) -> std::result::Result<(), String> {
+            assert!(!self.0, "a bug in a share's law");
+            tau.fill(0.0);
+            Ok(())
+        }
+    }
+
+    impl crate::simulation::BatchLawFactory for PanicsOn {
+        fn make(&self, n: usize, _dt: f64) -> std::result::Result<Box<dyn BatchLaw + '_>, String> {
+            Ok(Box::new(PanicLaw(n == self.0)))
+        }
+    }
+
+    #[test]
+    fn a_share_that_panics_ends_the_plant_with_an_error_not_a_hang() {
+        let cl = closed_loop(AllocationMethod::Clip);
+        let seeds: Vec<u64> = (0..11).map(|i| run_seed(3, i)).collect();
+        for simd in widths() {
+            // On 2 threads the caller serves rows 0..8 and a worker rows 8..11 (8: whole packs
+            // at 4 and at 8 lanes). Panics in either end the plant, reported, and it drops.
+            for rows in [8, 3] {
+                let mut plant = PlantRunner::new(cl.clone(), &seeds, 2, simd).unwrap();
+                plant.step(false).unwrap();
+                let law = Law::Batched(Arc::new(PanicsOn(rows)));
+                let err = plant.rollout(3, &law).unwrap_err().to_string();
+                assert!(err.contains("a share of its vehicles that stopped"), "{simd:?} {rows}: {err}");
+                assert!(plant.step(false).is_err(), "every later call fails");
+                assert!(plant.reset(&seeds).is_err());
+            }
+        }
     }
 }

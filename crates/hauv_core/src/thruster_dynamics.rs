@@ -207,6 +207,14 @@ impl Schedule {
     }
 }
 
+/// What each lane's failures are and have done so far (see `ThrusterBank::failures`).
+#[derive(Debug, Clone)]
+struct Failures<const N: usize> {
+    state: [[State; N]; MAX_LANES],
+    state_known: [[State; N]; MAX_LANES],
+    schedules: [Schedule; MAX_LANES],
+}
+
 /// The thrusters of every lane of a pack: their limits as failures leave them, what the
 /// allocator believes of those limits, the last command and the force now.
 #[derive(Debug, Clone)]
@@ -238,10 +246,10 @@ pub struct ThrusterBank<T, const N: usize> {
     rate_limited: bool,
     last_command: SVector<T, N>,
     force: SVector<T, N>,
-    /// Per lane: what each thruster does, physically and as known.
-    state: [[State; N]; MAX_LANES],
-    state_known: [[State; N]; MAX_LANES],
-    schedules: [Schedule; MAX_LANES],
+    /// Per lane: the failures, and what each thruster does, physically and as known.
+    /// Boxed: read only at a failure's events, it is most of the bank's bytes, and a plant
+    /// walking thousands of packs a step keeps the rest of each pack closer together.
+    failures: Box<Failures<N>>,
     next_event: usize,
     /// Whether a residual detector watches any lane for a failure it has not yet seen.
     watching: bool,
@@ -300,9 +308,11 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
             rate_limited: layout.has_rate_limit(),
             last_command: SVector::zeros(),
             force: SVector::zeros(),
-            state: [[State::FINE; N]; MAX_LANES],
-            state_known: [[State::FINE; N]; MAX_LANES],
-            schedules,
+            failures: Box::new(Failures {
+                state: [[State::FINE; N]; MAX_LANES],
+                state_known: [[State::FINE; N]; MAX_LANES],
+                schedules,
+            }),
             next_event,
             watching,
             dt,
@@ -336,12 +346,12 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
     fn apply_events(&mut self, k: usize) {
         let lanes = T::LANES.min(MAX_LANES);
         for lane in 0..lanes {
-            let s = &mut self.schedules[lane];
+            let s = &mut self.failures.schedules[lane];
             while s.next < s.len && s.events[s.next].step <= k {
                 let e = s.events[s.next];
                 s.next += 1;
                 let i = e.thruster;
-                let st = if e.known { &mut self.state_known[lane][i] } else { &mut self.state[lane][i] };
+                let st = if e.known { &mut self.failures.state_known[lane][i] } else { &mut self.failures.state[lane][i] };
                 st.fail(e.kind, e.remaining, e.value, self.full_lo[i], self.full_hi[i]);
             }
             // An intermittent thruster's phase at step k: the number m of its changes, at
@@ -353,13 +363,13 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
                     t.phase += 1;
                     t.step = first_step_at(t.at + (t.phase + 1) as f64 * t.half_period, self.dt);
                 }
-                self.state[lane][t.thruster].off = t.phase % 2 == 0;
+                self.failures.state[lane][t.thruster].off = t.phase % 2 == 0;
             }
             for i in 0..N {
-                let (lo, hi) = self.state_known[lane][i].limits(self.full_lo[i], self.full_hi[i]);
+                let (lo, hi) = self.failures.state_known[lane][i].limits(self.full_lo[i], self.full_hi[i]);
                 self.known_lo[i].replace(lane, lo);
                 self.known_hi[i].replace(lane, hi);
-                let (lo, hi) = self.state[lane][i].limits(self.full_lo[i], self.full_hi[i]);
+                let (lo, hi) = self.failures.state[lane][i].limits(self.full_lo[i], self.full_hi[i]);
                 self.physical_lo[i].replace(lane, lo);
                 self.physical_hi[i].replace(lane, hi);
                 self.saturated_at_lo[i].replace(lane, saturation_threshold(lo, -1.0));
@@ -367,11 +377,11 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
             }
         }
         self.known_is_physical =
-            (0..lanes).all(|l| (0..N).all(|i| self.state[l][i].same(&self.state_known[l][i])));
+            (0..lanes).all(|l| (0..N).all(|i| self.failures.state[l][i].same(&self.failures.state_known[l][i])));
         if !self.rate_limited {
             (self.box_lo, self.box_hi) = (self.known_lo, self.known_hi);
         }
-        self.next_event = self.schedules[..lanes].iter().map(Schedule::next_step).min().unwrap_or(usize::MAX);
+        self.next_event = self.failures.schedules[..lanes].iter().map(Schedule::next_step).min().unwrap_or(usize::MAX);
     }
 
     /// Whether a residual detector is still watching (then [`Self::check_residuals`] is due
@@ -394,10 +404,10 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
         let lanes = T::LANES.min(MAX_LANES).min(L);
         let mut learnt = false;
         for lane in 0..lanes {
-            let s = &mut self.schedules[lane];
+            let s = &mut self.failures.schedules[lane];
             for w in s.watches[..s.watches_len].iter_mut().filter(|w| !w.done) {
                 let i = w.thruster;
-                let (lo, hi) = self.state_known[lane][i].limits(self.full_lo[i], self.full_hi[i]);
+                let (lo, hi) = self.failures.state_known[lane][i].limits(self.full_lo[i], self.full_hi[i]);
                 // The same arithmetic as the force's lag (`lag`): before a failure acts the
                 // residual is exactly 0.
                 let set = command[i][lane].max(lo).min(hi);
@@ -410,9 +420,9 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
                     // What it sees is the thruster as it now is, whatever its failures: its
                     // physical state (an intermittent one as dead from then on, and what was
                     // known of it before kept).
-                    let (now, before) = (self.state[lane][i], self.state_known[lane][i]);
+                    let (now, before) = (self.failures.state[lane][i], self.failures.state_known[lane][i]);
                     let off = now.off || before.off || w.kind == FaultKind::Intermittent;
-                    self.state_known[lane][i] = State { off, ..now };
+                    self.failures.state_known[lane][i] = State { off, ..now };
                     learnt = true;
                 }
             }
@@ -420,14 +430,14 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
         if learnt {
             // The known limits change from the next step on.
             self.next_event = self.next_event.min(k + 1);
-            self.watching = self.schedules[..lanes].iter().any(Schedule::watching);
+            self.watching = self.failures.schedules[..lanes].iter().any(Schedule::watching);
         }
     }
 
     /// Per fault of lane `lane` (as listed to [`Self::new`]), the step from which the
     /// allocator knows it (`usize::MAX`: not known).
     pub fn known_steps(&self, lane: usize, faults: usize) -> &[usize] {
-        &self.schedules[lane].known_step[..faults.min(MAX_FAULTS + 1)]
+        &self.failures.schedules[lane].known_step[..faults.min(MAX_FAULTS + 1)]
     }
 
     /// The box the allocator may command within this step.

@@ -156,11 +156,16 @@ class Plant:
         return [_hauv.run_seed(seed, i) for i in range(self._n)]
 
     def _reset_bookkeeping(self) -> None:
-        self._params = self._core.params(self._run_seeds(self._seed))
+        seeds = self._run_seeds(self._seed)
+        self._params = self._core.params(seeds)
         self._params.flags.writeable = False
+        # Vehicles restarted since `_params` was drawn: their rows are drawn again when
+        # `params` is next read (an environment restarting a few vehicles a step never
+        # reads them, and a copy of the whole table per restart was a step's worth of time).
+        self._params_stale: list = []
         self._seen_diverged = 0
         self._check_diverged()  # a drawn model that cannot be simulated is diverged from the start
-        self._vehicle_seeds = np.array(self._run_seeds(self._seed), dtype=np.uint64)
+        self._vehicle_seeds = np.array(seeds, dtype=np.uint64)
 
     # -- what the plant holds --------------------------------------------------------------
 
@@ -259,7 +264,13 @@ class Plant:
     @property
     def params(self) -> np.ndarray:
         """(n, 15) each vehicle's drawn model parameters, columns as `hauv.PARAM_NAMES`
-        (read-only; fixed between resets)."""
+        (read-only; a new array after a `restart`, the old one unchanged)."""
+        if self._params_stale:
+            rows = np.unique(np.concatenate(self._params_stale))
+            params = self._params.copy()
+            params[rows] = self._core.params(self._vehicle_seeds[rows].tolist())
+            params.flags.writeable = False
+            self._params, self._params_stale = params, []
         return self._params
 
     param_names = PARAM_NAMES
@@ -294,10 +305,7 @@ class Plant:
             with self._lock:
                 self._core.restart(picked.tolist(), [int(s) for s in seeds])
             self._vehicle_seeds[picked] = seeds.astype(np.uint64)
-            params = self._params.copy()
-            params[picked] = self._core.params([int(s) for s in seeds])
-            params.flags.writeable = False
-            self._params = params
+            self._params_stale.append(picked)
             self._seen_diverged = int(np.count_nonzero(self._diverged))
         return self._state
 

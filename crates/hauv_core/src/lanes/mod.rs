@@ -376,7 +376,7 @@ pub trait LaneKernel {
 }
 
 /// A lane type of L lanes, to and from an array (one run's value per lane).
-pub trait Wide<const L: usize>: Real {
+pub trait Wide<const L: usize>: Real + Send {
     fn from_array(a: [f64; L]) -> Self;
     fn to_array(self) -> [f64; L];
 }

@@ -1,0 +1,34 @@
+//! Steps a plant of many vehicles under a fixed force and prints vehicle-steps/s and the
+//! time of one step, for profilers (`perf record`) and before/after comparisons of
+//! `PlantRunner::step` against the sweep kernel (`profile_run`).
+//! `profile_plant VEHICLES [STEPS] [THREADS] [exact|clip|pinv]`.
+#![allow(clippy::panic)] // a profiling harness, not library code: failing loudly is right
+use hauv_core::lanes::Simd;
+use hauv_core::{AllocationMethod, ClosedLoop, ControllerSpec, PlantRunner, Scenario, SlidingMode};
+
+fn main() {
+    let arg = |i: usize| std::env::args().nth(i);
+    let n: usize = arg(1).and_then(|a| a.parse().ok()).unwrap_or(4096);
+    let steps: usize = arg(2).and_then(|a| a.parse().ok()).unwrap_or(1000);
+    let threads: usize = arg(3).and_then(|a| a.parse().ok()).unwrap_or(1);
+    let method: AllocationMethod = arg(4).unwrap_or("exact".into()).parse().unwrap_or_else(|e| panic!("{e}"));
+    let sc = Scenario { duration: steps as f64 * 0.01 + 1.0, ..Scenario::paper_simulation() };
+    let cl = ClosedLoop::with_method(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), method)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let seeds = hauv_core::montecarlo::run_seeds(0, 0, n);
+    let mut plant = PlantRunner::new(cl, &seeds, threads, Simd::best()).unwrap_or_else(|e| panic!("{e}"));
+    for (i, t) in plant.tau_mut().iter_mut().enumerate() {
+        *t = [5.0, -5.0, 1.0][i % 3];
+    }
+    let t = std::time::Instant::now();
+    for _ in 0..steps {
+        plant.step(false).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let secs = t.elapsed().as_secs_f64();
+    println!(
+        "{n} vehicles, {threads} threads: {:.2} M vehicle-steps/s, {:.1} us a step, x0 {:.4}",
+        (n * steps) as f64 / secs / 1e6,
+        secs / steps as f64 * 1e6,
+        plant.state()[0]
+    );
+}
