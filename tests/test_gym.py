@@ -90,3 +90,55 @@ def test_a_users_reward_replaces_the_default_and_is_checked():
 def test_bad_envs_are_refused(kw, err):
     with pytest.raises(err):
         StationKeeping(**kw)
+
+
+def _reference_outcome(envs, parts, effort=0.1):
+    """The observations, default rewards and flags of every environment, from the plant's
+    state, current, thrust and time, in numpy: what the core's task evaluation must give."""
+    plant, sc = envs.plant, envs.plant.scenario
+    x, c, u, t = plant.state, plant.current, plant.thrust, plant.time
+    target = np.array([sc.target[0], sc.target[1], np.radians(sc.target[2])])
+    e_p = np.stack([target[0] - x[:, 0], target[1] - x[:, 1]], axis=1)
+    d = target[2] - x[:, 2]
+    e_psi = d - (2 * np.pi) * np.rint(d * (0.5 / np.pi))
+    columns = {"position_error": e_p, "heading_error": e_psi[:, None], "velocity": x[:, 3:], "current": c}
+    obs = np.concatenate([columns[p] for p in parts], axis=1)
+    hi = np.asarray(sc.thrusters.forward_max, dtype=float)
+    lo = -np.asarray(sc.thrusters.reverse_max, dtype=float)
+    fraction = np.clip(u * np.where(u >= 0, 1.0 / hi, -1.0 / lo), -1.0, 1.0)
+    rewards = station_keeping_reward(e_p, e_psi, x[:, 3:], fraction, effort)
+    terminated = (e_p ** 2).sum(axis=1) > envs._task.watch_radius ** 2
+    terminated |= plant.diverged
+    truncated = (t >= envs._task.end_time) & ~terminated
+    return obs, rewards, terminated, truncated
+
+
+@pytest.mark.parametrize("action", ["force", "thrust"])
+@pytest.mark.parametrize("parts", [("position_error", "heading_error", "velocity"),
+                                   ("current", "velocity", "heading_error", "position_error")])
+def test_the_cores_observations_rewards_and_ends_are_numpys_to_the_bit(action, parts):
+    # Full actions held drive vehicles out of a small watch circle and gentle random ones
+    # keep others in it to the end, so episodes end (terminated and truncated) and restart within the
+    # run; every step is compared with numpy's.
+    sc = hauv.Scenario(duration=0.4, current=hauv.Current.gauss_markov(speed=0.5, direction_deg=60.0))
+    envs = StationKeepingVector(sc, num_envs=19, threads=2, action=action, observation=parts, watch_radius=0.05)
+    obs, _ = envs.reset(seed=4)
+    assert np.array_equal(obs, _reference_outcome(envs, parts)[0])
+    envs.action_space.seed(1)
+    push = envs.action_space.high * np.sign(envs.action_space.sample())
+    ends = {"terminated": 0, "truncated": 0}
+    for _ in range(90):
+        ended = envs._ended.copy()
+        actions = envs.action_space.sample()
+        actions[::2] *= 0.01  # these stay within the circle until their episode is truncated
+        actions[1::4] = push[1::4]  # these are driven out of it
+        obs, rewards, term, trunc, _ = envs.step(actions)
+        want = _reference_outcome(envs, parts)
+        going = ~ended  # the restarted environments: their next episode's start, reward 0
+        assert np.array_equal(obs, want[0])
+        assert np.array_equal(rewards[going], want[1][going]) and (rewards[ended] == 0).all()
+        assert np.array_equal(term[going], want[2][going]) and not term[ended].any()
+        assert np.array_equal(trunc[going], want[3][going]) and not trunc[ended].any()
+        ends["terminated"] += int(term.sum())
+        ends["truncated"] += int(trunc.sum())
+    assert ends["terminated"] > 0 and ends["truncated"] > 0, ends

@@ -4,7 +4,8 @@
 `StationKeeping` is one vehicle as a `gymnasium.Env`; `StationKeepingVector` is
 `num_envs` of them as a `gymnasium.vector.VectorEnv` stepped together in the Rust core,
 with next-step autoreset. Both share one definition of what an agent sees, does and is
-rewarded for (`_Task`):
+rewarded for (`_Task`), evaluated by the plant's own threads right after each step (a
+user's `reward=` is called in Python on numpy arrays):
 
 - actions: the body force `[X, Y, N]` (``action="force"``, allocated as in `simulate`) or
   each thruster's command (``action="thrust"``), bounded by the layout's limits;
@@ -81,7 +82,10 @@ def station_keeping_reward(position_error, heading_error, velocity, thrust_fract
     -25.0
     """
     ex, ey = position_error[:, 0], position_error[:, 1]
-    effort_sq = np.square(thrust_fraction) @ np.ones(thrust_fraction.shape[1])
+    # Summed over the thrusters in order, as the core sums it for the environments.
+    effort_sq = thrust_fraction[:, 0] * thrust_fraction[:, 0]
+    for j in range(1, thrust_fraction.shape[1]):
+        effort_sq = effort_sq + thrust_fraction[:, j] * thrust_fraction[:, j]
     return -(ex * ex + ey * ey + heading_error * heading_error + effort * effort_sq)
 
 
@@ -110,11 +114,20 @@ class _Task:
             raise ParameterError(f"max_time = {max_time!r} is invalid: must be finite and > 0")
         # Half a step early, so the step that reaches max_time ends it whatever the rounding.
         self.end_time = max(1, int(round(self.max_time / self.scenario.dt))) * self.scenario.dt - 0.5 * self.scenario.dt
-        self.plant = Plant(self.scenario, vehicles=n, seed=seed, allocation=allocation, threads=threads)
         layout = self.scenario.thrusters
         self.u_hi = np.asarray(layout.forward_max, dtype=np.float64)
         self.u_lo = -np.asarray(layout.reverse_max, dtype=np.float64)
-        # Whole (n, N) arrays, so the thrust fraction is one flat loop (see `errors`).
+        target = self.scenario.target
+        self.target = np.array([target[0], target[1], math.radians(target[2])])
+        # The observation, the default reward and the episode's end are evaluated by the
+        # plant's threads after each step (hauv_core::task), each number as the numpy of
+        # `station_keeping_reward` and of the tests' reference computes it.
+        task = {"target": self.target.tolist(), "parts": list(self.parts), "watch_radius_sq": self.watch_radius ** 2,
+                "end_time": self.end_time, "effort": 0.1 if self.reward is station_keeping_reward else None,
+                "inv_hi": (1.0 / self.u_hi).tolist(), "inv_lo": (-1.0 / self.u_lo).tolist()}
+        self.plant = Plant(self.scenario, vehicles=n, seed=seed, allocation=allocation, threads=threads, _task=task)
+        self.views = self.plant._task_views
+        # Whole (n, N) arrays, so a user's reward's thrust fraction is one flat loop.
         self.inv_hi = np.tile(1.0 / self.u_hi, (n, 1))
         self.inv_lo = np.tile(-1.0 / self.u_lo, (n, 1))
         if self.action == "thrust":
@@ -126,8 +139,6 @@ class _Task:
             self.single_action = spaces.Box(-reach, reach, dtype=np.float64)
         width = sum(OBSERVATION_PARTS[p] for p in self.parts)
         self.single_observation = spaces.Box(-np.inf, np.inf, shape=(width,), dtype=np.float64)
-        target = self.scenario.target
-        self.target = np.array([target[0], target[1], math.radians(target[2])])
 
     def act(self, actions) -> None:
         """Steps the plant under one action per vehicle. Not clipped to the action space: a
@@ -145,55 +156,40 @@ class _Task:
         else:
             self.plant.step(thrust=a)
 
+    def observe(self, rows=None) -> np.ndarray:
+        """The observations of every vehicle (or of `rows` only), a copy."""
+        obs = self.views["observation"]
+        return obs.copy() if rows is None else obs[rows]
+
+    def outcome(self):
+        """(observations, rewards, terminated, truncated) after a step, copies."""
+        v = self.views
+        if self.reward is station_keeping_reward:
+            rewards = v["reward"].copy()
+        else:
+            rewards = np.asarray(self.reward(*self._reward_inputs()), dtype=np.float64)
+            if rewards.shape != (self.plant.vehicles,):
+                raise ParameterError(f"reward must return shape ({self.plant.vehicles},), got {rewards.shape}")
+        return v["observation"].copy(), rewards, v["terminated"].copy(), v["truncated"].copy()
+
     # numpy loops over the last axis of an array: an (n, 2) or (n, N) operation that cannot
     # be coalesced into one flat loop runs n loops of 2 or N. So what follows works on
     # columns (one loop of n each) and on whole (n, N) arrays of one shape.
 
-    def errors(self, rows=None):
-        x = self.plant.state if rows is None else self.plant.state[rows]
+    def _reward_inputs(self):
+        """A user's reward's arguments: position error, heading error (as the observation
+        has them), velocity and thrust fraction."""
+        x = self.plant.state
         e_p = np.empty((x.shape[0], 2))
         np.subtract(self.target[0], x[:, 0], out=e_p[:, 0])
         np.subtract(self.target[1], x[:, 1], out=e_p[:, 1])
         d = self.target[2] - x[:, 2]
         # Wrapped to [-pi, pi]: d - 2 pi round(d / 2 pi) (cheaper than np.remainder).
         e_psi = d - (2 * np.pi) * np.rint(d * (0.5 / np.pi))
-        return e_p, e_psi
-
-    def observe(self, e_p=None, e_psi=None, rows=None) -> np.ndarray:
-        """The observations of every vehicle (or of `rows` only)."""
-        if e_p is None:
-            e_p, e_psi = self.errors(rows)
-        x = self.plant.state if rows is None else self.plant.state[rows]
-        current = self.plant.current if rows is None else self.plant.current[rows]
-        out = np.empty((x.shape[0], self.single_observation.shape[0]))
-        j = 0
-        for part in self.parts:
-            if part == "position_error":
-                out[:, j], out[:, j + 1] = e_p[:, 0], e_p[:, 1]
-            elif part == "heading_error":
-                out[:, j] = e_psi
-            elif part == "velocity":
-                out[:, j], out[:, j + 1], out[:, j + 2] = x[:, 3], x[:, 4], x[:, 5]
-            else:
-                out[:, j], out[:, j + 1] = current[:, 0], current[:, 1]
-            j += OBSERVATION_PARTS[part]
-        return out
-
-    def outcome(self):
-        """(observations, rewards, terminated, truncated) after a step."""
-        e_p, e_psi = self.errors()
         u = self.plant.thrust
         # Within [-1, 1]: a pseudo-inverse command beyond its limit is clamped by the thruster.
         fraction = np.clip(u * np.where(u >= 0, self.inv_hi, self.inv_lo), -1.0, 1.0)
-        rewards = np.asarray(self.reward(e_p, e_psi, self.plant.state[:, 3:], fraction), dtype=np.float64)
-        if rewards.shape != (self.plant.vehicles,):
-            raise ParameterError(f"reward must return shape ({self.plant.vehicles},), got {rewards.shape}")
-        ex, ey = e_p[:, 0], e_p[:, 1]
-        terminated = ex * ex + ey * ey > self.watch_radius ** 2
-        terminated |= self.plant.diverged
-        truncated = self.plant.time >= self.end_time
-        truncated &= ~terminated
-        return self.observe(e_p, e_psi), rewards, terminated, truncated
+        return e_p, e_psi, x[:, 3:], fraction
 
 
 _DOC_PARAMETERS = """
@@ -262,7 +258,7 @@ class StationKeeping(gym.Env):
         run = run_seed(self._base, self._episode)
         self._episode += 1
         self._task.plant.restart([0], [run])
-        return self._task.observe()[0].copy(), {"run_seed": run}
+        return self._task.observe()[0], {"run_seed": run}
 
     def step(self, action):
         """One control step under `action` (a body force or thruster commands, see the

@@ -30,6 +30,7 @@ pub mod scenario;
 pub mod seeds;
 pub mod sensors;
 pub mod simulation;
+pub mod task;
 pub mod thruster_dynamics;
 pub mod thrusters;
 

@@ -27,6 +27,7 @@ use crate::error::{HauvError, Result};
 use crate::lanes::{LaneKernel, Simd, Wide};
 use crate::simulation::{BatchLaw, ClosedLoop, Law, LawFailure, PackRun, Silent, StepInput};
 use crate::sensors::MEASURED;
+use crate::task::{Outcome, Row, Task};
 use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
 use std::any::Any;
 use std::cell::UnsafeCell;
@@ -120,12 +121,23 @@ pub struct PlantBuffers {
     pub energy_wh: SharedBuf<f64>,
     /// Each vehicle's electrical power in the last step, W (n).
     pub power_w: SharedBuf<f64>,
+    /// An environment's task (`hauv.gym`), evaluated after every command; else the four
+    /// below are empty.
+    pub task: Option<Task>,
+    /// Its observations (n x `Task::width`), rewards (n; with the default reward), and
+    /// whether each episode terminated or was truncated in the last step (n).
+    pub observation: SharedBuf<f64>,
+    pub reward: SharedBuf<f64>,
+    pub terminated: SharedBuf<bool>,
+    pub truncated: SharedBuf<bool>,
 }
 
 impl PlantBuffers {
-    fn new(n: usize, thrusters: usize, sensing: bool, curves: bool) -> Self {
+    fn new(n: usize, thrusters: usize, sensing: bool, curves: bool, task: Option<Task>) -> Self {
         let sensed = if sensing { n } else { 0 };
         let powered = if curves { n } else { 0 };
+        let tasked = if task.is_some() { n } else { 0 };
+        let width = task.as_ref().map_or(0, Task::width);
         Self {
             vehicles: n,
             thrusters,
@@ -144,6 +156,11 @@ impl PlantBuffers {
             curves,
             energy_wh: SharedBuf::new(powered, 0.0),
             power_w: SharedBuf::new(powered, 0.0),
+            task,
+            observation: SharedBuf::new(width * tasked, 0.0),
+            reward: SharedBuf::new(tasked, 0.0),
+            terminated: SharedBuf::new(tasked, false),
+            truncated: SharedBuf::new(tasked, false),
         }
     }
 
@@ -316,12 +333,21 @@ pub struct PlantRunner {
 }
 
 impl PlantRunner {
-    /// A plant of one vehicle per run seed, split over at most `threads` workers (whole
+    /// A plant of one vehicle per run seed, split over at most `threads` threads (whole
     /// packs of the width `simd` each), at its start.
     pub fn new(cl: ClosedLoop, seeds: &[u64], threads: usize, simd: Simd) -> Result<Self> {
+        Self::with_task(cl, seeds, threads, simd, None)
+    }
+
+    /// As [`Self::new`], with an environment's `task` evaluated after every command (see
+    /// `PlantBuffers::task`).
+    pub fn with_task(cl: ClosedLoop, seeds: &[u64], threads: usize, simd: Simd, task: Option<Task>) -> Result<Self> {
         let n = seeds.len();
         if n == 0 {
             return Err(HauvError::Parameter { name: "vehicles", value: "0".into(), allowed: "at least 1" });
+        }
+        if let Some(t) = &task {
+            t.validate(cl.scenario.thrusters.len())?;
         }
         let simd = simd.resolved();
         let lanes = simd.lanes();
@@ -332,6 +358,7 @@ impl PlantRunner {
             cl.scenario.thrusters.len(),
             cl.estimation.is_some(),
             cl.power_curves.is_some(),
+            task,
         ));
         let share = |start: usize| Share {
             rows: start..(start + per).min(n),
@@ -607,6 +634,11 @@ struct RowViews<'b> {
     /// Empty without curves.
     energy_wh: &'b mut [f64],
     power_w: &'b mut [f64],
+    /// Empty without a task.
+    observation: &'b mut [f64],
+    reward: &'b mut [f64],
+    terminated: &'b mut [bool],
+    truncated: &'b mut [bool],
 }
 
 impl<'b> RowViews<'b> {
@@ -632,6 +664,10 @@ impl<'b> RowViews<'b> {
                 current_given: PlantBuffers::rows(&b.current_given, &rows_if(rows, b.sensing), 2),
                 energy_wh: PlantBuffers::rows(&b.energy_wh, &rows_if(rows, b.curves), 1),
                 power_w: PlantBuffers::rows(&b.power_w, &rows_if(rows, b.curves), 1),
+                observation: PlantBuffers::rows(&b.observation, &rows_if(rows, b.task.is_some()), b.task.as_ref().map_or(0, Task::width)),
+                reward: PlantBuffers::rows(&b.reward, &rows_if(rows, b.task.is_some()), 1),
+                terminated: PlantBuffers::rows(&b.terminated, &rows_if(rows, b.task.is_some()), 1),
+                truncated: PlantBuffers::rows(&b.truncated, &rows_if(rows, b.task.is_some()), 1),
             }
         }
     }
@@ -667,6 +703,7 @@ fn serve<const N: usize, const L: usize, T: Wide<L>>(share: &mut Share, command:
     // Each command comes down to new packs for some rows, then some steps: one call site
     // each, so the kernel holds one copy of a pack's construction and of its step (each is
     // inlined whole, and a copy per command would multiply the build's code).
+    let stepped = matches!(command, Command::Step { .. } | Command::Rollout { .. });
     let (fresh, steps, thrust, law): (Vec<(usize, u64)>, usize, bool, Option<Law>) = match command {
         Command::Reset(seeds) => {
             slots.clear();
@@ -683,10 +720,42 @@ fn serve<const N: usize, const L: usize, T: Wide<L>>(share: &mut Share, command:
     let (rows, seeds): (Vec<usize>, Vec<u64>) = fresh.into_iter().unzip();
     add_slots(cl, slots, &rows, &seeds, &mut v);
     let out = run_steps(cl, slots, steps, thrust, law.as_ref(), &share.rows, &mut v);
+    if let Some(task) = &share.buffers.task {
+        let first = share.rows.start;
+        if stepped {
+            evaluate(task, &mut v, 0..share.rows.len(), false);
+        } else {
+            evaluate(task, &mut v, rows.iter().map(|r| r - first), true);
+        }
+    }
     if law.is_some() {
         Reply::Rollout(out)
     } else {
         Reply::Done
+    }
+}
+
+/// The task's outcome of share rows `rows` (counted from the share's first): after a step,
+/// or (`fresh`) at their episode's start.
+#[inline(never)]
+fn evaluate(task: &Task, v: &mut RowViews<'_>, rows: impl Iterator<Item = usize>, fresh: bool) {
+    let w = task.width();
+    let n = task.inv_hi.len();
+    for r in rows {
+        let row = Row {
+            state: &v.state[6 * r..6 * r + 6],
+            current: &v.current[2 * r..2 * r + 2],
+            thrust: &v.thrust[n * r..n * (r + 1)],
+            time: v.time[r],
+            diverged: v.diverged[r],
+        };
+        let out = Outcome {
+            observation: &mut v.observation[w * r..w * (r + 1)],
+            reward: &mut v.reward[r],
+            terminated: &mut v.terminated[r],
+            truncated: &mut v.truncated[r],
+        };
+        task.evaluate(&row, out, fresh);
     }
 }
 
@@ -701,6 +770,7 @@ fn add_slots<'a, const N: usize, const L: usize, T: Wide<L>>(
 ) {
     for (r, s) in rows.chunks(L).zip(seeds.chunks(L)) {
         let (mut run, x) = PackRun::<N, L, T>::new(cl, crate::simulation::Runs::drawn(s), &mut Silent, 0);
+        run.without_metrics();
         let vc = run.begin();
         let given = sensed_current(&mut run, &x, &vc);
         let mut lanes = [0; L];

@@ -874,6 +874,8 @@ pub(crate) struct PackRun<'a, const N: usize, const L: usize, T: Wide<L>> {
     pub(crate) t_mat: SMatrix<T, 3, N>,
     bank: ThrusterBank<T, N>,
     acc: MetricsAccumulator<T>,
+    /// Whether the step feeds `acc` and `wrench` (a plant's packs report no metrics).
+    metrics: bool,
     /// The energy's sums, when the loop has curves (boxed: a pack without stays as small).
     energy: Option<Box<EnergyAccumulator<'a, L>>>,
     /// The sensors and estimators, when the loop has them (boxed, as the energy's sums).
@@ -949,6 +951,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             runs,
             offset,
             records: obs.records(),
+            metrics: true,
             thrusters: sc.thrusters.len(),
             factors,
             noise,
@@ -1145,7 +1148,9 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         let t = (k + 1) as f64 * dt;
         // Lanes that diverge leave NaN or huge values in the accumulator; their metrics
         // are reported as NaN below, whatever the accumulator holds.
-        self.acc.step(tau, &thrust, &actual, &self.bank.saturated_at_lo, &self.bank.saturated_at_hi);
+        if self.metrics {
+            self.acc.step(tau, &thrust, &actual, &self.bank.saturated_at_lo, &self.bank.saturated_at_hi);
+        }
         if let Some(e) = self.energy.as_deref_mut() {
             // Each lane's forces out of the registers here, inside the width's copy; the
             // curves are scalar code, kept out of line so that a loop without them is the
@@ -1153,7 +1158,7 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
             let forces: [[f64; L]; N] = std::array::from_fn(|i| actual[i].to_array());
             e.step(&forces);
         }
-        if let Some(w) = self.wrench.as_mut() {
+        if let Some(w) = self.wrench.as_mut().filter(|_| self.metrics) {
             w.step(tau, &mat_vec(t_mat, &actual));
         }
         if self.records {
@@ -1180,7 +1185,9 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
                 set_lane(&mut next, i, &self.rest);
             }
         }
-        self.acc.sample(t, &next);
+        if self.metrics {
+            self.acc.sample(t, &next);
+        }
         // Every lane's current moves on, a dead lane's too (its numbers are not reported):
         // a lane's noise is a function of its seed and the step alone.
         if self.draws {
@@ -1189,6 +1196,12 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         }
         *x = next;
         self.k += 1;
+    }
+
+    /// The pack's steps no longer feed its metrics (a plant's packs, which never report
+    /// them): a step the less to do, and its accumulators' bytes no longer read.
+    pub(crate) fn without_metrics(&mut self) {
+        self.metrics = false;
     }
 
     /// Whether every real run is over (spare lanes repeat the first, so they are too).

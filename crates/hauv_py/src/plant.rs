@@ -5,6 +5,7 @@ use crate::errors::to_py;
 use crate::spec;
 use hauv_core::lanes::Simd;
 use hauv_core::plant::{PlantRunner, SharedBuf};
+use hauv_core::task::{Part, Task};
 use hauv_core::{ClosedLoop, Law};
 use numpy::ndarray::{Array2, Array3, ArrayView1, ArrayView2, Ix1, Ix2};
 use numpy::{Element, IntoPyArray, PyArray};
@@ -30,14 +31,45 @@ impl PlantCore {
     }
 }
 
+/// An environment's task (`hauv.gym`), as `hauv_core::task::Task` reads it.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct TaskSpec {
+    target: [f64; 3],
+    parts: Vec<String>,
+    watch_radius_sq: f64,
+    end_time: f64,
+    effort: Option<f64>,
+    inv_hi: Vec<f64>,
+    inv_lo: Vec<f64>,
+}
+
+impl TaskSpec {
+    fn task(self) -> PyResult<Task> {
+        let parts = self.parts.iter().map(|p| p.parse::<Part>()).collect::<hauv_core::Result<Vec<_>>>().map_err(to_py)?;
+        Ok(Task {
+            target: self.target,
+            parts,
+            watch_radius_sq: self.watch_radius_sq,
+            end_time: self.end_time,
+            effort: self.effort,
+            inv_hi: self.inv_hi,
+            inv_lo: self.inv_lo,
+        })
+    }
+}
+
 #[pymethods]
 impl PlantCore {
     /// One vehicle per run seed of `spec`'s loop (its law is not used), on at most
-    /// `threads` worker threads.
+    /// `threads` threads, with an environment's `task` evaluated after every command.
     #[new]
-    fn new(py: Python<'_>, spec: spec::RunSpec, seeds: Vec<u64>, threads: usize) -> PyResult<Self> {
+    #[pyo3(signature = (spec, seeds, threads, task=None))]
+    fn new(py: Python<'_>, spec: spec::RunSpec, seeds: Vec<u64>, threads: usize, task: Option<TaskSpec>) -> PyResult<Self> {
         let cl: ClosedLoop = spec::closed_loop(&spec)?;
-        let runner = py.detach(|| PlantRunner::new(cl, &seeds, threads, Simd::current())).map_err(to_py)?;
+        let task = task.map(TaskSpec::task).transpose()?;
+        let runner =
+            py.detach(|| PlantRunner::with_task(cl, &seeds, threads, Simd::current(), task)).map_err(to_py)?;
         Ok(Self { runner: Mutex::new(runner) })
     }
 
@@ -65,6 +97,12 @@ impl PlantCore {
         if b.curves {
             out.set_item("energy_wh", view1(&b.energy_wh, &owner))?;
             out.set_item("power_w", view1(&b.power_w, &owner))?;
+        }
+        if let Some(task) = &b.task {
+            out.set_item("observation", view2(&b.observation, n, task.width(), &owner))?;
+            out.set_item("reward", view1(&b.reward, &owner))?;
+            out.set_item("terminated", view1(&b.terminated, &owner))?;
+            out.set_item("truncated", view1(&b.truncated, &owner))?;
         }
         Ok(out)
     }

@@ -129,7 +129,7 @@ class Plant:
 
     def __init__(self, scenario: Optional[Scenario] = None, vehicles: int = 1, seed: int = 0,
                  allocation: str = "exact", threads: Optional[int] = None, *, weights=None, priority=None,
-                 random_fault: Optional[RandomFault] = None):
+                 random_fault: Optional[RandomFault] = None, _task: Optional[dict] = None):
         self._scenario = Scenario() if scenario is None else instance("scenario", scenario, Scenario,
                                                                        "a hauv.Scenario or None")
         # The law in the run description is not used: the caller gives the force.
@@ -141,8 +141,14 @@ class Plant:
         # Held over filling the force buffer and the step it is read by, so that two threads
         # stepping one plant take turns (the core's own lock covers only the step).
         self._lock = threading.Lock()
-        self._core = _hauv.PlantCore(self._spec, self._run_seeds(self._seed), self._threads)
+        # `_task`: an environment's observation, reward and episode end, evaluated in the
+        # core after every step (hauv.gym's; its views are `_task_views`).
+        self._core = _hauv.PlantCore(self._spec, self._run_seeds(self._seed), self._threads, _task)
         views = self._core.views()
+        self._task_views = {name: views[name] for name in ("observation", "reward", "terminated", "truncated")
+                            if name in views}
+        for a in self._task_views.values():
+            a.flags.writeable = False
         self._tau_in, self._thrust_in = views["tau"], views["thrust_command"]
         for name in ("state", "current", "time", "thrust", "diverged", "diverged_at", "estimate", "measurement",
                      "current_given", "energy_wh", "power_w"):
