@@ -62,6 +62,30 @@ def gym_steps(sc, n, threads, action="force") -> float:
     return time.perf_counter() - t0
 
 
+def gym_phases(sc, n, threads) -> tuple[float, float, int]:
+    """Median us per environment step with thruster commands before any episode has ended
+    and over the last fifth of the run, and the episodes ended by then: the cost of
+    restarts, which put vehicles in new packs and leave the old ones part empty."""
+    from hauv.gym import StationKeepingVector
+
+    envs = StationKeepingVector(sc, num_envs=n, threads=threads, action="thrust")
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    low, high = envs.single_action_space.low, envs.single_action_space.high
+    times, first_end, ended = [], None, 0
+    for k in range(sc.steps):
+        a = low + (high - low) * rng.random((n, low.size))
+        t0 = time.perf_counter()
+        envs.step(a)
+        times.append(time.perf_counter() - t0)
+        if first_end is None and envs._ended.any():
+            first_end = k
+        ended += int(envs._ended.sum())
+    first_end = sc.steps if first_end is None else first_end
+    before = float(np.median(times[:first_end])) * 1e6 if first_end else float("nan")
+    return before, float(np.median(times[-max(1, sc.steps // 5):])) * 1e6, ended
+
+
 def main() -> int:
     ap = parser(__doc__, quick="a short scenario, one round: a smoke test")
     ap.add_argument("--vehicles", type=int, default=4096)
@@ -83,13 +107,17 @@ def main() -> int:
     # The fixed cost of one step, whatever the number of vehicles (the workers' round trip and
     # the Python call): Plant.step at 8 vehicles, in microseconds per call.
     fixed = min(plant_steps(sc, 8, t) for _ in range(args.repeat)) / sc.steps * 1e6
+    before, late, ended = gym_phases(sc, n, t)
     base = n * sc.steps / best["monte_carlo (kernel)"]
     lines = ["| contender | vehicles | threads | M vehicle-steps/s | / kernel |", "|---|---:|---:|---:|---:|"]
     for k, s in best.items():
         v = n * sc.steps / s
         lines.append(f"| {k} | {n} | {t} | {v / 1e6:.2f} | {v / base:.2f} |")
     lines += ["", f"Plant.step at 8 vehicles, the fixed cost of a step: {fixed:.0f} us per call "
-              f"({t} threads; at {n} vehicles a step takes {best['Plant.step'] / sc.steps * 1e6:.0f} us)."]
+              f"({t} threads; at {n} vehicles a step takes {best['Plant.step'] / sc.steps * 1e6:.0f} us).",
+              "", f"StationKeepingVector(action=\"thrust\"), one round: {before:.0f} us a step (median) before the "
+              f"first episode ends, {late:.0f} us over the last fifth of the run ({ended} episode ends in the run, "
+              "each restarting its vehicle in a new pack)."]
     print(f"hauv {hauv.__version__}; Scenario(duration={duration:g}) ({sc.steps} steps), exact allocation, "
           f"best of {args.repeat}")
     print("\n".join(lines))

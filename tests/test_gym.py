@@ -113,15 +113,15 @@ def _reference_outcome(envs, parts, effort=0.1):
     return obs, rewards, terminated, truncated
 
 
-@pytest.mark.parametrize("action", ["force", "thrust"])
+@pytest.mark.parametrize("action, threads", [("force", 1), ("thrust", 3)])
 @pytest.mark.parametrize("parts", [("position_error", "heading_error", "velocity"),
                                    ("current", "velocity", "heading_error", "position_error")])
-def test_the_cores_observations_rewards_and_ends_are_numpys_to_the_bit(action, parts):
+def test_the_cores_observations_rewards_and_ends_are_numpys_to_the_bit(action, threads, parts):
     # Full actions held drive vehicles out of a small watch circle and gentle random ones
     # keep others in it to the end, so episodes end (terminated and truncated) and restart within the
     # run; every step is compared with numpy's.
     sc = hauv.Scenario(duration=0.4, current=hauv.Current.gauss_markov(speed=0.5, direction_deg=60.0))
-    envs = StationKeepingVector(sc, num_envs=19, threads=2, action=action, observation=parts, watch_radius=0.05)
+    envs = StationKeepingVector(sc, num_envs=19, threads=threads, action=action, observation=parts, watch_radius=0.05)
     obs, _ = envs.reset(seed=4)
     assert np.array_equal(obs, _reference_outcome(envs, parts)[0])
     envs.action_space.seed(1)
@@ -141,4 +141,48 @@ def test_the_cores_observations_rewards_and_ends_are_numpys_to_the_bit(action, p
         assert np.array_equal(trunc[going], want[3][going]) and not trunc[ended].any()
         ends["terminated"] += int(term.sum())
         ends["truncated"] += int(trunc.sum())
+        # Copies, not the core's buffers, which the next step overwrites.
+        for a in (obs, rewards, term, trunc):
+            assert a.flags.writeable and a.base is None
     assert ends["terminated"] > 0 and ends["truncated"] > 0, ends
+
+
+def test_a_users_reward_gets_numpys_inputs_and_restarted_envs_get_zero():
+    seen = []
+
+    def reward(e_p, e_psi, velocity, fraction):
+        seen.append((e_p.copy(), e_psi.copy(), fraction.copy()))
+        return station_keeping_reward(e_p, e_psi, velocity, fraction)
+
+    sc = hauv.Scenario(duration=0.2)
+    envs = StationKeepingVector(sc, num_envs=5, reward=reward, watch_radius=0.05)
+    plain = StationKeepingVector(sc, num_envs=5, watch_radius=0.05)
+    envs.reset(seed=2)
+    plain.reset(seed=2)
+    push = np.zeros((5, 3))
+    push[1, 0] = envs.single_action_space.high[0]
+    for k in range(30):
+        ended = envs._ended.copy()
+        got, want = envs.step(push), plain.step(push)
+        for a, b in zip(got[:4], want[:4]):
+            assert np.array_equal(a, b)
+        assert (got[1][ended] == 0).all()
+        if k == 0:
+            # The user's reward saw the position and heading errors the observation has.
+            e_p, e_psi, _ = seen[-1]
+            assert np.array_equal(np.column_stack([e_p, e_psi]), got[0][:, :3])
+    assert envs._episodes[1] > 1  # env 1 was driven out and restarted
+
+
+def test_the_single_env_is_numpys_too():
+    env = StationKeeping(hauv.Scenario(duration=0.3), observation=("velocity", "position_error", "current"))
+    obs, _ = env.reset(seed=5)
+    env.action_space.seed(0)
+    parts = ("velocity", "position_error", "current")
+    for _ in range(20):
+        obs, reward, term, trunc, _ = env.step(env.action_space.sample())
+        want = _reference_outcome(env, parts)
+        assert np.array_equal(obs, want[0][0]) and reward == want[1][0]
+        assert (term, trunc) == (want[2][0], want[3][0])
+        if term or trunc:
+            break

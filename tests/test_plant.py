@@ -99,6 +99,25 @@ def test_params_are_the_drawn_vehicles():
     assert not np.array_equal(plant.params[0], plant.params[1])
 
 
+def test_params_after_restarts_are_the_restarted_vehicles_draws():
+    # A restarted vehicle's row is that of its new run seed (as a plant made from those
+    # seeds has it), the others' unchanged, the array read before unchanged too; and the
+    # rows are taken when restarted, not when params is next read.
+    plant = hauv.Plant(SC, vehicles=6, seed=1)
+    before = plant.params
+    rows, seeds = np.array([1, 4]), np.array([hauv.run_seed(9, 0), hauv.run_seed(9, 1)], dtype=np.uint64)
+    plant.restart(rows, seeds)
+    rows[:] = [2, 3]  # the caller's array, changed after the call
+    plant.restart(np.array([0]), np.array([hauv.run_seed(9, 2)], dtype=np.uint64))
+    other = hauv.Plant(SC, vehicles=3, seed=9).params
+    after = plant.params
+    assert np.array_equal(after[[1, 4, 0]], other)
+    keep = [2, 3, 5]
+    assert np.array_equal(after[keep], before[keep])
+    assert not np.array_equal(after[[1, 4, 0]], before[[1, 4, 0]])
+    assert before is not after and not after.flags.writeable
+
+
 def test_the_arrays_are_read_only_views_updated_in_place():
     plant = hauv.Plant(SC, vehicles=4)
     state, address = plant.state, plant.state.__array_interface__["data"][0]

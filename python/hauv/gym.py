@@ -53,7 +53,11 @@ ACTIONS = ("force", "thrust")
 Reward = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
-def station_keeping_reward(position_error, heading_error, velocity, thrust_fraction, effort: float = 0.1):
+#: The default reward's weight of thrust effort.
+EFFORT = 0.1
+
+
+def station_keeping_reward(position_error, heading_error, velocity, thrust_fraction, effort: float = EFFORT):
     """The default reward: ``-(|e_p|^2 + e_psi^2 + effort * sum(thrust_fraction^2))``, per
     environment.
 
@@ -68,7 +72,7 @@ def station_keeping_reward(position_error, heading_error, velocity, thrust_fract
     thrust_fraction : ndarray, shape (n, N)
         Each thruster's command over its limit in that direction.
     effort : float
-        The weight of thrust effort.
+        The weight of thrust effort (`EFFORT`).
 
     Returns
     -------
@@ -83,8 +87,8 @@ def station_keeping_reward(position_error, heading_error, velocity, thrust_fract
     """
     ex, ey = position_error[:, 0], position_error[:, 1]
     # Summed over the thrusters in order, as the core sums it for the environments.
-    effort_sq = thrust_fraction[:, 0] * thrust_fraction[:, 0]
-    for j in range(1, thrust_fraction.shape[1]):
+    effort_sq = np.zeros(len(thrust_fraction))
+    for j in range(thrust_fraction.shape[1]):
         effort_sq = effort_sq + thrust_fraction[:, j] * thrust_fraction[:, j]
     return -(ex * ex + ey * ey + heading_error * heading_error + effort * effort_sq)
 
@@ -123,7 +127,7 @@ class _Task:
         # plant's threads after each step (hauv_core::task), each number as the numpy of
         # `station_keeping_reward` and of the tests' reference computes it.
         task = {"target": self.target.tolist(), "parts": list(self.parts), "watch_radius_sq": self.watch_radius ** 2,
-                "end_time": self.end_time, "effort": 0.1 if self.reward is station_keeping_reward else None,
+                "end_time": self.end_time, "effort": EFFORT if self.reward is station_keeping_reward else None,
                 "inv_hi": (1.0 / self.u_hi).tolist(), "inv_lo": (-1.0 / self.u_lo).tolist()}
         self.plant = Plant(self.scenario, vehicles=n, seed=seed, allocation=allocation, threads=threads, _task=task)
         self.views = self.plant._task_views
@@ -280,7 +284,7 @@ class StationKeepingVector(VectorEnv):
     num_envs : int
         How many environments.
     threads : int, optional
-        The plant's worker threads.{_DOC_PARAMETERS}
+        The plant's threads, the caller's included.{_DOC_PARAMETERS}
     Examples
     --------
     >>> from hauv.gym import StationKeepingVector
@@ -353,4 +357,4 @@ class StationKeepingVector(VectorEnv):
         return obs, rewards, terminated, truncated, {}
 
 
-__all__ = ["ACTIONS", "OBSERVATION_PARTS", "StationKeeping", "StationKeepingVector", "station_keeping_reward"]
+__all__ = ["ACTIONS", "EFFORT", "OBSERVATION_PARTS", "StationKeeping", "StationKeepingVector", "station_keeping_reward"]

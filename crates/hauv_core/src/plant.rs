@@ -265,6 +265,18 @@ struct Worker {
     handle: Option<std::thread::JoinHandle<()>>,
 }
 
+impl Drop for Worker {
+    /// Ends the worker's loop and joins it: also the workers started before one that could
+    /// not be, when a plant is never made.
+    fn drop(&mut self) {
+        self.mailbox.closed.store(true, Ordering::Release);
+        if let Some(h) = self.handle.take() {
+            h.thread().unpark();
+            let _ = h.join();
+        }
+    }
+}
+
 /// How long a side of the hand-off spins for the other before it parks: about a step of a
 /// few hundred vehicles, so that a caller stepping in a loop does not wait for a wake-up.
 const SPIN: Duration = Duration::from_micros(50);
@@ -494,8 +506,8 @@ impl PlantRunner {
         self.serve(commands).map(drop)
     }
 
-    /// `steps` steps under `law`, evaluated by the workers (a batched law: once per step per
-    /// worker, all its rows at once), returning the trajectories. A law's memory starts
+    /// `steps` steps under `law`, evaluated by each share's thread (a batched law: once per
+    /// step per share, all its rows at once), returning the trajectories. A law's memory starts
     /// afresh at each rollout.
     pub fn rollout(&mut self, steps: usize, law: &Law) -> Result<Rollout> {
         if !self.in_step {
@@ -571,10 +583,16 @@ impl PlantRunner {
         });
         // Every worker is waited for, even after a share failed: until it answers it may be
         // writing the shared buffers.
-        for w in &self.workers {
+        for w in &mut self.workers {
             let posted = w.mailbox.posted.load(Ordering::Relaxed);
             let gone = || w.handle.as_ref().is_none_or(|h| h.is_finished());
             let answered = wait_for(|| w.mailbox.answered.load(Ordering::Acquire) >= posted, Some(&gone));
+            if !answered {
+                // Joined, which orders whatever it wrote before the caller reads the buffers.
+                if let Some(h) = w.handle.take() {
+                    let _ = h.join();
+                }
+            }
             match lock(&w.mailbox.reply).take() {
                 Some(Reply::Done) if answered => out.push(None),
                 Some(Reply::Rollout(r)) if answered => out.push(Some(r)),
@@ -586,22 +604,6 @@ impl PlantRunner {
             return Err(lost());
         }
         Ok(out)
-    }
-}
-
-impl Drop for PlantRunner {
-    fn drop(&mut self) {
-        for w in &self.workers {
-            w.mailbox.closed.store(true, Ordering::Release);
-            if let Some(h) = &w.handle {
-                h.thread().unpark();
-            }
-        }
-        for w in &mut self.workers {
-            if let Some(h) = w.handle.take() {
-                let _ = h.join();
-            }
-        }
     }
 }
 

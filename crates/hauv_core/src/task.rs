@@ -85,6 +85,18 @@ impl Task {
         if !self.target.iter().all(|v| v.is_finite()) {
             return bad("target", format!("{:?}", self.target), "finite numbers");
         }
+        if !(self.watch_radius_sq > 0.0 && self.watch_radius_sq.is_finite()) {
+            return bad("watch_radius", format!("{} squared", self.watch_radius_sq), "finite and > 0");
+        }
+        if !(self.end_time > 0.0 && self.end_time.is_finite()) {
+            return bad("max_time", self.end_time.to_string(), "finite and > 0");
+        }
+        if self.effort.is_some_and(|e| !e.is_finite()) {
+            return bad("effort", format!("{:?}", self.effort), "a finite weight");
+        }
+        if !self.inv_hi.iter().chain(&self.inv_lo).all(|v| *v > 0.0) {
+            return bad("task", "a thruster limit of 0".into(), "thruster limits > 0 (their inverses weigh the effort)");
+        }
         Ok(())
     }
 }
@@ -139,7 +151,7 @@ impl Task {
             let mut effort_sq = 0.0;
             for (i, &u) in row.thrust.iter().enumerate() {
                 let f = (u * if u >= 0.0 { self.inv_hi[i] } else { self.inv_lo[i] }).clamp(-1.0, 1.0);
-                effort_sq = if i == 0 { f * f } else { effort_sq + f * f };
+                effort_sq += f * f;
             }
             *out.reward = -(ex * ex + ey * ey + e_psi * e_psi + effort * effort_sq);
         }
@@ -232,5 +244,10 @@ mod tests {
         assert!(task().validate(3).is_err());
         assert!(Task { parts: vec![], ..task() }.validate(2).is_err());
         assert!(Task { target: [f64::NAN, 0.0, 0.0], ..task() }.validate(2).is_err());
+        assert!(Task { watch_radius_sq: 0.0, ..task() }.validate(2).is_err());
+        assert!(Task { end_time: f64::INFINITY, ..task() }.validate(2).is_err());
+        assert!(Task { effort: Some(f64::NAN), ..task() }.validate(2).is_err());
+        assert!(Task { inv_lo: vec![0.1, f64::INFINITY], ..task() }.validate(2).is_ok());
+        assert!(Task { inv_hi: vec![0.1, 0.0], ..task() }.validate(2).is_err());
     }
 }

@@ -22,7 +22,7 @@ pub struct PlantCore {
 }
 
 impl PlantCore {
-    /// `f` on the runner with the GIL released (a worker may need it for a Python law).
+    /// `f` on the runner with the GIL released (a share's thread may need it for a Python law).
     fn with<T: Send>(&self, py: Python<'_>, f: impl FnOnce(&mut PlantRunner) -> hauv_core::Result<T> + Send) -> PyResult<T> {
         py.detach(|| match self.runner.lock() {
             Ok(mut r) => f(&mut r).map_err(to_py),
@@ -171,7 +171,7 @@ impl PlantCore {
 fn view2<'py, E: Element + Copy>(buf: &SharedBuf<E>, rows: usize, cols: usize, owner: &Bound<'py, PyAny>) -> Bound<'py, PyArray<E, Ix2>> {
     assert_eq!(buf.len(), rows * cols);
     // SAFETY: the buffer lives in an Arc the plant (`owner`, the view's base) keeps as long as
-    // it lives, and is never reallocated; the core's workers write it only while the plant
+    // it lives, and is never reallocated; the core's threads (the caller's and the workers) write it only while the plant
     // serves a command, during which Python does not run this plant's methods (each holds
     // `&mut self`), and a user reading the view then sees a step in progress, not freed memory.
     #[allow(unsafe_code)]

@@ -76,7 +76,8 @@ class Plant:
     runs=vehicles, seed=seed)`: stepped with the force a memoryless law gives (the paper's
     sliding mode, PD, your own law's batch), it follows that run to the bit, whatever
     `threads`; a law with memory (an integral) does so through `rollout`. Each `step` advances every vehicle by one control step
-    (`scenario.dt`) in the Rust core, the vehicles split over `threads` worker threads.
+    (`scenario.dt`) in the Rust core, the vehicles split over `threads` threads: the calling
+    thread steps the first share itself, a worker thread each other one.
 
     With sensors or an estimator in the scenario, each vehicle's sensors and estimator run
     in the core as in `simulate` (each on its run's own streams): `estimate`, `measurement`
@@ -103,7 +104,7 @@ class Plant:
         How `step(tau)` distributes the body force over the thrusters
         (`hauv.ALLOCATION_METHODS`), as in `simulate`.
     threads : int, optional
-        Worker threads (default: every core).
+        Threads that step the vehicles, the caller's included (default: every core).
     weights, priority, random_fault
         As in `monte_carlo`.
 
@@ -168,7 +169,7 @@ class Plant:
         # Vehicles restarted since `_params` was drawn: their rows are drawn again when
         # `params` is next read (an environment restarting a few vehicles a step never
         # reads them, and a copy of the whole table per restart was a step's worth of time).
-        self._params_stale: list = []
+        self._params_stale = np.zeros(self._n, dtype=bool)
         self._seen_diverged = 0
         self._check_diverged()  # a drawn model that cannot be simulated is diverged from the start
         self._vehicle_seeds = np.array(seeds, dtype=np.uint64)
@@ -271,13 +272,15 @@ class Plant:
     def params(self) -> np.ndarray:
         """(n, 15) each vehicle's drawn model parameters, columns as `hauv.PARAM_NAMES`
         (read-only; a new array after a `restart`, the old one unchanged)."""
-        if self._params_stale:
-            rows = np.unique(np.concatenate(self._params_stale))
-            params = self._params.copy()
-            params[rows] = self._core.params(self._vehicle_seeds[rows].tolist())
-            params.flags.writeable = False
-            self._params, self._params_stale = params, []
-        return self._params
+        with self._lock:  # a restart on another thread waits: its rows are not lost
+            if self._params_stale.any():
+                rows = np.flatnonzero(self._params_stale)
+                params = self._params.copy()
+                params[rows] = self._core.params(self._vehicle_seeds[rows].tolist())
+                params.flags.writeable = False
+                self._params = params
+                self._params_stale[:] = False
+            return self._params
 
     param_names = PARAM_NAMES
 
@@ -310,8 +313,8 @@ class Plant:
         if picked.size:
             with self._lock:
                 self._core.restart(picked.tolist(), [int(s) for s in seeds])
-            self._vehicle_seeds[picked] = seeds.astype(np.uint64)
-            self._params_stale.append(picked)
+                self._vehicle_seeds[picked] = seeds.astype(np.uint64)
+                self._params_stale[picked] = True
             self._seen_diverged = int(np.count_nonzero(self._diverged))
         return self._state
 
@@ -369,7 +372,7 @@ class Plant:
         (an integral) starts afresh at each rollout. The plant is left where the rollout ends.
 
         A vehicle whose force is not finite is frozen and listed in `PlantRollout.failures`.
-        A law that raises fails every vehicle of the call (one call per worker thread and
+        A law that raises fails every vehicle of the call (one call per thread's share and
         step, so which vehicles depends on `threads`): a rollout steps the vehicles in place
         and cannot run them again in halves as `monte_carlo` does. Ctrl-C (or `SystemExit`)
         inside the law stops calling it, leaves the vehicles frozen and is raised again.
