@@ -62,7 +62,7 @@ def gym_steps(sc, n, threads, action="force") -> float:
     return time.perf_counter() - t0
 
 
-def gym_phases(sc, n, threads) -> tuple[float, float, int]:
+def gym_phases(sc, n, threads) -> tuple[float, float, int, int]:
     """Median us per environment step with thruster commands before any episode has ended
     and over the last fifth of the run, and the episodes ended by then: the cost of
     restarts, which put vehicles in new packs and leave the old ones part empty."""
@@ -83,7 +83,7 @@ def gym_phases(sc, n, threads) -> tuple[float, float, int]:
         ended += int(envs._ended.sum())
     first_end = sc.steps if first_end is None else first_end
     before = float(np.median(times[:first_end])) * 1e6 if first_end else float("nan")
-    return before, float(np.median(times[-max(1, sc.steps // 5):])) * 1e6, ended
+    return before, float(np.median(times[-max(1, sc.steps // 5):])) * 1e6, ended, first_end
 
 
 def main() -> int:
@@ -107,7 +107,7 @@ def main() -> int:
     # The fixed cost of one step, whatever the number of vehicles (the workers' round trip and
     # the Python call): Plant.step at 8 vehicles, in microseconds per call.
     fixed = min(plant_steps(sc, 8, t) for _ in range(args.repeat)) / sc.steps * 1e6
-    before, late, ended = gym_phases(sc, n, t)
+    before, late, ended, first_end = gym_phases(sc, n, t)
     base = n * sc.steps / best["monte_carlo (kernel)"]
     lines = ["| contender | vehicles | threads | M vehicle-steps/s | / kernel |", "|---|---:|---:|---:|---:|"]
     for k, s in best.items():
@@ -116,7 +116,7 @@ def main() -> int:
     lines += ["", f"Plant.step at 8 vehicles, the fixed cost of a step: {fixed:.0f} us per call "
               f"({t} threads; at {n} vehicles a step takes {best['Plant.step'] / sc.steps * 1e6:.0f} us).",
               "", f"StationKeepingVector(action=\"thrust\"), one round: {before:.0f} us a step (median) before the "
-              f"first episode ends, {late:.0f} us over the last fifth of the run ({ended} episode ends in the run, "
+              f"first episode ends (at step {first_end}), {late:.0f} us over the last fifth of the run ({ended} episode ends in the run, "
               "each restarting its vehicle in a new pack)."]
     print(f"hauv {hauv.__version__}; Scenario(duration={duration:g}) ({sc.steps} steps), exact allocation, "
           f"best of {args.repeat}")
