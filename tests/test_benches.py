@@ -47,6 +47,9 @@ def test_the_monte_carlo_benchmark_sets_up_the_cores_current():
 @pytest.mark.parametrize("script, marks", [
     ("own_law.py", ("overhead per vehicle-step", "| SMC | 2 |")),
     ("plant.py", ("| Plant.step |", "| StationKeepingVector |")),
+    # The Dask comparison's child starts a LocalCluster and alternates both sides in it.
+    ("scale.py", ("| monte_carlo, 10,000 runs, threads=2 |", "Dask, the fresh cluster's first sweep",
+                  "| Dask (2 workers) / threads=2, the sweep's time |")),
     ("cli.py", ("| `hauv reproduce --out d` |", "| `hauv simulate --out d` |",
                 "| `hauv montecarlo --runs 1000 --out d` |")),
     # Builds the std-only Rust peer (benches/reference/) with cargo, checks it against hauv,
