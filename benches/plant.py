@@ -8,9 +8,15 @@ process on the same scenario (the paper's, 10 s), allocation (exact) and thread 
 2. `Plant.step(tau)` at n vehicles: one Python call per control step, the force given (a
    fixed (n, 3) array, so the law's cost is not counted on this side: the plant does the
    kernel's work less the law's).
+   `Plant.step(thrust=u)` under random thruster commands, and the same on the plant of a
+   `StationKeepingVector(action="thrust")`, which also evaluates the environments'
+   observations, rewards and episode ends after each step (their difference is its cost).
 3. `StationKeepingVector(num_envs=n)` under random actions, uniform over the action box
-   and drawn in the timed loop: observation, reward, episode ends and autoreset in numpy;
-   with body-force actions (the default, allocated exactly) and with thruster commands.
+   and drawn in the timed loop (the observation, reward and episode ends evaluated by the
+   plant's threads, the autoreset's bookkeeping in numpy), with body-force actions (the
+   default, allocated exactly) and with thruster commands; and one run of three episodes'
+   length with thruster commands, step by step: its median step before the first episode
+   ends and over its last third, when the environments restart at scattered steps.
 
 Contenders are interleaved (round r of each before round r + 1 of any) so a slow spell of the
 shared machine hits them all; the best round counts.
@@ -47,6 +53,28 @@ def plant_steps(sc, n, threads) -> float:
     return time.perf_counter() - t0
 
 
+def thrust_steps(sc, n, threads, task=False) -> float:
+    """`Plant.step(thrust=u)` under random commands drawn before the loop (the same for
+    every contender); with `task`, the plant of a `StationKeepingVector(action="thrust")`,
+    which evaluates the observation, reward and episode ends after each step: the
+    difference is what that evaluation costs."""
+    if task:
+        from hauv.gym import StationKeepingVector
+
+        # A watch circle and an episode no random command leaves: no restarts.
+        plant = StationKeepingVector(sc, num_envs=n, threads=threads, action="thrust", watch_radius=1e9,
+                                     max_time=1e9).plant
+    else:
+        plant = hauv.Plant(sc, vehicles=n, threads=threads)
+    hi, lo = np.asarray(sc.thrusters.forward_max), np.asarray(sc.thrusters.reverse_max)
+    rng = np.random.default_rng(0)
+    commands = [-lo + (hi + lo) * rng.random((n, hi.size)) for _ in range(16)]
+    t0 = time.perf_counter()
+    for k in range(sc.steps):
+        plant.step(thrust=commands[k % 16])
+    return time.perf_counter() - t0
+
+
 def gym_steps(sc, n, threads, action="force") -> float:
     from hauv.gym import StationKeepingVector
 
@@ -63,9 +91,10 @@ def gym_steps(sc, n, threads, action="force") -> float:
 
 
 def gym_phases(sc, n, threads) -> tuple[float, float, int, int]:
-    """Median us per environment step with thruster commands before any episode has ended
-    and over the last fifth of the run, and the episodes ended by then: the cost of
-    restarts, which put vehicles in new packs and leave the old ones part empty."""
+    """Median us per environment step with thruster commands, over three episodes' length,
+    before any episode has ended and over the last third of the run, the episodes ended in
+    the run and the step of the first end: what restarts cost (in this loop, without
+    failures, a vehicle restarts in its own lane)."""
     from hauv.gym import StationKeepingVector
 
     envs = StationKeepingVector(sc, num_envs=n, threads=threads, action="thrust")
@@ -73,7 +102,8 @@ def gym_phases(sc, n, threads) -> tuple[float, float, int, int]:
     rng = np.random.default_rng(0)
     low, high = envs.single_action_space.low, envs.single_action_space.high
     times, first_end, ended = [], None, 0
-    for k in range(sc.steps):
+    steps = 3 * sc.steps
+    for k in range(steps):
         a = low + (high - low) * rng.random((n, low.size))
         t0 = time.perf_counter()
         envs.step(a)
@@ -81,9 +111,9 @@ def gym_phases(sc, n, threads) -> tuple[float, float, int, int]:
         if first_end is None and envs._ended.any():
             first_end = k
         ended += int(envs._ended.sum())
-    first_end = sc.steps if first_end is None else first_end
+    first_end = steps if first_end is None else first_end
     before = float(np.median(times[:first_end])) * 1e6 if first_end else float("nan")
-    return before, float(np.median(times[-max(1, sc.steps // 5):])) * 1e6, ended, first_end
+    return before, float(np.median(times[-max(1, steps // 3):])) * 1e6, ended, first_end
 
 
 def main() -> int:
@@ -96,7 +126,10 @@ def main() -> int:
         args.repeat, args.vehicles = 1, min(args.vehicles, 256)
     sc = hauv.Scenario(duration=duration)
     n, t = args.vehicles, args.threads
-    contenders = {"monte_carlo (kernel)": kernel, "Plant.step": plant_steps, "StationKeepingVector": gym_steps,
+    contenders = {"monte_carlo (kernel)": kernel, "Plant.step": plant_steps,
+                  "Plant.step(thrust=u)": thrust_steps,
+                  "Plant.step(thrust=u), the environment's plant": lambda sc, n, t: thrust_steps(sc, n, t, task=True),
+                  "StationKeepingVector": gym_steps,
                   'StationKeepingVector(action="thrust")': lambda sc, n, t: gym_steps(sc, n, t, "thrust")}
     for f in contenders.values():  # warm up
         f(hauv.Scenario(duration=0.05), min(n, 64), t)
@@ -115,9 +148,9 @@ def main() -> int:
         lines.append(f"| {k} | {n} | {t} | {v / 1e6:.2f} | {v / base:.2f} |")
     lines += ["", f"Plant.step at 8 vehicles, the fixed cost of a step: {fixed:.0f} us per call "
               f"({t} threads; at {n} vehicles a step takes {best['Plant.step'] / sc.steps * 1e6:.0f} us).",
-              "", f"StationKeepingVector(action=\"thrust\"), one round: {before:.0f} us a step (median) before the "
-              f"first episode ends (at step {first_end}), {late:.0f} us over the last fifth of the run ({ended} episode ends in the run, "
-              "each restarting its vehicle in a new pack)."]
+              "", f"StationKeepingVector(action=\"thrust\"), one run of {3 * sc.steps} steps: {before:.0f} us a step "
+              f"(median) before the first episode ends (at step {first_end}), {late:.0f} us over the last third "
+              f"({ended} episode ends in the run, each restarting its vehicle in its lane)."]
     print(f"hauv {hauv.__version__}; Scenario(duration={duration:g}) ({sc.steps} steps), exact allocation, "
           f"best of {args.repeat}")
     print("\n".join(lines))

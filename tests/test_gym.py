@@ -61,6 +61,40 @@ def test_the_vector_env_resets_each_env_on_the_step_after_its_end():
     assert ended_at is not None
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_restarted_env_runs_its_next_episodes_vehicle_beside_the_others(threads):
+    # Envs 2 and 9 (on 2 threads, one in each thread's share), pushed out of their watch
+    # circles, restart while the others go on (in the lanes they had: the loop has no
+    # failures; the Rust tests count the packs); then every env runs the SMC. Each env's
+    # vehicle is its episode's run of simulate to the bit, and its time its own.
+    sc, n = hauv.Scenario(duration=1.0), 11
+    envs = StationKeepingVector(sc, num_envs=n, threads=threads, watch_radius=0.05)
+    envs.reset(seed=3)
+    law, plant = hauv.SlidingMode(), envs.plant
+    smc = lambda: np.array([law.force(plant.state[i], target=sc.target, current=plant.current[i])  # noqa: E731
+                            for i in range(n)])
+    pushed = [2, 9]
+    runs = {i: hauv.simulate(sc, law, seed=hauv.run_seed(3, i)) for i in range(n)}
+    runs.update({i: hauv.simulate(sc, law, seed=hauv.run_seed(3, i + 1 * n)) for i in pushed})
+    start = dict.fromkeys(range(n), 0)  # the step after which each env's vehicle is at its step 0
+    for k in range(90):
+        actions = smc()
+        for i in pushed:
+            if start[i] == 0:  # driven out in its first episode only
+                actions[i] = (envs.single_action_space.high[0], 0.0, 0.0)
+        ending = envs._ended.copy()  # these restart in this step
+        envs.step(actions)
+        for i in np.flatnonzero(ending):
+            start[int(i)] = k + 1
+        for i in range(n):
+            if i in pushed and start[i] == 0:
+                continue  # pushed: not the SMC's run
+            own = k + 1 - start[i]
+            assert np.array_equal(plant.state[i], runs[i].state[own]), (i, k)
+            assert plant.time[i] == own * sc.dt
+    assert all(start[i] > 0 for i in pushed) and all(start[i] == 0 for i in range(n) if i not in pushed)
+
+
 def test_vector_envs_with_one_seed_agree_and_do_not_depend_on_threads():
     def trace(threads):
         envs = StationKeepingVector(num_envs=9, threads=threads)

@@ -1,7 +1,8 @@
 //! Steps a plant of many vehicles under a fixed force and prints vehicle-steps/s and the
 //! time of one step, for profilers (`perf record`) and before/after comparisons of
 //! `PlantRunner::step` against the sweep kernel (`profile_run`).
-//! `profile_plant VEHICLES [STEPS] [THREADS] [exact|clip|pinv]`.
+//! `profile_plant VEHICLES [STEPS] [THREADS] [exact|clip|pinv] [task]` (`task`: with the
+//! default `hauv.gym` environment's observation, reward and episode ends evaluated).
 #![allow(clippy::panic)] // a profiling harness, not library code: failing loudly is right
 use hauv_core::lanes::Simd;
 use hauv_core::{AllocationMethod, ClosedLoop, ControllerSpec, PlantRunner, Scenario, SlidingMode};
@@ -16,7 +17,20 @@ fn main() {
     let cl = ClosedLoop::with_method(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), method)
         .unwrap_or_else(|e| panic!("{e}"));
     let seeds = hauv_core::montecarlo::run_seeds(0, 0, n);
-    let mut plant = PlantRunner::new(cl, &seeds, threads, Simd::best()).unwrap_or_else(|e| panic!("{e}"));
+    // hauv.gym's default task for the paper's layout: every part, the default effort weight.
+    let task = (arg(5).as_deref() == Some("task")).then(|| {
+        let ts = cl.scenario.thrusters.thrusters();
+        hauv_core::task::Task {
+            target: [cl.scenario.target.x, cl.scenario.target.y, cl.scenario.target.z],
+            parts: vec![hauv_core::task::Part::PositionError, hauv_core::task::Part::HeadingError, hauv_core::task::Part::Velocity],
+            watch_radius_sq: 25.0,
+            end_time: 1e9,
+            effort: Some(0.1),
+            inv_hi: ts.iter().map(|t| 1.0 / t.forward_max).collect(),
+            inv_lo: ts.iter().map(|t| 1.0 / t.reverse_max).collect(),
+        }
+    });
+    let mut plant = PlantRunner::with_task(cl, &seeds, threads, Simd::best(), task).unwrap_or_else(|e| panic!("{e}"));
     for (i, t) in plant.tau_mut().iter_mut().enumerate() {
         *t = [5.0, -5.0, 1.0][i % 3];
     }

@@ -2,7 +2,7 @@
 
 use crate::describe::{Bounds, Described, ModelInfo, Param, Value, Values};
 use crate::error::{angle, check, finite, positive, show, HauvError, Result, MAX_ANGLE};
-use crate::lanes::Real;
+use crate::lanes::{copy_lanes, Real};
 use std::f64::consts::PI;
 
 /// `x_dot = -mu (x - mean) + w`, w white noise of intensity sigma, clamped to [lo, hi].
@@ -69,6 +69,14 @@ pub struct DiscreteGaussMarkov<T = f64> {
 }
 
 impl<T: Real> DiscreteGaussMarkov<T> {
+    /// Lane `i` becomes lane `j` of `from`.
+    fn copy_lane(&mut self, i: usize, from: &Self, j: usize) {
+        let Self { mean, decay, gain, lo, hi, draws } = self;
+        copy_lanes([mean, decay, gain, lo, hi], [&from.mean, &from.decay, &from.gain, &from.lo, &from.hi], i, j);
+        // Whether any lane draws: the lane's own gain now counts.
+        *draws |= from.draws;
+    }
+
     /// The next value after `x` for the standard normal draw `n` (one run, or one per lane).
     #[inline(always)]
     pub fn next(&self, x: T, n: T) -> T {
@@ -278,6 +286,15 @@ impl<T: Real> CurrentState<T> {
     /// Whether the current is random at all (a constant one needs no draws).
     pub fn draws(&self) -> bool {
         self.speed_step.draws() || self.direction_step.draws()
+    }
+
+    /// Lane `i` becomes lane `j` of `from`: its current's value and model (a vehicle
+    /// started again in place).
+    pub fn copy_lane(&mut self, i: usize, from: &Self, j: usize) {
+        let Self { speed, direction, speed_step, direction_step } = self;
+        copy_lanes([speed, direction], [&from.speed, &from.direction], i, j);
+        speed_step.copy_lane(i, &from.speed_step, j);
+        direction_step.copy_lane(i, &from.direction_step, j);
     }
 }
 

@@ -3,7 +3,7 @@
 
 use crate::error::{HauvError, Result};
 use crate::kinematics::Heading;
-use crate::lanes::{gather, mat_vec, Real};
+use crate::lanes::{copy_lanes, gather, mat_vec, Real};
 use crate::params::VehicleParams;
 use nalgebra::{Matrix3, SymmetricEigen, Vector2, Vector3, Vector6};
 
@@ -60,6 +60,17 @@ impl<T: Real> Plant<T> {
             mass: Matrix3::from_fn(|r, c| f(&|p| p.mass[(r, c)])),
             mass_inv: Matrix3::from_fn(|r, c| f(&|p| p.mass_inv[(r, c)])),
         }
+    }
+
+    /// Lane `i` becomes lane `j` of `from`: its vehicle's parameters (a vehicle started
+    /// again in place). Every field is named, so a new one cannot be left out.
+    pub fn copy_lane(&mut self, i: usize, from: &Self, j: usize) {
+        let Self { m, x_g, y_g, x_udot, y_vdot, x_u, y_v, n_r, x_uu, y_vv, n_rr, mass, mass_inv } = self;
+        let f = from;
+        copy_lanes([m, x_g, y_g, x_udot, y_vdot, x_u, y_v, n_r, x_uu, y_vv, n_rr],
+                   [&f.m, &f.x_g, &f.y_g, &f.x_udot, &f.y_vdot, &f.x_u, &f.y_v, &f.n_r, &f.x_uu, &f.y_vv, &f.n_rr], i, j);
+        copy_lanes(mass.iter_mut(), f.mass.iter(), i, j);
+        copy_lanes(mass_inv.iter_mut(), f.mass_inv.iter(), i, j);
     }
 
     /// `C_RB(nu) w` (paper Eq. 6, first matrix), written out: the matrix is mostly zeros.

@@ -132,6 +132,9 @@ impl Normals {
 #[derive(Debug, Clone, Copy)]
 pub struct LaneNormals<const L: usize> {
     keys: [u64; L],
+    /// The pack's pair at which each lane's stream began: 0, unless the lane started again
+    /// in place ([`Self::restart_lane`]).
+    origin: [u64; L],
     next_block: u64,
     first: [[f64; L]; BLOCK],
     second: [[f64; L]; BLOCK],
@@ -140,7 +143,29 @@ pub struct LaneNormals<const L: usize> {
 
 impl<const L: usize> LaneNormals<L> {
     pub fn new(keys: [u64; L]) -> Self {
-        Self { keys, next_block: 0, first: [[0.0; L]; BLOCK], second: [[0.0; L]; BLOCK], at: BLOCK }
+        Self { keys, origin: [0; L], next_block: 0, first: [[0.0; L]; BLOCK], second: [[0.0; L]; BLOCK], at: BLOCK }
+    }
+
+    /// Lane `lane` draws the stream `key` from its first pair on (a vehicle started again in
+    /// place), the other lanes going on: the rest of the block now, later blocks from the
+    /// lane's own position in its stream.
+    pub fn restart_lane(&mut self, lane: usize, key: u64) {
+        // The pairs the pack has drawn: BLOCK before the first block is made, `at` into it.
+        let drawn = self.next_block + self.at as u64 - BLOCK as u64;
+        self.keys[lane] = key;
+        self.origin[lane] = drawn;
+        if self.at < BLOCK {
+            let (a, b) = block(key, 0);
+            for j in self.at..BLOCK {
+                self.first[j][lane] = a[j - self.at];
+                self.second[j][lane] = b[j - self.at];
+            }
+        }
+    }
+
+    /// Lane `lane`'s key (its run's stream).
+    pub fn key(&self, lane: usize) -> u64 {
+        self.keys[lane]
     }
 
     /// This step's pair for every lane. Inlined, refill included, so that the block is made
@@ -149,7 +174,7 @@ impl<const L: usize> LaneNormals<L> {
     pub fn next_pair(&mut self) -> ([f64; L], [f64; L]) {
         if self.at == BLOCK {
             for lane in 0..L {
-                let (a, b) = block(self.keys[lane], self.next_block);
+                let (a, b) = block(self.keys[lane], self.next_block - self.origin[lane]);
                 for j in 0..BLOCK {
                     self.first[j][lane] = a[j];
                     self.second[j][lane] = b[j];
@@ -198,6 +223,31 @@ mod tests {
         }
         assert!(worst.0 <= 1, "ln({}) is {} ulps from libm", worst.1, worst.0);
         assert_eq!(ln(1.0), 0.0);
+    }
+
+    #[test]
+    fn a_lane_restarted_in_place_draws_its_new_stream_from_the_start() {
+        // Restarts before the first block, mid-block, at a block's end and twice in a lane;
+        // each lane's pairs from its restart on are its new key's own, in order, and the
+        // other lanes' are untouched.
+        for (restart_at, lane) in [(0usize, 1usize), (5, 2), (31, 0), (32, 3), (77, 1)] {
+            let keys = [11, 12, 13, 14];
+            let mut pack = LaneNormals::<4>::new(keys);
+            let mut alone: Vec<Normals> = keys.iter().map(|&k| Normals::new(k)).collect();
+            for step in 0..200 {
+                if step == restart_at || step == restart_at + 40 {
+                    let key = 1000 + step as u64;
+                    pack.restart_lane(lane, key);
+                    alone[lane] = Normals::new(key);
+                    assert_eq!(pack.key(lane), key);
+                }
+                let (a, b) = pack.next_pair();
+                for (l, n) in alone.iter_mut().enumerate() {
+                    let (x, y) = n.next_pair();
+                    assert_eq!((a[l].to_bits(), b[l].to_bits()), (x.to_bits(), y.to_bits()), "lane {l} step {step}");
+                }
+            }
+        }
     }
 
     /// Standard normal CDF from libm's erfc (closed form, independent of this module).

@@ -24,7 +24,7 @@
 
 use crate::control::{ControlStep, ControllerSpec};
 use crate::error::{HauvError, Result};
-use crate::lanes::{LaneKernel, Simd, Wide};
+use crate::lanes::{copy_lanes, LaneKernel, Simd, Wide};
 use crate::simulation::{BatchLaw, ClosedLoop, Law, LawFailure, PackRun, Silent, StepInput};
 use crate::sensors::MEASURED;
 use crate::task::{Outcome, Row, Task};
@@ -32,7 +32,7 @@ use nalgebra::{SMatrix, SVector, Vector2, Vector3, Vector6};
 use std::any::Any;
 use std::cell::UnsafeCell;
 use std::ops::Range;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::Thread;
 use std::time::{Duration, Instant};
@@ -222,6 +222,8 @@ struct Share {
     slots: Option<Box<dyn Any + Send>>,
     cl: Arc<ClosedLoop>,
     buffers: Arc<PlantBuffers>,
+    /// How many packs the share steps, after its last command ([`PlantRunner::packs`]).
+    packs: Arc<AtomicUsize>,
 }
 
 impl Share {
@@ -261,6 +263,7 @@ struct Mailbox {
 
 struct Worker {
     rows: Range<usize>,
+    packs: Arc<AtomicUsize>,
     mailbox: Arc<Mailbox>,
     handle: Option<std::thread::JoinHandle<()>>,
 }
@@ -378,11 +381,12 @@ impl PlantRunner {
             slots: None,
             cl: cl.clone(),
             buffers: buffers.clone(),
+            packs: Arc::new(AtomicUsize::new(0)),
         };
         let mut workers = Vec::new();
         for start in (per..n).step_by(per) {
             let share = share(start);
-            let rows = share.rows.clone();
+            let (rows, packs) = (share.rows.clone(), share.packs.clone());
             let mailbox = Arc::new(Mailbox {
                 command: Mutex::new(None),
                 reply: Mutex::new(None),
@@ -400,7 +404,7 @@ impl PlantRunner {
                     value: format!("{threads} ({e})"),
                     allowed: "as many as this system can start",
                 })?;
-            workers.push(Worker { rows, mailbox, handle: Some(handle) });
+            workers.push(Worker { rows, packs, mailbox, handle: Some(handle) });
         }
         let own = share(0);
         let mut plant = Self { cl, buffers, own, workers, lost: false, in_step: true };
@@ -466,6 +470,15 @@ impl PlantRunner {
     }
 
     /// Whether every vehicle has been at the same time since the last reset.
+    /// How many SIMD packs the plant steps: the vehicles over the lane count, rounded up
+    /// per thread, unless restarts left packs part empty (a loop whose restarts cannot be
+    /// in place, [`ClosedLoop::restarts_in_place`]).
+    pub fn packs(&self) -> usize {
+        // Relaxed: each share stored its count before answering its last command, and the
+        // hand-off's acquire ordered that store before this read.
+        self.own.packs.load(Ordering::Relaxed) + self.workers.iter().map(|w| w.packs.load(Ordering::Relaxed)).sum::<usize>()
+    }
+
     pub fn in_step(&self) -> bool {
         self.in_step
     }
@@ -614,8 +627,12 @@ struct Slot<'a, const N: usize, const L: usize, T: Wide<L>> {
     vc: Vector2<T>,
     /// The plant row of each real lane.
     rows: [usize; L],
-    /// Whether the lane is still its row's vehicle (a restart moves a row to a new pack).
+    /// Whether the lane is still its row's vehicle (a restart in a loop that cannot restart
+    /// in place moves a row to a new pack).
     owned: [bool; L],
+    /// The pack's step at which each lane's vehicle started: 0, or when it was restarted in
+    /// place. Its own step is the pack's less this.
+    origin: [usize; L],
 }
 
 /// A worker's rows of the shared buffers, for the length of one command.
@@ -704,7 +721,11 @@ fn serve<const N: usize, const L: usize, T: Wide<L>>(share: &mut Share, command:
     let mut v = unsafe { RowViews::new(&share.buffers, &share.rows) };
     // Each command comes down to new packs for some rows, then some steps: one call site
     // each, so the kernel holds one copy of a pack's construction and of its step (each is
-    // inlined whole, and a copy per command would multiply the build's code).
+    // inlined whole, and a copy per command would multiply the build's code). A restart in
+    // place draws its vehicles in new packs too, then moves them into their rows' lanes.
+    // A restart where the loop allows it moves each new vehicle into the lane its row had
+    // (after `add_slots` drew it in a new pack, as every new vehicle is drawn).
+    let mut in_place = false;
     let stepped = matches!(command, Command::Step { .. } | Command::Rollout { .. });
     let (fresh, steps, thrust, law): (Vec<(usize, u64)>, usize, bool, Option<Law>) = match command {
         Command::Reset(seeds) => {
@@ -712,7 +733,10 @@ fn serve<const N: usize, const L: usize, T: Wide<L>>(share: &mut Share, command:
             (share.rows.clone().zip(seeds).collect(), 0, false, None)
         }
         Command::Restart(list) => {
-            stop_rows(slots, list.iter().map(|&(row, _)| row), &share.rows);
+            in_place = cl.restarts_in_place();
+            if !in_place {
+                stop_rows(slots, list.iter().map(|&(row, _)| row), &share.rows);
+            }
             (list, 0, false, None)
         }
         Command::Step { thrust } => (Vec::new(), 1, thrust, None),
@@ -720,8 +744,17 @@ fn serve<const N: usize, const L: usize, T: Wide<L>>(share: &mut Share, command:
     };
     slots.retain(|s| s.owned[..s.run.runs].iter().any(|&o| o));
     let (rows, seeds): (Vec<usize>, Vec<u64>) = fresh.into_iter().unzip();
+    let old = slots.len();
     add_slots(cl, slots, &rows, &seeds, &mut v);
+    if in_place {
+        move_into_lanes(slots, old, &share.rows);
+        slots.retain(|s| s.owned[..s.run.runs].iter().any(|&o| o));
+    }
+    share.packs.store(slots.len(), Ordering::Relaxed);
     let out = run_steps(cl, slots, steps, thrust, law.as_ref(), &share.rows, &mut v);
+    // After all the packs, not pack by pack as each is published: inlined into the pack
+    // loop, the evaluation slowed the step itself (profile_plant, one thread, 4096
+    // vehicles: a step with the task took 1.44x one without, against 1.2-1.3x here).
     if let Some(task) = &share.buffers.task {
         let first = share.rows.start;
         if stepped {
@@ -738,8 +771,9 @@ fn serve<const N: usize, const L: usize, T: Wide<L>>(share: &mut Share, command:
 }
 
 /// The task's outcome of share rows `rows` (counted from the share's first): after a step,
-/// or (`fresh`) at their episode's start.
-#[inline(never)]
+/// or (`fresh`) at their episode's start. Inlined into the command, inside the lane width's
+/// copy (see `Task::evaluate`).
+#[inline(always)]
 fn evaluate(task: &Task, v: &mut RowViews<'_>, rows: impl Iterator<Item = usize>, fresh: bool) {
     let w = task.width();
     let n = task.inv_hi.len();
@@ -777,7 +811,7 @@ fn add_slots<'a, const N: usize, const L: usize, T: Wide<L>>(
         let given = sensed_current(&mut run, &x, &vc);
         let mut lanes = [0; L];
         lanes[..r.len()].copy_from_slice(r);
-        let slot = Slot { run, x, vc, rows: lanes, owned: std::array::from_fn(|i| i < r.len()) };
+        let slot = Slot { run, x, vc, rows: lanes, owned: std::array::from_fn(|i| i < r.len()), origin: [0; L] };
         for i in 0..r.len() {
             let row = r[i] - v.first;
             let dead = !slot.run.plant_ok[i] || slot.run.blew_up[i];
@@ -841,7 +875,7 @@ fn after_step<const N: usize, const L: usize, T: Wide<L>>(s: &mut Slot<'_, N, L,
         }
         if s.run.blew_up[i] {
             v.diverged[row] = true;
-            v.diverged_at[row] = s.run.steps[i] as i64;
+            v.diverged_at[row] = (s.run.steps[i] - s.origin[i]) as i64;
         }
     }
     publish(s, v, false);
@@ -900,7 +934,7 @@ fn publish_extras<const N: usize, const L: usize, T: Wide<L>>(
 fn publish<const N: usize, const L: usize, T: Wide<L>>(s: &Slot<'_, N, L, T>, v: &mut RowViews<'_>, all: bool) {
     let x: [[f64; L]; 6] = std::array::from_fn(|j| s.x[j].to_array());
     let c: [[f64; L]; 2] = std::array::from_fn(|j| s.vc[j].to_array());
-    let t = s.run.k as f64 * s.run.cl.scenario.dt;
+    let dt = s.run.cl.scenario.dt;
     for i in 0..s.run.runs {
         let row = s.rows[i] - v.first;
         if !s.owned[i] || (!all && v.diverged[row]) {
@@ -911,7 +945,8 @@ fn publish<const N: usize, const L: usize, T: Wide<L>>(s: &Slot<'_, N, L, T>, v:
         }
         v.current[2 * row] = c[0][i];
         v.current[2 * row + 1] = c[1][i];
-        v.time[row] = t;
+        // The lane's own step, as its run counts it (the same product as the kernel's k dt).
+        v.time[row] = (s.run.k - s.origin[i]) as f64 * dt;
     }
 }
 
@@ -1055,6 +1090,37 @@ fn run_steps<const N: usize, const L: usize, T: Wide<L>>(
     }
     out.failures = failed.into_iter().enumerate().filter_map(|(r, f)| f.map(|f| (rows.start + r, f))).collect();
     out
+}
+
+/// The vehicles of the new packs `slots[old..]` move into the lanes their rows have in the
+/// packs before them, where they have one (a row whose law failed in a rollout has none and
+/// stays in its new pack): restarted in place ([`ClosedLoop::restarts_in_place`]), the old
+/// packs go on with every lane full, where new packs would leave them part empty for the
+/// rest of their life (an environment's episodes end at scattered steps). The new packs'
+/// lanes moved are no longer theirs. The rows stay as `add_slots` published them.
+#[inline(always)]
+fn move_into_lanes<const N: usize, const L: usize, T: Wide<L>>(slots: &mut [Slot<'_, N, L, T>], old: usize, share: &Range<usize>) {
+    let (before, new) = slots.split_at_mut(old);
+    // Where each of the share's rows is: one pass over the packs, whatever the restarts.
+    let mut lane_of: Vec<Option<(usize, usize)>> = vec![None; share.len()];
+    for (at, s) in before.iter().enumerate() {
+        for i in 0..s.run.runs {
+            if s.owned[i] {
+                lane_of[s.rows[i] - share.start] = Some((at, i));
+            }
+        }
+    }
+    for fresh in new.iter_mut() {
+        for j in 0..fresh.run.runs {
+            let Some((at, i)) = lane_of[fresh.rows[j] - share.start] else { continue };
+            let s = &mut before[at];
+            s.run.adopt(i, &fresh.run, j);
+            copy_lanes(s.x.iter_mut(), fresh.x.iter(), i, j);
+            copy_lanes(s.vc.iter_mut(), fresh.vc.iter(), i, j);
+            s.origin[i] = s.run.k;
+            fresh.owned[j] = false;
+        }
+    }
 }
 
 /// The vehicles of plant rows `stop` (rows of the share `share`) stop where they are: their
@@ -1203,7 +1269,9 @@ mod tests {
             }
             plant.step(false).unwrap();
             if k + 1 == first {
+                let packs = plant.packs();
                 plant.restart(&[4], &[fresh]).unwrap();
+                assert_eq!(plant.packs(), packs + 1, "a loop with failures restarts in a new pack");
                 assert_eq!(bits(&plant.state()[24..30]), bits(&again.state[0..6]));
                 assert_eq!(plant.time()[4], 0.0);
                 assert!(!plant.in_step());
@@ -1244,6 +1312,148 @@ mod tests {
         assert_eq!(&plant.state()[..6], &[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
         assert!(r.state.iter().all(|x| x.is_finite()));
         assert_eq!(plant.time()[0], 0.0);
+        // Restarted in place after three steps of its pack, it diverges again at its own
+        // first step: reported at step 1, as its run counts, not the pack's 4.
+        assert!(cl.restarts_in_place());
+        plant.restart(&[1], &[3]).unwrap();
+        assert_eq!(plant.diverged_at(), &[1, -1]);
+        // The force both vehicles got at their first step (the draws differ in the current only).
+        let first: Vec<f64> = r.tau[..6].to_vec();
+        plant.tau_mut().copy_from_slice(&first);
+        plant.step(false).unwrap();
+        assert_eq!(plant.diverged_at(), &[1, 1]);
+    }
+
+    #[test]
+    fn vehicles_restarted_in_place_are_their_new_seeds_runs_and_the_others_go_on() {
+        // A loop without failures, so a restarted vehicle stays in its lane, with a lagging
+        // and a rate-limited thruster (their states move with the lane). Restarts of one row,
+        // of more rows at once than a pack has lanes, before, inside and at the edge of a
+        // noise block, and of a row twice; at every width and 1 to 3 threads, every row is
+        // its current run's, step for step, to the bit, its time its own.
+        let mut ts = Scenario::paper_simulation().thrusters.thrusters().to_vec();
+        ts[1].time_constant = 0.15;
+        ts[2].rate_limit = Some(300.0);
+        let sc = Scenario { duration: 2.0, thrusters: crate::ThrusterLayout::new(&ts).unwrap(), ..Scenario::paper_simulation() };
+        let cl = ClosedLoop::with_method(sc, ControllerSpec::SlidingMode(SlidingMode::paper()), AllocationMethod::Exact).unwrap();
+        assert!(cl.restarts_in_place());
+        let n = 11;
+        let seeds: Vec<u64> = (0..n).map(|i| run_seed(5, i)).collect();
+        let restarts: [(usize, &[usize]); 5] =
+            [(3, &[2]), (37, &[4]), (50, &[0, 1, 2, 3, 5, 6, 7, 8, 9]), (64, &[10]), (90, &[4, 1])];
+        let dt = cl.scenario.dt;
+        for simd in widths() {
+            let first = runs(&cl, simd, &seeds);
+            for threads in [1, 2, 3] {
+                // Each row's run now and the step it started at.
+                let mut now: Vec<(Trajectory, usize)> = first.iter().map(|t| (t.clone(), 0)).collect();
+                let mut plant = PlantRunner::new(cl.clone(), &seeds, threads, simd).unwrap();
+                let packs = plant.packs();
+                // 11 rows: 3 packs of 4 lanes, 2 of 8, however the threads share them.
+                assert_eq!(packs, seeds.len().div_ceil(simd.lanes()));
+                for k in 0..150 {
+                    if let Some((_, rows)) = restarts.iter().find(|(at, _)| *at == k) {
+                        let fresh: Vec<u64> = rows.iter().map(|&r| run_seed(1000 + k as u64, r as u64)).collect();
+                        plant.restart(rows, &fresh).unwrap();
+                        assert_eq!(plant.packs(), packs, "restarted in their lanes, no new packs");
+                        for (&r, run) in rows.iter().zip(runs(&cl, simd, &fresh)) {
+                            now[r] = (run, k);
+                        }
+                    }
+                    for (i, (run, from)) in now.iter().enumerate() {
+                        let own = k - from;
+                        assert_eq!(bits(&plant.state()[6 * i..6 * i + 6]), bits(&run.state[6 * own..6 * own + 6]),
+                                   "{simd:?} {threads} threads row {i} step {k}");
+                        assert_eq!(plant.time()[i].to_bits(), (own as f64 * dt).to_bits(), "row {i} step {k}");
+                        plant.tau_mut()[3 * i..3 * i + 3].copy_from_slice(&run.tau[3 * own..3 * own + 3]);
+                    }
+                    plant.step(false).unwrap();
+                }
+                assert!(plant.diverged_at().iter().all(|&d| d == -1));
+            }
+        }
+    }
+
+    /// A batched law whose force is 1 N (and 0.1 N m) for every row of its batch but row
+    /// `.0`'s, which is NaN: that row's law fails.
+    struct NanOn(usize);
+
+    struct NanLaw(usize);
+
+    impl BatchLaw for NanLaw {
+        fn force(&mut self, _t: f64, _x: &[f64], _g: &[f64], _c: &[f64], tau: &mut [f64]) -> std::result::Result<(), String> {
+            for (r, row) in tau.chunks_mut(3).enumerate() {
+                row.copy_from_slice(&if r == self.0 { [f64::NAN; 3] } else { [1.0, 1.0, 0.1] });
+            }
+            Ok(())
+        }
+    }
+
+    impl crate::simulation::BatchLawFactory for NanOn {
+        fn make(&self, _n: usize, _dt: f64) -> std::result::Result<Box<dyn BatchLaw + '_>, String> {
+            Ok(Box::new(NanLaw(self.0)))
+        }
+    }
+
+    #[test]
+    fn after_each_step_every_rows_outcome_is_the_tasks_of_what_it_published() {
+        // Every row's outcome is its own row's: those restarted in place or in new packs
+        // (the second loop has failures), and one whose law failed in a rollout (frozen,
+        // in no lane).
+        let no_failures = ClosedLoop::with_method(Scenario { duration: 1.5, ..Scenario::paper_simulation() },
+                                                  ControllerSpec::SlidingMode(SlidingMode::paper()), AllocationMethod::Exact).unwrap();
+        let seeds: Vec<u64> = (0..11).map(|i| run_seed(4, i)).collect();
+        for cl in [no_failures, closed_loop(AllocationMethod::Exact)] {
+            let ts = cl.scenario.thrusters.thrusters();
+            let task = Task {
+                target: [cl.scenario.target.x, cl.scenario.target.y, cl.scenario.target.z],
+                parts: vec![crate::task::Part::Velocity, crate::task::Part::PositionError, crate::task::Part::HeadingError, crate::task::Part::Current],
+                watch_radius_sq: 0.04,
+                end_time: 0.3,
+                effort: Some(0.1),
+                inv_hi: ts.iter().map(|t| 1.0 / t.forward_max).collect(),
+                inv_lo: ts.iter().map(|t| 1.0 / t.reverse_max).collect(),
+            };
+            let (w, m) = (task.width(), ts.len());
+            for threads in [1, 2] {
+                let mut plant = PlantRunner::with_task(cl.clone(), &seeds, threads, Simd::current(), Some(task.clone())).unwrap();
+                let r = plant.rollout(5, &Law::Batched(Arc::new(NanOn(3)))).unwrap();
+                assert_eq!(r.failures.iter().map(|f| f.0).collect::<Vec<_>>(), [3]);
+                let packs = plant.packs();
+                plant.restart(&[5, 6], &[run_seed(9, 0), run_seed(9, 1)]).unwrap();
+                // In place, or one new pack (both rows are the caller's share's).
+                let grew = usize::from(!cl.restarts_in_place());
+                assert_eq!(plant.packs(), packs + grew);
+                for k in 0..40 {
+                    if k == 20 {
+                        // The row whose law failed has no lane: a new pack, in either loop.
+                        plant.restart(&[3], &[run_seed(9, 2)]).unwrap();
+                        assert_eq!(plant.packs(), packs + grew + 1);
+                    }
+                    for (i, t) in plant.tau_mut().iter_mut().enumerate() {
+                        *t = [30.0, -20.0, 4.0][i % 3] * if k % 7 < 3 { 1.0 } else { -1.0 };
+                    }
+                    plant.step(false).unwrap();
+                    let b = &plant.buffers;
+                    let (obs, reward) = (plant.whole(&b.observation), plant.whole(&b.reward));
+                    let (term, trunc, diverged) = (plant.whole(&b.terminated), plant.whole(&b.truncated), plant.whole(&b.diverged));
+                    for i in 0..seeds.len() {
+                        let mut want = (vec![f64::NAN; w], f64::NAN, false, false);
+                        let row = Row {
+                            state: &plant.state()[6 * i..6 * i + 6],
+                            current: &plant.current()[2 * i..2 * i + 2],
+                            thrust: &plant.thrust()[m * i..m * (i + 1)],
+                            time: plant.time()[i],
+                            diverged: diverged[i],
+                        };
+                        task.evaluate(&row, Outcome { observation: &mut want.0, reward: &mut want.1, terminated: &mut want.2, truncated: &mut want.3 }, false);
+                        assert_eq!(bits(&obs[w * i..w * (i + 1)]), bits(&want.0), "{threads} threads row {i} step {k}");
+                        assert_eq!((reward[i].to_bits(), term[i], trunc[i]), (want.1.to_bits(), want.2, want.3), "row {i} step {k}");
+                    }
+                    assert!(k >= 20 || term[3], "the row whose law failed is frozen, and terminated");
+                }
+            }
+        }
     }
 
     /// A batched law that panics (a bug) for a batch of `rows` rows: one share's.

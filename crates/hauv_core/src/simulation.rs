@@ -383,6 +383,15 @@ impl ClosedLoop {
         !self.scenario.faults.as_slice().is_empty() || self.random_fault.is_some()
     }
 
+    /// Whether a plant's vehicle may be started again in its pack's lane
+    /// ([`PackRun::adopt`]): whether nothing in this loop depends on the pack's step count
+    /// but the time a caller reads, which the plant keeps per lane. Failures (their events),
+    /// a measured current (read at the pack's time), sensors (their sample times) and
+    /// thruster curves (their sums) all do.
+    pub fn restarts_in_place(&self) -> bool {
+        !self.has_failures() && self.measured_current.is_none() && self.estimation.is_none() && self.power_curves.is_none()
+    }
+
     /// The true plant for a draw of uncertainty factors.
     pub fn plant(&self, factors: &[f64; N_FACTORS]) -> Result<Vehicle> {
         Vehicle::new(self.scenario.vehicle.scaled(factors))
@@ -1196,6 +1205,29 @@ impl<'a, const N: usize, const L: usize, T: Wide<L>> PackRun<'a, N, L, T> {
         }
         *x = next;
         self.k += 1;
+    }
+
+    /// Lane `i` becomes lane `j` of `fresh`, a pack of the same loop made at its start (and
+    /// begun): from this pack's next step on it is `fresh`'s vehicle, step for step, its
+    /// state and current (which the plant keeps beside the pack) moved by the caller. The
+    /// other lanes go on. A plant's packs only: the metrics are not moved (they report
+    /// none), and only where [`ClosedLoop::restarts_in_place`].
+    pub(crate) fn adopt(&mut self, i: usize, fresh: &Self, j: usize) {
+        debug_assert!(self.cl.restarts_in_place() && i < self.runs && j < fresh.runs && !self.metrics);
+        debug_assert_eq!(self.draws, fresh.draws, "one loop's packs draw alike");
+        self.factors[i] = fresh.factors[j];
+        self.noise.restart_lane(i, fresh.noise.key(j));
+        self.drawn_fault[i] = fresh.drawn_fault[j];
+        self.fault_count[i] = fresh.fault_count[j];
+        self.plant_ok[i] = fresh.plant_ok[j];
+        self.plant.copy_lane(i, &fresh.plant, j);
+        self.bank.copy_lane(i, &fresh.bank, j);
+        self.current.copy_lane(i, &fresh.current, j);
+        // In this pack's steps, as the kernel counts them (the plant subtracts the lane's start).
+        self.steps[i] = self.k + fresh.steps[j];
+        self.alive[i] = fresh.alive[j];
+        self.blew_up[i] = fresh.blew_up[j];
+        self.failed[i] = fresh.failed[j];
     }
 
     /// The pack's steps no longer feed its metrics (a plant's packs, which never report

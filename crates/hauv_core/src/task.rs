@@ -122,7 +122,11 @@ pub struct Outcome<'a> {
 }
 
 impl Task {
-    /// Row `row`'s outcome (see [`Outcome`]).
+    /// Row `row`'s outcome (see [`Outcome`]). Inlined into the plant's command, so that it
+    /// is compiled inside the lane width's copy of the kernel: in the AVX2 and AVX-512
+    /// copies `round_ties_even` is one instruction (SSE4.1's `roundsd`), where the SSE2
+    /// baseline calls libm's `rint` (the same bits).
+    #[inline(always)]
     pub fn evaluate(&self, row: &Row<'_>, out: Outcome<'_>, fresh: bool) {
         let x = row.state;
         let ex = self.target[0] - x[0];
@@ -130,16 +134,18 @@ impl Task {
         let d = self.target[2] - x[2];
         // numpy's `d - (2 pi) rint(d / (2 pi))`, rint rounding half to even.
         let e_psi = d - (2.0 * std::f64::consts::PI) * (d * (0.5 / std::f64::consts::PI)).round_ties_even();
+        let obs = out.observation;
         let mut j = 0;
         for part in &self.parts {
-            let values: &[f64] = match part {
-                Part::PositionError => &[ex, ey],
-                Part::HeadingError => &[e_psi],
-                Part::Velocity => &x[3..6],
-                Part::Current => &row.current[..2],
-            };
-            out.observation[j..j + values.len()].copy_from_slice(values);
-            j += values.len();
+            // Each part's columns one by one: a slice of the part's width copied at once
+            // was a memcpy call per part and row (a tenth of a step, perf).
+            match part {
+                Part::PositionError => (obs[j], obs[j + 1]) = (ex, ey),
+                Part::HeadingError => obs[j] = e_psi,
+                Part::Velocity => (obs[j], obs[j + 1], obs[j + 2]) = (x[3], x[4], x[5]),
+                Part::Current => (obs[j], obs[j + 1]) = (row.current[0], row.current[1]),
+            }
+            j += part.width();
         }
         if fresh {
             (*out.reward, *out.terminated, *out.truncated) = (0.0, false, false);
@@ -147,10 +153,12 @@ impl Task {
         }
         if let Some(effort) = self.effort {
             // Each command over its limit in its direction, within [-1, 1], squared and
-            // summed over the thrusters in order.
+            // summed over the thrusters in order. The limit is chosen from both loaded, which
+            // compiles to a select: a branch on the sign of random commands mispredicts half
+            // the time.
             let mut effort_sq = 0.0;
-            for (i, &u) in row.thrust.iter().enumerate() {
-                let f = (u * if u >= 0.0 { self.inv_hi[i] } else { self.inv_lo[i] }).clamp(-1.0, 1.0);
+            for ((&u, &hi), &lo) in row.thrust.iter().zip(&self.inv_hi).zip(&self.inv_lo) {
+                let f = (u * if u >= 0.0 { hi } else { lo }).clamp(-1.0, 1.0);
                 effort_sq += f * f;
             }
             *out.reward = -(ex * ex + ey * ey + e_psi * e_psi + effort * effort_sq);

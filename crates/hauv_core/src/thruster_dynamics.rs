@@ -3,7 +3,7 @@
 //! physical limits after failures, and a first-order lag of the force behind the command.
 
 use crate::faults::{first_step_at, FaultKind, ThrusterFault, MAX_FAULTS};
-use crate::lanes::{clamp_each, splat_matrix, vector_of, Real, MAX_LANES};
+use crate::lanes::{clamp_each, copy_lanes, splat_matrix, vector_of, Real, MAX_LANES};
 use crate::thrusters::{Thruster, ThrusterLayout};
 use nalgebra::SVector;
 
@@ -316,6 +316,54 @@ impl<T: Real, const N: usize> ThrusterBank<T, N> {
             next_event,
             watching,
             dt,
+        }
+    }
+
+    /// Lane `i` becomes lane `j` of `from`, a bank of the same layout without failures (a
+    /// vehicle started again in place): its limits, box, last command and force. The
+    /// failure tables, whose events count steps from the pack's start, are not moved:
+    /// the plant restarts vehicles in place only in loops without failures.
+    pub fn copy_lane(&mut self, i: usize, from: &Self, j: usize) {
+        debug_assert!(self.next_event == usize::MAX && from.next_event == usize::MAX && !self.watching);
+        let Self {
+            full_lo: _,
+            full_hi: _,
+            physical_lo,
+            physical_hi,
+            known_lo,
+            known_hi,
+            box_lo,
+            box_hi,
+            saturated_at_lo,
+            saturated_at_hi,
+            known_is_physical: _,
+            decay_half: _,
+            decay_full: _,
+            start_weight: _,
+            rate_step: _,
+            lag: _,
+            rate_limited: _,
+            last_command,
+            force,
+            failures: _,
+            next_event: _,
+            watching: _,
+            dt: _,
+        } = self;
+        let f = from;
+        for (to, from) in [
+            (physical_lo, &f.physical_lo),
+            (physical_hi, &f.physical_hi),
+            (known_lo, &f.known_lo),
+            (known_hi, &f.known_hi),
+            (box_lo, &f.box_lo),
+            (box_hi, &f.box_hi),
+            (saturated_at_lo, &f.saturated_at_lo),
+            (saturated_at_hi, &f.saturated_at_hi),
+            (last_command, &f.last_command),
+            (force, &f.force),
+        ] {
+            copy_lanes(to.iter_mut(), from.iter(), i, j);
         }
     }
 

@@ -299,7 +299,13 @@ class Plant:
     def restart(self, vehicles, run_seeds) -> np.ndarray:
         """Only `vehicles` (indices) at the start again, as the runs of `run_seeds` (one run
         seed each, e.g. `hauv.run_seed(seed, index)`), the others going on: what an
-        environment that resets its episodes one by one needs. Returns the state view."""
+        environment that resets its episodes one by one needs. Returns the state view.
+
+        A restarted vehicle's `time` is 0 again, and it steps in the SIMD lane it had, so
+        restarts at scattered times cost no speed; in a loop with thruster failures, a
+        measured current, sensors or thruster curves (whose course counts from the pack's
+        start), and for a vehicle whose law failed in a rollout, it steps in a new pack
+        instead, and its old pack goes on with a lane fewer."""
         picked = np.asarray(vehicles)
         seeds = np.asarray(run_seeds)
         if picked.dtype.kind not in "iu" or seeds.dtype.kind not in "iu":

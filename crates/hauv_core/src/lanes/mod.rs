@@ -617,6 +617,15 @@ pub fn gather<T: Real>(f: impl Fn(usize) -> f64) -> T {
     v
 }
 
+/// Lane `i` of each value of `to` becomes lane `j` of its match in `from` (a vehicle moved
+/// from one pack's lane to another's): out of the step loop, at restarts.
+#[inline]
+pub fn copy_lanes<'a, T: Real + 'a>(to: impl IntoIterator<Item = &'a mut T>, from: impl IntoIterator<Item = &'a T>, i: usize, j: usize) {
+    for (t, f) in to.into_iter().zip(from) {
+        t.replace(i, f.extract(j));
+    }
+}
+
 /// 1.5 * 2^52: adding and subtracting it rounds a double of magnitude below 2^51 to the
 /// nearest integer (ties to even) with two plain additions, in every lane.
 const ROUNDER: f64 = 6_755_399_441_055_744.0;
