@@ -43,7 +43,7 @@ SWEEP = ("import numpy, hauv{pre}; sc = hauv.Scenario.paper_simulation().replace
 # The work under the main guard, as dask.distributed asks of a script: LocalCluster's workers
 # are spawned processes.
 DASK = '''
-import sys, hauv
+import hauv
 from dask.distributed import Client, LocalCluster
 
 def sweep(runs, **where):

@@ -469,7 +469,6 @@ impl PlantRunner {
         &self.cl
     }
 
-    /// Whether every vehicle has been at the same time since the last reset.
     /// How many SIMD packs the plant steps: the vehicles over the lane count, rounded up
     /// per thread, unless restarts left packs part empty (a loop whose restarts cannot be
     /// in place, [`ClosedLoop::restarts_in_place`]).
@@ -479,6 +478,7 @@ impl PlantRunner {
         self.own.packs.load(Ordering::Relaxed) + self.workers.iter().map(|w| w.packs.load(Ordering::Relaxed)).sum::<usize>()
     }
 
+    /// Whether every vehicle has been at the same time since the last reset.
     pub fn in_step(&self) -> bool {
         self.in_step
     }
@@ -721,10 +721,9 @@ fn serve<const N: usize, const L: usize, T: Wide<L>>(share: &mut Share, command:
     let mut v = unsafe { RowViews::new(&share.buffers, &share.rows) };
     // Each command comes down to new packs for some rows, then some steps: one call site
     // each, so the kernel holds one copy of a pack's construction and of its step (each is
-    // inlined whole, and a copy per command would multiply the build's code). A restart in
-    // place draws its vehicles in new packs too, then moves them into their rows' lanes.
-    // A restart where the loop allows it moves each new vehicle into the lane its row had
-    // (after `add_slots` drew it in a new pack, as every new vehicle is drawn).
+    // inlined whole, and a copy per command would multiply the build's code). A restart
+    // where the loop allows it draws its vehicles in new packs too, then moves each into the
+    // lane its row had.
     let mut in_place = false;
     let stepped = matches!(command, Command::Step { .. } | Command::Rollout { .. });
     let (fresh, steps, thrust, law): (Vec<(usize, u64)>, usize, bool, Option<Law>) = match command {
@@ -742,14 +741,15 @@ fn serve<const N: usize, const L: usize, T: Wide<L>>(share: &mut Share, command:
         Command::Step { thrust } => (Vec::new(), 1, thrust, None),
         Command::Rollout { steps, law } => (Vec::new(), steps, false, Some(law)),
     };
-    slots.retain(|s| s.owned[..s.run.runs].iter().any(|&o| o));
     let (rows, seeds): (Vec<usize>, Vec<u64>) = fresh.into_iter().unzip();
     let old = slots.len();
     add_slots(cl, slots, &rows, &seeds, &mut v);
     if in_place {
         move_into_lanes(slots, old, &share.rows);
-        slots.retain(|s| s.owned[..s.run.runs].iter().any(|&o| o));
     }
+    // Packs no longer any row's: those a restart or a law failure emptied, new ones whose
+    // vehicles all moved into their rows' lanes.
+    slots.retain(|s| s.owned[..s.run.runs].iter().any(|&o| o));
     share.packs.store(slots.len(), Ordering::Relaxed);
     let out = run_steps(cl, slots, steps, thrust, law.as_ref(), &share.rows, &mut v);
     // After all the packs, not pack by pack as each is published: inlined into the pack
